@@ -1,0 +1,73 @@
+cmake_minimum_required(VERSION 3.25)
+project(marl LANGUAGES CXX VERSION 0.1.0)
+
+# marl: a multi-agent reinforcement learning framework.
+#
+# Every component (framework core, each scenario, each algorithm) is an OBJECT library; all of
+# them are linked into one shared library, libmarl.so, which the `marl` binary, the tests, the
+# benchmarks and run-time plugins link against. Because the objects live in a shared library,
+# the static registrars of built-in scenarios and algorithms always run.
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(MARL_BUILD_TESTS "Build the GoogleTest suites" ON)
+option(MARL_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
+set(MARL_EXCLUDE "" CACHE STRING "Component folders to leave out (development only)")
+option(MARL_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+
+find_program(CCACHE_PROGRAM ccache)
+if(CCACHE_PROGRAM)
+  set(CMAKE_CXX_COMPILER_LAUNCHER "${CCACHE_PROGRAM}")
+endif()
+
+add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+if(MARL_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
+include(MarlHelpers)
+
+find_package(Torch REQUIRED)
+find_package(Eigen3 REQUIRED NO_MODULE)
+find_package(Boost 1.74 REQUIRED COMPONENTS filesystem)
+find_package(tomlplusplus REQUIRED)
+find_package(nlohmann_json REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(fmt REQUIRED)
+find_package(Threads REQUIRED)
+marl_check_blas()
+marl_define_dependency_targets()
+
+# The one library every executable links.
+add_library(marl SHARED)
+target_include_directories(marl PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(marl PUBLIC marl_deps)
+
+add_subdirectory(framework)
+add_subdirectory(scenarios)
+add_subdirectory(algorithms)
+
+add_executable(marl_cli framework/cli/main.cc)
+set_target_properties(marl_cli PROPERTIES OUTPUT_NAME marl RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+target_link_libraries(marl_cli PRIVATE marl)
+
+add_subdirectory(plugins)
+
+if(MARL_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  add_subdirectory(tests)
+endif()
+if(MARL_BUILD_BENCHMARKS)
+  find_package(benchmark REQUIRED)
+  add_subdirectory(benchmarks)
+endif()

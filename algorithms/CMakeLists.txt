@@ -1,0 +1,2 @@
+# One folder per algorithm family: its code, its registration, its README.
+add_subdirectory(random)

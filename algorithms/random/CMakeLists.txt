@@ -1,0 +1,1 @@
+marl_add_component(marl_algorithm_random SOURCES random_learner.cc)

@@ -1,0 +1,70 @@
+# Helpers shared by every folder's CMakeLists.txt.
+
+# Interface targets: marl_deps carries the third-party dependencies every component may use;
+# libtorch is not on it, only the components that need torch link marl_torch.
+function(marl_define_dependency_targets)
+  add_library(marl_deps INTERFACE)
+  target_link_libraries(marl_deps INTERFACE Eigen3::Eigen Boost::boost Boost::filesystem
+    tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json CLI11::CLI11 fmt::fmt Threads::Threads ${CMAKE_DL_LIBS})
+  add_library(marl_torch INTERFACE)
+  target_link_libraries(marl_torch INTERFACE ${TORCH_LIBRARIES})
+endfunction()
+
+# marl_add_component(NAME SOURCES ... [TORCH] [DEPENDS other_components...])
+# Compiles SOURCES into an OBJECT library and adds its objects to libmarl.so. TORCH gives the
+# component libtorch's headers and a precompiled torch header, so that the heavy include is paid
+# once per component, not once per file.
+function(marl_add_component name)
+  cmake_parse_arguments(ARG "TORCH" "" "SOURCES;DEPENDS" ${ARGN})
+  add_library(${name} OBJECT ${ARG_SOURCES})
+  target_include_directories(${name} PUBLIC ${PROJECT_SOURCE_DIR})
+  target_link_libraries(${name} PUBLIC marl_deps ${ARG_DEPENDS})
+  if(ARG_TORCH)
+    target_link_libraries(${name} PUBLIC marl_torch)
+    target_precompile_headers(${name} PRIVATE <torch/torch.h>)
+  endif()
+  target_sources(marl PRIVATE $<TARGET_OBJECTS:${name}>)
+  target_link_libraries(marl PRIVATE ${name})
+endfunction()
+
+# marl_add_test(NAME SOURCES ... [LABELS ...] [LINK ...])
+# One GoogleTest executable; each TEST becomes its own ctest entry.
+function(marl_add_test name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;LABELS;LINK" ${ARGN})
+  add_executable(${name} ${ARG_SOURCES})
+  target_link_libraries(${name} PRIVATE marl GTest::gtest GTest::gmock GTest::gtest_main ${ARG_LINK})
+  set(labels unit)
+  if(ARG_LABELS)
+    set(labels ${ARG_LABELS})
+  endif()
+  include(GoogleTest)
+  gtest_discover_tests(${name}
+    WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
+    PROPERTIES LABELS "${labels}" ENVIRONMENT "MARL_BUILD_DIR=${CMAKE_BINARY_DIR}"
+    DISCOVERY_TIMEOUT 60)
+endfunction()
+
+# marl_add_benchmark(NAME SOURCES ...)
+function(marl_add_benchmark name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;LINK" ${ARGN})
+  add_executable(${name} ${ARG_SOURCES})
+  target_link_libraries(${name} PRIVATE marl benchmark::benchmark benchmark::benchmark_main ${ARG_LINK})
+endfunction()
+
+# Warn when the BLAS that libtorch will load is the slow reference implementation.
+function(marl_check_blas)
+  set(candidates /usr/lib/x86_64-linux-gnu/libblas.so.3 /usr/lib/aarch64-linux-gnu/libblas.so.3)
+  foreach(candidate ${candidates})
+    if(EXISTS ${candidate})
+      file(REAL_PATH ${candidate} resolved)
+      if(resolved MATCHES "openblas|blis|mkl")
+        message(STATUS "marl: BLAS in use: ${resolved}")
+      else()
+        message(WARNING "marl: libblas.so.3 resolves to ${resolved}, the slow reference BLAS. "
+                        "Install libopenblas0-openmp (apt-get install -y libopenblas0-openmp).")
+      endif()
+      return()
+    endif()
+  endforeach()
+  message(WARNING "marl: could not find libblas.so.3 to check which BLAS libtorch uses")
+endfunction()

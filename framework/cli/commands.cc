@@ -1,0 +1,216 @@
+// Built-in commands: list, train, eval (check-env lives in check_env.cc).
+
+#include "framework/cli/commands.h"
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "framework/config/loader.h"
+#include "framework/core/error.h"
+#include "framework/core/io.h"
+#include "framework/core/plugin.h"
+#include "framework/core/registry.h"
+#ifdef MARL_HAVE_NN_THREADS
+#include "framework/nn/threads.h"
+#endif
+#include "framework/train/experiment.h"
+#include "framework/train/trainer.h"
+
+namespace marl::cli {
+namespace fs = std::filesystem;
+
+std::vector<CommandInfo>& commands() {
+  static std::vector<CommandInfo> list;
+  return list;
+}
+
+std::vector<std::string> scenario_overrides(const std::vector<std::string>& sets) {
+  std::vector<std::string> result;
+  for (const auto& set : sets) result.push_back(set.rfind("scenario.", 0) == 0 ? set.substr(9) : set);
+  return result;
+}
+
+namespace {
+
+void print_schema(const config::Schema& schema, const std::string& indent, const std::string& prefix = "") {
+  if (schema.empty()) {
+    std::printf("%s(no parameters)\n", indent.c_str());
+    return;
+  }
+  for (const auto& spec : schema) {
+    std::printf("%s%-34s %-10s = %s\n", indent.c_str(), (prefix + spec.key).c_str(), config::to_string(spec.type).c_str(),
+                spec.default_value.to_toml().c_str());
+    std::printf("%s    %s; %s\n", indent.c_str(), spec.help.c_str(), spec.describe_allowed().c_str());
+  }
+}
+
+void print_summary_table(const std::map<std::string, std::map<std::string, double>>& summary) {
+  std::printf("%-28s %12s %12s %12s %12s %8s\n", "metric", "mean", "std", "min", "max", "defined");
+  auto cell = [](double v) { return std::isnan(v) ? std::string("-") : fmt::format("{:.4f}", v); };
+  for (const auto& [metric, stats] : summary)
+    std::printf("%-28s %12s %12s %12s %12s %7.0f%%\n", metric.c_str(), cell(stats.at("mean")).c_str(),
+                cell(stats.at("std")).c_str(), cell(stats.at("min")).c_str(), cell(stats.at("max")).c_str(),
+                100.0 * stats.at("defined"));
+}
+
+nlohmann::json summary_json(const std::map<std::string, std::map<std::string, double>>& summary) {
+  nlohmann::json out = nlohmann::json::object();
+  for (const auto& [metric, stats] : summary)
+    for (const auto& [name, value] : stats) out[metric][name] = std::isnan(value) ? nlohmann::json(nullptr) : nlohmann::json(value);
+  return out;
+}
+
+void list_presets() {
+  if (!fs::is_directory("configs")) return;
+  std::vector<std::string> presets;
+  for (const auto& entry : fs::recursive_directory_iterator("configs"))
+    if (entry.is_regular_file() && entry.path().extension() == ".toml") presets.push_back(entry.path().string());
+  std::sort(presets.begin(), presets.end());
+  std::printf("\nPresets (marl train PRESET):\n");
+  for (const auto& preset : presets) std::printf("  %s\n", preset.c_str());
+}
+
+const CommandRegistrar list_command({"list", "list scenarios, algorithms and presets with their parameters",
+  [](CLI::App& command) -> std::function<int()> {
+    auto only = std::make_shared<std::string>();
+    command.add_option("kind", *only, "only 'scenarios' or 'algorithms'")->check(CLI::IsMember({"scenarios", "algorithms"}));
+    return [only] {
+      const Registries& r = registries();
+      if (only->empty() || *only == "scenarios") {
+        std::printf("Scenarios ([scenario] name = ...):\n");
+        for (const auto& [name, info] : r.scenarios.entries()) {
+          std::printf("\n  %s — %s%s\n", name.c_str(), info.description.c_str(),
+                      info.origin == "built-in" ? "" : (" [plugin " + info.origin + "]").c_str());
+          print_schema(info.params, "    ");
+        }
+      }
+      if (only->empty() || *only == "algorithms") {
+        std::printf("\nAlgorithms ([algo] name = ...):\n");
+        for (const auto& [name, info] : r.algorithms.entries()) {
+          std::printf("\n  %s — %s%s\n", name.c_str(), info.description.c_str(),
+                      info.origin == "built-in" ? "" : (" [plugin " + info.origin + "]").c_str());
+          print_schema(info.params, "    ");
+        }
+      }
+      if (only->empty()) {
+        std::printf("\nTrainer ([run] and [trainer]):\n");
+        print_schema(run_schema(), "    ", "run.");
+        print_schema(trainer_schema(), "    ", "trainer.");
+        list_presets();
+      }
+      return 0;
+    };
+  }});
+
+const CommandRegistrar train_command({"train", "train a learner on a scenario from a TOML config",
+  [](CLI::App& command) -> std::function<int()> {
+    struct Options {
+      std::string config, out;
+      std::vector<std::string> sets;
+      bool resume = false;
+      std::int64_t stop_after = -1;
+    };
+    auto o = std::make_shared<Options>();
+    command.add_option("config", o->config, "config file (TOML)")->required();
+    command.add_option("--set", o->sets, "override a key: --set trainer.episodes=100 (repeatable)");
+    command.add_option("--out", o->out, "run folder (default: <run.out_dir>/<run.name>)");
+    command.add_flag("--resume", o->resume, "continue the run in the run folder from its last checkpoint");
+    command.add_option("--stop-after", o->stop_after, "stop (resumably) after this many episodes in this invocation");
+    return [o] {
+      Experiment experiment = load_experiment(o->config, o->sets);
+      TrainOptions options;
+      options.run_dir = o->out;
+      options.resume = o->resume;
+      options.stop_after_episodes = o->stop_after;
+      Trainer trainer(std::move(experiment), options);
+      const TrainOutcome outcome = trainer.run();
+      const auto summary = nlohmann::json::parse(read_text_file(outcome.run_dir / "summary.json"));
+      std::printf("run folder: %s (%lld episodes%s)\n", outcome.run_dir.string().c_str(),
+                  static_cast<long long>(outcome.episodes_done), outcome.finished ? "" : ", stopped early; --resume continues");
+      if (outcome.finished && summary.contains("final_eval")) {
+        std::printf("final greedy evaluation:\n");
+        std::map<std::string, std::map<std::string, double>> table;
+        for (const auto& [metric, stats] : summary["final_eval"].items())
+          for (const auto& [name, value] : stats.items()) table[metric][name] = value.is_null() ? NAN : value.get<double>();
+        print_summary_table(table);
+      }
+      return 0;
+    };
+  }});
+
+const CommandRegistrar eval_command({"eval", "evaluate a trained run greedily on its evaluation seeds",
+  [](CLI::App& command) -> std::function<int()> {
+    struct Options {
+      std::string run_dir;
+      int episodes = -1;
+      std::int64_t seed = -1;
+    };
+    auto o = std::make_shared<Options>();
+    command.add_option("run_dir", o->run_dir, "run folder written by marl train")->required();
+    command.add_option("--episodes", o->episodes, "evaluation episodes (default: trainer.eval_episodes)")->check(CLI::PositiveNumber);
+    command.add_option("--seed", o->seed, "first evaluation seed (default: trainer.eval_seed)")->check(CLI::NonNegativeNumber);
+    return [o] {
+      const Experiment e = load_run_experiment(o->run_dir);
+      #ifdef MARL_HAVE_NN_THREADS
+  nn::set_torch_threads(e.trainer.threads);
+#endif
+      auto env = e.scenario->make(e.scenario_params, e.seed);
+      LearnerContext context;
+      context.seed = derive_seed(e.seed, 0x1EA4);
+      context.total_episodes = e.trainer.episodes;
+      context.threads = e.trainer.threads;
+      auto learner = e.algorithm->make(env->spec(), e.algo_params, context);
+      const std::int64_t episodes_trained = load_latest_checkpoint(o->run_dir, *learner);
+      const int episodes = o->episodes > 0 ? o->episodes : static_cast<int>(e.trainer.eval_episodes);
+      const std::uint64_t seed = o->seed >= 0 ? static_cast<std::uint64_t>(o->seed) : e.trainer.eval_seed;
+      const auto results = evaluate(*env, *learner, seed, episodes);
+      const auto summary = summarize(results);
+      std::printf("%s: %s on %s after %lld training episodes; %d greedy episodes from seed %llu\n",
+                  o->run_dir.c_str(), e.algorithm->name.c_str(), e.scenario->name.c_str(),
+                  static_cast<long long>(episodes_trained), episodes, static_cast<unsigned long long>(seed));
+      print_summary_table(summary);
+      nlohmann::json out;
+      out["episodes_trained"] = episodes_trained;
+      out["eval_episodes"] = episodes;
+      out["first_seed"] = seed;
+      out["metrics"] = summary_json(summary);
+      write_file_atomically(fs::path(o->run_dir) / "evaluation.json", out.dump(2) + "\n");
+      return 0;
+    };
+  }});
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"marl: multi-agent reinforcement learning (scenarios, learners, experiments)"};
+  app.require_subcommand(1);
+  app.fallthrough();
+  std::vector<std::string> plugins;
+  app.add_option("--plugin", plugins, "load a plugin shared library first (repeatable)");
+  // Plugins must be loaded before the commands run (and before `list` prints), so the command
+  // line is parsed first and the chosen command runs afterwards.
+  std::vector<std::pair<CLI::App*, std::function<int()>>> runners;
+  for (const auto& info : commands()) {
+    CLI::App* sub = app.add_subcommand(info.name, info.help);
+    runners.emplace_back(sub, info.setup(*sub));
+  }
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& error) {
+    return app.exit(error);
+  }
+  try {
+    for (const auto& path : plugins) load_plugin(path);
+    for (const auto& [sub, run] : runners)
+      if (sub->parsed()) return run();
+  } catch (const std::exception& error) {
+    std::fprintf(stderr, "marl: error: %s\n", error.what());
+    return 1;
+  }
+  return 0;
+}
+
+}  // namespace marl::cli

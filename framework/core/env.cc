@@ -1,0 +1,29 @@
+#include "framework/core/env.h"
+
+#include "framework/core/error.h"
+
+namespace marl {
+
+void check_joint_action(const EnvSpec& spec, std::span<const std::uint8_t> masks,
+                        std::span<const int> actions, int step) {
+  if (actions.size() != static_cast<std::size_t>(spec.num_agents))
+    throw IllegalActionError(spec.name + ": step " + std::to_string(step) + ": got " +
+                             std::to_string(actions.size()) + " actions for " +
+                             std::to_string(spec.num_agents) + " agents");
+  for (int agent = 0; agent < spec.num_agents; ++agent) {
+    const int action = actions[agent];
+    if (action < 0 || action >= spec.num_actions)
+      throw IllegalActionError(spec.name + ": step " + std::to_string(step) + ", agent " + std::to_string(agent) +
+                               ": action " + std::to_string(action) + " is outside [0, " +
+                               std::to_string(spec.num_actions) + ")");
+    if (!masks[static_cast<std::size_t>(agent) * spec.num_actions + action]) {
+      std::string legal;
+      for (int a = 0; a < spec.num_actions; ++a)
+        if (masks[static_cast<std::size_t>(agent) * spec.num_actions + a]) legal += (legal.empty() ? "" : ",") + std::to_string(a);
+      throw IllegalActionError(spec.name + ": step " + std::to_string(step) + ", agent " + std::to_string(agent) +
+                               ": action " + std::to_string(action) + " is masked (legal: " + legal + ")");
+    }
+  }
+}
+
+}  // namespace marl

@@ -1,0 +1,93 @@
+#pragma once
+// The environment interface: a parallel multi-agent API (as PettingZoo's parallel API). All
+// agents act at once; one joint step returns every agent's observation, action mask and reward.
+// Masks are how structured action spaces (the dual movement/association space of uavbs) reach
+// every algorithm without the algorithm knowing the scenario.
+
+#include <cstdint>
+#include <map>
+#include <span>
+#include <string>
+#include <vector>
+
+namespace marl {
+
+// One named slice of the observation vector, for documentation and for `marl list`.
+struct ObservationField {
+  std::string name;
+  int offset = 0;
+  int length = 1;
+  std::string description;
+};
+
+struct EnvSpec {
+  std::string name;
+  int num_agents = 1;
+  int obs_dim = 1;       // per agent
+  int num_actions = 1;   // per agent (discrete; the mask says which are legal)
+  int state_dim = 0;     // global state for centralised critics (0: none beyond the observations)
+  int horizon = 1;       // the episode is truncated after this many steps
+  // False when reset(seed) gives the same episode for every seed (a deterministic game);
+  // check-env then skips its "different seeds differ" check and says so.
+  bool seed_dependent = true;
+  std::vector<ObservationField> observation_fields;
+  std::vector<std::string> action_names;  // optional, num_actions entries
+
+  std::size_t observation_size() const { return static_cast<std::size_t>(num_agents) * obs_dim; }
+  std::size_t mask_size() const { return static_cast<std::size_t>(num_agents) * num_actions; }
+};
+
+// A view of the environment's buffers after reset or step; valid until the next call on the
+// environment. Agent a's observation is observations[a*obs_dim .. (a+1)*obs_dim), its mask
+// action_masks[a*num_actions ..), 1 meaning legal.
+struct StepView {
+  std::span<const float> observations;
+  std::span<const std::uint8_t> action_masks;
+  std::span<const float> rewards;  // zero after reset
+  std::span<const float> state;    // empty when spec.state_dim == 0
+  bool terminated = false;         // the episode reached a terminal state (no bootstrap)
+  bool truncated = false;          // the horizon cut the episode (bootstrap from next state)
+  int step = 0;                    // steps taken so far in this episode
+};
+
+// The metrics of one episode (so far): scalars go to CSV files and summaries, series (one value
+// per step, such as the cumulative number of users served) to the evaluation outputs.
+struct EpisodeMetrics {
+  std::map<std::string, double> scalars;
+  std::map<std::string, std::vector<double>> series;
+};
+
+class MultiAgentEnv {
+ public:
+  virtual ~MultiAgentEnv() = default;
+  virtual const EnvSpec& spec() const = 0;
+  // Starts an episode. The same seed always gives the same episode.
+  virtual StepView reset(std::uint64_t seed) = 0;
+  // Applies one joint action (num_agents entries). Throws IllegalActionError, naming the step and
+  // the agent, for an index outside [0, num_actions) or an action the current mask forbids.
+  virtual StepView step(std::span<const int> actions) = 0;
+  // Metrics of the current episode so far.
+  virtual EpisodeMetrics metrics() const = 0;
+};
+
+// One joint transition, as the trainer hands it to a learner: the step from `observations` to
+// `next_observations` under `actions`.
+struct TransitionView {
+  std::span<const float> observations;        // num_agents * obs_dim
+  std::span<const std::uint8_t> masks;        // num_agents * num_actions
+  std::span<const float> state;               // state_dim (may be empty)
+  std::span<const int> actions;               // num_agents
+  std::span<const float> rewards;             // num_agents
+  std::span<const float> next_observations;   // num_agents * obs_dim
+  std::span<const std::uint8_t> next_masks;   // num_agents * num_actions
+  std::span<const float> next_state;          // state_dim (may be empty)
+  bool terminated = false;
+  bool truncated = false;
+};
+
+// Checks a joint action against the mask of the current step; throws IllegalActionError naming
+// the step and agent. Scenarios call this at the start of step().
+void check_joint_action(const EnvSpec& spec, std::span<const std::uint8_t> masks,
+                        std::span<const int> actions, int step);
+
+}  // namespace marl

@@ -1,0 +1,82 @@
+#pragma once
+// The registry: scenarios and algorithms by name, each with its parameter declarations and a
+// factory. Built-in components register themselves with MARL_REGISTER_SCENARIO /
+// MARL_REGISTER_ALGORITHM; plugins register through their entry point (see plugin.h).
+
+#include <functional>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "framework/config/params.h"
+#include "framework/core/env.h"
+#include "framework/core/learner.h"
+
+namespace marl {
+
+struct ScenarioInfo {
+  std::string name;
+  std::string description;
+  config::Schema params;  // keys relative to [scenario]
+  // Builds the environment. `seed` is the run seed: scenarios whose layout is fixed per run
+  // draw it from this seed; each episode's randomness comes from reset(seed).
+  std::function<std::unique_ptr<MultiAgentEnv>(const config::Params& params, std::uint64_t seed)> make;
+  std::string origin = "built-in";  // or the plugin's path
+};
+
+struct AlgorithmInfo {
+  std::string name;
+  std::string description;
+  config::Schema params;  // keys relative to [algo]
+  std::function<std::unique_ptr<Learner>(const EnvSpec& spec, const config::Params& params,
+                                         const LearnerContext& context)>
+      make;
+  std::string origin = "built-in";
+};
+
+// Name -> entry, for one kind of component.
+template <typename Info>
+class Registry {
+ public:
+  explicit Registry(std::string kind) : kind_(std::move(kind)) {}
+
+  void add(Info info);
+  bool contains(const std::string& name) const { return entries_.count(name) > 0; }
+  // Throws marl::Error listing the registered names (with a "did you mean") when absent.
+  const Info& get(const std::string& name) const;
+  std::vector<std::string> names() const;
+  const std::map<std::string, Info>& entries() const { return entries_; }
+  const std::string& kind() const { return kind_; }
+
+ private:
+  std::string kind_;
+  std::map<std::string, Info> entries_;
+};
+
+struct Registries {
+  Registry<ScenarioInfo> scenarios{"scenario"};
+  Registry<AlgorithmInfo> algorithms{"algorithm"};
+};
+
+// The process-wide registries that built-in components and plugins register into.
+Registries& registries();
+
+namespace detail {
+struct Registrar {
+  template <typename Function>
+  explicit Registrar(Function&& function) { function(registries()); }
+};
+}  // namespace detail
+
+}  // namespace marl
+
+#define MARL_DETAIL_CONCAT2(a, b) a##b
+#define MARL_DETAIL_CONCAT(a, b) MARL_DETAIL_CONCAT2(a, b)
+// MARL_REGISTER_SCENARIO(make_info) where make_info() returns a ScenarioInfo.
+#define MARL_REGISTER_SCENARIO(make_info)                                                   \
+  static const ::marl::detail::Registrar MARL_DETAIL_CONCAT(marl_registrar_, __COUNTER__)( \
+      [](::marl::Registries& r) { r.scenarios.add(make_info()); })
+#define MARL_REGISTER_ALGORITHM(make_info)                                                  \
+  static const ::marl::detail::Registrar MARL_DETAIL_CONCAT(marl_registrar_, __COUNTER__)( \
+      [](::marl::Registries& r) { r.algorithms.add(make_info()); })

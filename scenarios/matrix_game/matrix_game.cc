@@ -1,0 +1,130 @@
+#include "scenarios/matrix_game/matrix_game.h"
+
+#include <algorithm>
+#include <fmt/format.h>
+
+#include "framework/core/error.h"
+#include "framework/core/registry.h"
+
+namespace marl::scenarios {
+
+// Claus & Boutilier's climbing game; the optimum (0, 0) is surrounded by heavy penalties.
+static const std::vector<std::vector<double>> kClimbingGame = {{11, -30, 0}, {-30, 7, 6}, {0, 0, 5}};
+
+const config::Schema& matrix_game_schema() {
+  using namespace config;
+  static const Schema schema = {
+      param_real_matrix("payoff", kClimbingGame,
+                        "payoff[row][col] shared by both agents; agent 0 picks the row, agent 1 the column "
+                        "(default: the climbing game)"),
+      param_int("steps", 1, "one-shot games per episode (the horizon)").range(1, 100000),
+      param_real("noise_std", 0.0, "standard deviation of Gaussian noise added to each payoff").at_least(0),
+  };
+  return schema;
+}
+
+MatrixGameConfig MatrixGameConfig::from_params(const config::Params& params) {
+  MatrixGameConfig config;
+  config.payoff = params.get_real_matrix("payoff");
+  if (config.payoff.empty()) params.fail("payoff", "needs at least one row");
+  for (const auto& row : config.payoff)
+    if (row.size() != config.payoff.front().size() || row.empty())
+      params.fail("payoff", "every row needs the same, non-zero number of columns");
+  config.steps = static_cast<int>(params.get_int("steps"));
+  config.noise_std = params.get_real("noise_std");
+  return config;
+}
+
+MatrixGame::MatrixGame(MatrixGameConfig config) : config_(std::move(config)) {
+  const int rows = static_cast<int>(config_.payoff.size());
+  const int cols = static_cast<int>(config_.payoff.front().size());
+  spec_.name = "matrix_game";
+  spec_.num_agents = 2;
+  spec_.obs_dim = 2;
+  spec_.num_actions = std::max(rows, cols);
+  spec_.state_dim = 0;
+  spec_.horizon = config_.steps;
+  spec_.seed_dependent = config_.noise_std > 0;
+  spec_.observation_fields = {{"bias", 0, 1, "constant 1"}, {"time", 1, 1, "step / steps"}};
+  best_payoff_ = config_.payoff[0][0];
+  for (const auto& row : config_.payoff)
+    for (double p : row) best_payoff_ = std::max(best_payoff_, p);
+  observations_.assign(spec_.observation_size(), 0.0f);
+  rewards_.assign(spec_.num_agents, 0.0f);
+  // A non-square game masks the extra actions of the agent with fewer choices.
+  masks_.assign(spec_.mask_size(), 0);
+  for (int a = 0; a < spec_.num_actions; ++a) {
+    masks_[a] = a < rows;
+    masks_[spec_.num_actions + a] = a < cols;
+  }
+}
+
+void MatrixGame::write_observations() {
+  for (int agent = 0; agent < 2; ++agent) {
+    observations_[agent * 2] = 1.0f;
+    observations_[agent * 2 + 1] = static_cast<float>(step_) / static_cast<float>(config_.steps);
+  }
+}
+
+StepView MatrixGame::view() const {
+  StepView view;
+  view.observations = observations_;
+  view.action_masks = masks_;
+  view.rewards = rewards_;
+  view.terminated = terminated_;
+  view.truncated = truncated_;
+  view.step = step_;
+  return view;
+}
+
+StepView MatrixGame::reset(std::uint64_t seed) {
+  rng_.seed(seed);
+  step_ = 0;
+  payoff_sum_ = 0.0;
+  optimal_count_ = 0;
+  terminated_ = truncated_ = false;
+  std::fill(rewards_.begin(), rewards_.end(), 0.0f);
+  write_observations();
+  return view();
+}
+
+StepView MatrixGame::step(std::span<const int> actions) {
+  if (terminated_ || truncated_) throw Error("matrix_game: step() after the episode ended; call reset()");
+  check_joint_action(spec_, masks_, actions, step_);
+  const double payoff = config_.payoff[actions[0]][actions[1]];
+  const double reward = payoff + (config_.noise_std > 0 ? rng_.normal(0.0, config_.noise_std) : 0.0);
+  rewards_[0] = rewards_[1] = static_cast<float>(reward);
+  payoff_sum_ += payoff;
+  optimal_count_ += payoff == best_payoff_;
+  ++step_;
+  truncated_ = step_ >= config_.steps;
+  write_observations();
+  return view();
+}
+
+EpisodeMetrics MatrixGame::metrics() const {
+  EpisodeMetrics metrics;
+  const double steps = std::max(step_, 1);
+  metrics.scalars["payoff_mean"] = payoff_sum_ / steps;
+  metrics.scalars["optimal_rate"] = optimal_count_ / steps;
+  return metrics;
+}
+
+namespace {
+
+ScenarioInfo matrix_game_info() {
+  ScenarioInfo info;
+  info.name = "matrix_game";
+  info.description = "repeated two-player cooperative matrix game (climbing and penalty games of Claus & Boutilier)";
+  info.params = matrix_game_schema();
+  info.make = [](const config::Params& params, std::uint64_t) {
+    return std::make_unique<MatrixGame>(MatrixGameConfig::from_params(params));
+  };
+  return info;
+}
+
+}  // namespace
+
+MARL_REGISTER_SCENARIO(matrix_game_info);
+
+}  // namespace marl::scenarios

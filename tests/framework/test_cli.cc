@@ -1,0 +1,98 @@
+// The marl binary end to end: list, train, eval, check-env, and bad input.
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <array>
+#include <cstdio>
+#include <sys/wait.h>
+
+#include "framework/core/io.h"
+#include "tests/framework/test_helpers.h"
+
+namespace marl {
+namespace {
+
+using ::testing::HasSubstr;
+using ::testing::Not;
+using marl::testing::TempDir;
+
+struct Result {
+  int exit_code = -1;
+  std::string output;  // stdout and stderr
+};
+
+Result run_marl(const std::string& arguments) {
+  const std::string command = std::string(MARL_BINARY_PATH) + " " + arguments + " 2>&1";
+  Result result;
+  FILE* pipe = ::popen(command.c_str(), "r");
+  if (!pipe) return result;
+  std::array<char, 4096> buffer;
+  while (std::fgets(buffer.data(), buffer.size(), pipe)) result.output += buffer.data();
+  const int status = ::pclose(pipe);
+  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return result;
+}
+
+TEST(Cli, ListShowsBuiltinsAndPluginScenarios) {
+  const Result plain = run_marl("list");
+  EXPECT_EQ(plain.exit_code, 0) << plain.output;
+  EXPECT_THAT(plain.output, HasSubstr("matrix_game"));
+  EXPECT_THAT(plain.output, HasSubstr("random"));
+  EXPECT_THAT(plain.output, HasSubstr("trainer.episodes"));
+  EXPECT_THAT(plain.output, Not(HasSubstr("corridor —")));
+  const Result with_plugin = run_marl(std::string("--plugin ") + MARL_EXAMPLE_PLUGIN_PATH + " list scenarios");
+  EXPECT_EQ(with_plugin.exit_code, 0) << with_plugin.output;
+  EXPECT_THAT(with_plugin.output, HasSubstr("corridor"));
+  EXPECT_THAT(with_plugin.output, HasSubstr("[plugin "));
+}
+
+TEST(Cli, TrainWritesARunFolderAndEvalReadsIt) {
+  TempDir dir;
+  const std::string run = (dir.path() / "climbing").string();
+  const Result train = run_marl("train configs/matrix_game/climbing.toml --set trainer.episodes=300 --set trainer.progress=none --out " + run);
+  ASSERT_EQ(train.exit_code, 0) << train.output;
+  EXPECT_THAT(train.output, HasSubstr("final greedy evaluation"));
+  for (const char* file : {"config.toml", "train.csv", "eval.csv", "summary.json"})
+    EXPECT_TRUE(std::filesystem::exists(std::filesystem::path(run) / file)) << file;
+  const Result eval = run_marl("eval " + run + " --episodes 3");
+  EXPECT_EQ(eval.exit_code, 0) << eval.output;
+  EXPECT_THAT(eval.output, HasSubstr("after 300 training episodes; 3 greedy episodes"));
+  EXPECT_TRUE(std::filesystem::exists(std::filesystem::path(run) / "evaluation.json"));
+  const Result again = run_marl("train configs/matrix_game/climbing.toml --set trainer.episodes=300 --out " + run);
+  EXPECT_EQ(again.exit_code, 1);
+  EXPECT_THAT(again.output, HasSubstr("already holds a run"));
+}
+
+TEST(Cli, BadConfigsExitNonZeroWithOneMessage) {
+  TempDir dir;
+  const auto typo = dir.write("typo.toml", "extends = \"" + std::filesystem::absolute("configs/matrix_game/climbing.toml").string() +
+                                               "\"\n[scenario]\nstep = 3\n");
+  const Result result = run_marl("train " + typo.string());
+  EXPECT_EQ(result.exit_code, 1);
+  EXPECT_THAT(result.output, HasSubstr("typo.toml:3:1: unknown key 'scenario.step' (did you mean 'scenario.steps'?)"));
+  EXPECT_EQ(std::count(result.output.begin(), result.output.end(), '\n'), 1) << result.output;
+
+  const Result bad_set = run_marl("train configs/matrix_game/climbing.toml --set trainer.episodes=-3");
+  EXPECT_EQ(bad_set.exit_code, 1);
+  EXPECT_THAT(bad_set.output, HasSubstr("--set trainer.episodes=-3: trainer.episodes: expected an integer >= 1, got -3"));
+  const Result missing = run_marl("train /nonexistent.toml");
+  EXPECT_EQ(missing.exit_code, 1);
+  EXPECT_THAT(missing.output, HasSubstr("config file not found"));
+  const Result no_command = run_marl("frobnicate");
+  EXPECT_NE(no_command.exit_code, 0);
+}
+
+TEST(Cli, CheckEnvPassesForBuiltinAndPlugin) {
+  const Result builtin = run_marl("check-env matrix_game");
+  EXPECT_EQ(builtin.exit_code, 0) << builtin.output;
+  EXPECT_THAT(builtin.output, HasSubstr("all checks passed"));
+  const Result plugin = run_marl(std::string("--plugin ") + MARL_EXAMPLE_PLUGIN_PATH + " check-env corridor --set agents=3");
+  EXPECT_EQ(plugin.exit_code, 0) << plugin.output;
+  const Result bad = run_marl("check-env matrix_game --set steps=0");
+  EXPECT_EQ(bad.exit_code, 1);
+  EXPECT_THAT(bad.output, HasSubstr("scenario.steps"));
+}
+
+}  // namespace
+}  // namespace marl

@@ -1,0 +1,71 @@
+// The registry and run-time plugins.
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "framework/config/loader.h"
+#include "framework/core/plugin.h"
+#include "framework/core/registry.h"
+#include "framework/train/experiment.h"
+#include "framework/train/trainer.h"
+#include "tests/framework/test_helpers.h"
+
+namespace marl {
+namespace {
+
+using ::testing::HasSubstr;
+using marl::testing::error_of;
+
+TEST(Registry, BuiltinsAreRegistered) {
+  EXPECT_TRUE(registries().scenarios.contains("matrix_game"));
+  EXPECT_TRUE(registries().algorithms.contains("random"));
+  EXPECT_EQ(registries().scenarios.get("matrix_game").origin, "built-in");
+}
+
+TEST(Registry, UnknownNameListsRegisteredOnesAndSuggests) {
+  const std::string message = error_of([] { registries().scenarios.get("matrix_gme"); });
+  EXPECT_THAT(message, HasSubstr("unknown scenario 'matrix_gme' (did you mean 'matrix_game'?)"));
+  EXPECT_THAT(message, HasSubstr("registered: "));
+}
+
+TEST(Registry, DuplicateAndIncompleteRegistrationsAreRefused) {
+  Registries local;
+  ScenarioInfo info = registries().scenarios.get("matrix_game");
+  local.scenarios.add(info);
+  EXPECT_THAT(error_of([&] { local.scenarios.add(info); }), HasSubstr("already registered"));
+  info.name = "no_factory";
+  info.make = nullptr;
+  EXPECT_THAT(error_of([&] { local.scenarios.add(info); }), HasSubstr("without a factory"));
+}
+
+TEST(Plugin, ExamplePluginLoadsRegistersAndRuns) {
+  Registries local;
+  load_plugin(MARL_EXAMPLE_PLUGIN_PATH, local);
+  ASSERT_TRUE(local.scenarios.contains("corridor"));
+  const ScenarioInfo& info = local.scenarios.get("corridor");
+  EXPECT_EQ(info.origin, MARL_EXAMPLE_PLUGIN_PATH);
+
+  config::Table table;
+  config::apply_override(table, "agents=2");
+  const config::Params params = validate_scenario_table(info, table);
+  auto env = info.make(params, 1);
+  Rng rng(1);
+  auto learner = registries().algorithms.get("random").make(env->spec(), config::Params(), LearnerContext{});
+  const EpisodeResult result = run_episode(*env, *learner, ActMode::Explore, rng, 5, true);
+  EXPECT_GT(result.steps, 0);
+  EXPECT_LE(result.steps, env->spec().horizon);
+  EXPECT_TRUE(env->metrics().scalars.count("arrived_fraction"));
+  // Loading it twice into the same registries would register corridor twice.
+  EXPECT_THAT(error_of([&] { load_plugin(MARL_EXAMPLE_PLUGIN_PATH, local); }), HasSubstr("already registered"));
+}
+
+TEST(Plugin, BadPluginsAreRefusedClearly) {
+  Registries local;
+  EXPECT_THAT(error_of([&] { load_plugin("/nonexistent/plugin.so", local); }), HasSubstr("file not found"));
+  EXPECT_THAT(error_of([&] { load_plugin(MARL_LIBRARY_PATH, local); }), HasSubstr("not a marl plugin"));
+  EXPECT_THAT(error_of([&] { load_plugin(__FILE__, local); }), HasSubstr("cannot load the shared library"));
+  EXPECT_TRUE(local.scenarios.names().empty());
+}
+
+}  // namespace
+}  // namespace marl
