@@ -13,9 +13,7 @@
 #include "framework/core/io.h"
 #include "framework/core/plugin.h"
 #include "framework/core/registry.h"
-#ifdef MARL_HAVE_NN_THREADS
 #include "framework/nn/threads.h"
-#endif
 #include "framework/train/experiment.h"
 #include "framework/train/trainer.h"
 
@@ -154,9 +152,7 @@ const CommandRegistrar eval_command({"eval", "evaluate a trained run greedily on
     command.add_option("--seed", o->seed, "first evaluation seed (default: trainer.eval_seed)")->check(CLI::NonNegativeNumber);
     return [o] {
       const Experiment e = load_run_experiment(o->run_dir);
-      #ifdef MARL_HAVE_NN_THREADS
-  nn::set_torch_threads(e.trainer.threads);
-#endif
+      nn::set_torch_threads(e.trainer.threads);
       auto env = e.scenario->make(e.scenario_params, e.seed);
       LearnerContext context;
       context.seed = derive_seed(e.seed, 0x1EA4);

@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "framework/core/error.h"
+#include "framework/core/rng.h"
 
 namespace marl {
 
@@ -126,5 +127,19 @@ void write_archive_file(const std::filesystem::path& path, std::span<const std::
 std::vector<std::uint8_t> read_archive_file(const std::filesystem::path& path);
 
 inline constexpr std::uint32_t kArchiveFormatVersion = 1;
+
+// A generator's full state, for checkpoints.
+inline void write_rng_state(BinaryWriter& out, const Rng::State& state) {
+  for (auto word : state.words) out.write(word);
+  out.write<std::uint8_t>(state.has_spare_normal ? 1 : 0);
+  out.write(state.spare_normal);
+}
+inline Rng::State read_rng_state(BinaryReader& in) {
+  Rng::State state;
+  for (auto& word : state.words) word = in.read<std::uint64_t>();
+  state.has_spare_normal = in.read<std::uint8_t>() != 0;
+  state.spare_normal = in.read<double>();
+  return state;
+}
 
 }  // namespace marl

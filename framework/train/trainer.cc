@@ -11,9 +11,7 @@
 #include "framework/core/archive.h"
 #include "framework/core/error.h"
 #include "framework/core/io.h"
-#ifdef MARL_HAVE_NN_THREADS
 #include "framework/nn/threads.h"
-#endif
 #include "framework/train/progress.h"
 #include "framework/train/table_file.h"
 
@@ -160,20 +158,6 @@ struct TrainerCheckpoint {
   std::string last_eval;
 };
 
-void write_rng_state(BinaryWriter& out, const Rng::State& state) {
-  for (auto word : state.words) out.write(word);
-  out.write<std::uint8_t>(state.has_spare_normal ? 1 : 0);
-  out.write(state.spare_normal);
-}
-
-Rng::State read_rng_state(BinaryReader& in) {
-  Rng::State state;
-  for (auto& word : state.words) word = in.read<std::uint64_t>();
-  state.has_spare_normal = in.read<std::uint8_t>() != 0;
-  state.spare_normal = in.read<double>();
-  return state;
-}
-
 TrainerCheckpoint read_checkpoint(const fs::path& path, Learner& learner) {
   const std::vector<std::uint8_t> payload = read_archive_file(path);
   BinaryReader in(payload, path.string());
@@ -310,9 +294,7 @@ Trainer::Trainer(Experiment experiment, TrainOptions options) : state_(std::make
   s.options = std::move(options);
   s.run_dir = s.options.run_dir.empty() ? fs::path(s.experiment.out_root) / s.experiment.run_name : s.options.run_dir;
   const Experiment& e = s.experiment;
-  #ifdef MARL_HAVE_NN_THREADS
   nn::set_torch_threads(e.trainer.threads);
-#endif
 
   s.train_env = e.scenario->make(e.scenario_params, e.seed);
   s.eval_env = e.scenario->make(e.scenario_params, e.seed);

@@ -1,0 +1,293 @@
+#include "algorithms/dqn/dqn_learner.h"
+
+#include <fmt/format.h>
+
+#include "framework/core/archive.h"
+#include "framework/core/error.h"
+#include "framework/core/registry.h"
+
+namespace marl::algorithms {
+namespace {
+
+torch::Device resolve_device(const std::string& device) {
+  if (device == "cpu") return torch::kCPU;
+  if (torch::cuda::is_available()) return torch::kCUDA;
+  if (device == "auto") return torch::kCPU;
+  throw Error("algo.device = \"cuda\": this libtorch build has no usable CUDA device (Debian's libtorch-dev is "
+              "CPU-only); use \"cpu\" or \"auto\"");
+}
+
+// A host buffer as a tensor on `device` (copied).
+template <typename T>
+torch::Tensor to_tensor(const std::vector<T>& values, torch::IntArrayRef shape, torch::ScalarType type,
+                        const torch::Device& device) {
+  auto host = torch::from_blob(const_cast<T*>(values.data()), shape, type);
+  return device.is_cpu() ? host.clone() : host.to(device);
+}
+
+}  // namespace
+
+template <typename TargetRule, typename Sampler>
+DqnLearner<TargetRule, Sampler>::DqnLearner(const EnvSpec& spec, DqnConfig config, const LearnerContext& context)
+    : spec_(spec),
+      config_(std::move(config)),
+      context_(context),
+      device_(resolve_device(config_.device)),
+      members_(config_.share_parameters ? 1 : spec.num_agents),
+      buffer_(ReplayStorage(static_cast<std::size_t>(config_.capacity), spec), make_sampler()),
+      sample_rng_(derive_seed(context.seed, 2)) {
+  nn::BatchedMlpOptions options;
+  options.members = members_;
+  options.shape.input_dim = spec_.obs_dim + (config_.share_parameters ? spec_.num_agents : 0);
+  options.shape.hidden = config_.hidden;
+  options.shape.output_dim = spec_.num_actions;
+  options.activation = config_.activation;
+  options.seed = derive_seed(context.seed, 1);
+  online_ = nn::BatchedMlp(options);
+  target_ = nn::BatchedMlp(options);
+  nn::hard_copy(*target_, *online_);
+  online_->to(device_);
+  target_->to(device_);
+  for (auto& parameter : target_->parameters()) parameter.set_requires_grad(false);
+  optimizer_ = std::make_unique<torch::optim::Adam>(online_->parameters(),
+                                                    torch::optim::AdamOptions(config_.learning_rate));
+}
+
+template <typename TargetRule, typename Sampler>
+Sampler DqnLearner<TargetRule, Sampler>::make_sampler() const {
+  if constexpr (Sampler::kPrioritized) return Sampler(static_cast<std::size_t>(config_.capacity), spec_.num_agents, config_.per);
+  else return Sampler();
+}
+
+template <typename TargetRule, typename Sampler>
+torch::Tensor DqnLearner<TargetRule, Sampler>::q_values(const torch::Tensor& observations, bool target) {
+  nn::BatchedMlp& net = target ? target_ : online_;
+  if (!config_.share_parameters) return net->forward(observations);
+  // One shared network: append each agent's one-hot id and run all agents as one batch.
+  const auto agents = observations.size(0), batch = observations.size(1);
+  const torch::Tensor ids = torch::eye(agents, observations.options()).unsqueeze(1).expand({agents, batch, agents});
+  const torch::Tensor input = torch::cat({observations, ids}, -1).reshape({1, agents * batch, -1});
+  return net->forward(input).reshape({agents, batch, -1});
+}
+
+template <typename TargetRule, typename Sampler>
+double DqnLearner<TargetRule, Sampler>::epsilon() const {
+  return config_.epsilon.value(static_cast<double>(config_.epsilon_unit == ScheduleUnit::Episode ? episodes_ : steps_));
+}
+
+template <typename TargetRule, typename Sampler>
+double DqnLearner<TargetRule, Sampler>::beta() const {
+  const double progress = context_.total_episodes > 0
+                              ? std::min(1.0, static_cast<double>(episodes_) / static_cast<double>(context_.total_episodes))
+                              : 1.0;
+  return config_.beta_start + (config_.beta_end - config_.beta_start) * progress;
+}
+
+template <typename TargetRule, typename Sampler>
+void DqnLearner<TargetRule, Sampler>::act(const StepView& view, ActMode mode, Rng& rng, std::span<int> actions) {
+  const int agents = spec_.num_agents, num_actions = spec_.num_actions;
+  // Decide first which agents explore, so that the network runs only when someone is greedy.
+  std::vector<char> explore(agents, 0);
+  bool any_greedy = false;
+  const double eps = mode == ActMode::Explore ? epsilon() : 0.0;
+  for (int agent = 0; agent < agents; ++agent) {
+    explore[agent] = eps > 0.0 && rng.uniform() < eps;
+    any_greedy |= !explore[agent];
+  }
+  torch::Tensor q;
+  if (any_greedy) {
+    torch::NoGradGuard no_grad;
+    auto observations = torch::from_blob(const_cast<float*>(view.observations.data()), {agents, 1, spec_.obs_dim});
+    q = q_values(observations.to(device_)).to(torch::kCPU).contiguous();
+  }
+  for (int agent = 0; agent < agents; ++agent) {
+    const std::uint8_t* mask = view.action_masks.data() + static_cast<std::size_t>(agent) * num_actions;
+    if (explore[agent]) {
+      legal_.clear();
+      for (int a = 0; a < num_actions; ++a)
+        if (mask[a]) legal_.push_back(a);
+      if (legal_.empty()) throw Error(fmt::format("{}: agent {} has no legal action at step {}", spec_.name, agent, view.step));
+      actions[agent] = legal_[rng.uniform_int(legal_.size())];
+      continue;
+    }
+    const float* values = q.data_ptr<float>() + static_cast<std::size_t>(agent) * num_actions;
+    int best = -1;
+    for (int a = 0; a < num_actions; ++a)
+      if (mask[a] && (best < 0 || values[a] > values[best])) best = a;
+    if (best < 0) throw Error(fmt::format("{}: agent {} has no legal action at step {}", spec_.name, agent, view.step));
+    actions[agent] = best;
+  }
+}
+
+template <typename TargetRule, typename Sampler>
+void DqnLearner<TargetRule, Sampler>::observe(const TransitionView& transition) {
+  buffer_.add(transition);
+  ++steps_;
+}
+
+template <typename TargetRule, typename Sampler>
+int DqnLearner<TargetRule, Sampler>::updates_due() {
+  if (buffer_.size() < static_cast<std::size_t>(config_.warmup_transitions)) return 0;
+  return steps_ % config_.train_every == 0 ? config_.updates_per_step : 0;
+}
+
+template <typename TargetRule, typename Sampler>
+torch::Tensor DqnLearner<TargetRule, Sampler>::member_gradient_norms() const {
+  torch::NoGradGuard no_grad;
+  torch::Tensor squared = torch::zeros({members_}, torch::TensorOptions().device(device_));
+  for (const auto& parameter : online_->parameters())
+    if (parameter.grad().defined()) squared += parameter.grad().pow(2).sum({1, 2});
+  return squared.sqrt();
+}
+
+template <typename TargetRule, typename Sampler>
+void DqnLearner<TargetRule, Sampler>::clip_gradients_per_member(const torch::Tensor& norms) {
+  // Each agent's network is clipped by its own gradient norm, as M separate networks would be.
+  torch::NoGradGuard no_grad;
+  const torch::Tensor scale = (config_.grad_clip_norm / (norms + 1e-6)).clamp_max(1.0).view({members_, 1, 1});
+  for (auto& parameter : online_->parameters())
+    if (parameter.grad().defined()) parameter.mutable_grad().mul_(scale);
+}
+
+template <typename TargetRule, typename Sampler>
+Stats DqnLearner<TargetRule, Sampler>::update() {
+  const int agents = spec_.num_agents;
+  const int batch = config_.batch_size;
+  buffer_.sample(static_cast<std::size_t>(batch), sample_rng_, BatchLayout::kAgentMajor, indices_, batch_, beta());
+  const auto groups = static_cast<std::int64_t>(batch_.groups);
+
+  const torch::Tensor observations = to_tensor(batch_.observations, {agents, batch, spec_.obs_dim}, torch::kFloat, device_);
+  const torch::Tensor next_observations =
+      to_tensor(batch_.next_observations, {agents, batch, spec_.obs_dim}, torch::kFloat, device_);
+  const torch::Tensor actions = to_tensor(batch_.actions, {agents, batch}, torch::kInt, device_).to(torch::kLong);
+  const torch::Tensor rewards = to_tensor(batch_.rewards, {agents, batch}, torch::kFloat, device_);
+  const torch::Tensor next_masks = to_tensor(batch_.next_masks, {agents, batch, spec_.num_actions}, torch::kUInt8, device_);
+  const torch::Tensor terminated = to_tensor(batch_.terminated, {groups, batch}, torch::kFloat, device_).expand({agents, batch});
+  const torch::Tensor weights = to_tensor(indices_.weights, {groups, batch}, torch::kFloat, device_).expand({agents, batch});
+
+  const torch::Tensor q_taken = q_values(observations).gather(2, actions.unsqueeze(-1)).squeeze(-1);  // [M, B]
+  torch::Tensor targets;
+  {
+    torch::NoGradGuard no_grad;
+    const torch::Tensor mask = usable_next_mask(next_masks);
+    const torch::Tensor target_next = q_values(next_observations, /*target=*/true);
+    const torch::Tensor online_next = TargetRule::kUsesOnlineNext ? q_values(next_observations) : torch::Tensor();
+    targets = bootstrap_targets(rewards, TargetRule::next_value(online_next, target_next, mask), terminated, config_.gamma);
+  }
+  const torch::Tensor td = targets - q_taken;
+  const torch::Tensor elementwise = config_.loss == LossKind::Huber
+                                        ? torch::huber_loss(q_taken, targets, at::Reduction::None, config_.huber_delta)
+                                        : td.pow(2);
+  // Each agent's loss is its weighted batch mean; summing over agents keeps every agent's
+  // gradient what its own network alone would get.
+  const torch::Tensor loss = (weights * elementwise).mean(1).sum();
+
+  optimizer_->zero_grad();
+  loss.backward();
+  const torch::Tensor grad_norms = member_gradient_norms();
+  if (config_.grad_clip_norm > 0) clip_gradients_per_member(grad_norms);
+  optimizer_->step();
+  ++updates_;
+  if (config_.soft_target_update) nn::soft_update(*target_, *online_, config_.tau);
+  else if (updates_ % config_.hard_update_every == 0) nn::hard_copy(*target_, *online_);
+
+  const torch::Tensor td_host = td.detach().to(torch::kCPU).contiguous();
+  if constexpr (Sampler::kPrioritized) {
+    const float* td_values = td_host.data_ptr<float>();
+    if (indices_.groups == static_cast<std::size_t>(agents)) {
+      for (int agent = 0; agent < agents; ++agent)
+        buffer_.update_priorities(agent, indices_.group_slots(agent),
+                                  std::span<const float>(td_values + static_cast<std::size_t>(agent) * batch, batch));
+    } else {
+      // One priority per transition, reduced from the agents' TD errors by the sampler.
+      buffer_.update_priorities(0, indices_.group_slots(0),
+                                std::span<const float>(td_values, static_cast<std::size_t>(agents) * batch));
+    }
+  }
+  return {{"loss", loss.item<double>()},
+          {"q_mean", q_taken.detach().mean().item<double>()},
+          {"td_abs_mean", td_host.abs().mean().item<double>()},
+          {"grad_norm", grad_norms.mean().item<double>()}};
+}
+
+template <typename TargetRule, typename Sampler>
+Stats DqnLearner<TargetRule, Sampler>::end_episode() {
+  ++episodes_;
+  return {};
+}
+
+template <typename TargetRule, typename Sampler>
+Stats DqnLearner<TargetRule, Sampler>::diagnostics() const {
+  Stats stats{{"epsilon", epsilon()}, {"replay_size", static_cast<double>(buffer_.size())}};
+  if constexpr (Sampler::kPrioritized) stats["beta"] = beta();
+  return stats;
+}
+
+template <typename TargetRule, typename Sampler>
+void DqnLearner<TargetRule, Sampler>::save(BinaryWriter& out) const {
+  out.write_tag(fmt::format("dqn/{}/{}", TargetRule::kName, Sampler::kPrioritized ? "prioritized" : "uniform"));
+  out.write<std::int32_t>(spec_.num_agents);
+  out.write<std::int32_t>(spec_.obs_dim);
+  out.write<std::int32_t>(spec_.num_actions);
+  out.write_vector(config_.hidden);
+  out.write<std::int64_t>(steps_);
+  out.write<std::int64_t>(episodes_);
+  out.write<std::int64_t>(updates_);
+  write_rng_state(out, sample_rng_.state());
+  out.write_vector(nn::save_module_bytes(*online_));
+  out.write_vector(nn::save_module_bytes(*target_));
+  out.write_vector(nn::save_optimizer_bytes(*optimizer_));
+  buffer_.save(out);
+}
+
+template <typename TargetRule, typename Sampler>
+void DqnLearner<TargetRule, Sampler>::load(BinaryReader& in) {
+  in.expect_tag(fmt::format("dqn/{}/{}", TargetRule::kName, Sampler::kPrioritized ? "prioritized" : "uniform"));
+  const auto agents = in.read<std::int32_t>(), obs_dim = in.read<std::int32_t>(), num_actions = in.read<std::int32_t>();
+  if (agents != spec_.num_agents || obs_dim != spec_.obs_dim || num_actions != spec_.num_actions)
+    in.fail(fmt::format("checkpoint is for {} agents, obs {}, {} actions; this learner has {}, {}, {}", agents, obs_dim,
+                        num_actions, spec_.num_agents, spec_.obs_dim, spec_.num_actions));
+  if (in.read_vector<int>() != config_.hidden) in.fail("checkpoint has other hidden layer widths");
+  steps_ = in.read<std::int64_t>();
+  episodes_ = in.read<std::int64_t>();
+  updates_ = in.read<std::int64_t>();
+  sample_rng_.set_state(read_rng_state(in));
+  nn::load_module_bytes(*online_, in.read_vector<std::uint8_t>());
+  nn::load_module_bytes(*target_, in.read_vector<std::uint8_t>());
+  nn::load_optimizer_bytes(*optimizer_, in.read_vector<std::uint8_t>());
+  buffer_.load(in);
+}
+
+template class DqnLearner<DqnTarget, UniformSampler>;
+template class DqnLearner<DqnTarget, PrioritizedSampler>;
+template class DqnLearner<DoubleDqnTarget, UniformSampler>;
+template class DqnLearner<DoubleDqnTarget, PrioritizedSampler>;
+
+std::unique_ptr<Learner> make_dqn_learner(const EnvSpec& spec, const DqnConfig& config, const LearnerContext& context) {
+  const bool prioritized = config.replay == ReplayKind::Prioritized;
+  if (config.target == TargetRuleKind::Double) {
+    if (prioritized) return std::make_unique<DqnLearner<DoubleDqnTarget, PrioritizedSampler>>(spec, config, context);
+    return std::make_unique<DqnLearner<DoubleDqnTarget, UniformSampler>>(spec, config, context);
+  }
+  if (prioritized) return std::make_unique<DqnLearner<DqnTarget, PrioritizedSampler>>(spec, config, context);
+  return std::make_unique<DqnLearner<DqnTarget, UniformSampler>>(spec, config, context);
+}
+
+namespace {
+
+AlgorithmInfo dqn_info() {
+  AlgorithmInfo info;
+  info.name = "dqn";
+  info.description = "multi-agent DQN / Double DQN with uniform or prioritized replay, one Q-network per agent";
+  info.params = dqn_schema();
+  info.make = [](const EnvSpec& spec, const config::Params& params, const LearnerContext& context) {
+    return make_dqn_learner(spec, DqnConfig::from_params(params), context);
+  };
+  return info;
+}
+
+}  // namespace
+
+MARL_REGISTER_ALGORITHM(dqn_info);
+
+}  // namespace marl::algorithms

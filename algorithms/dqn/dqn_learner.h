@@ -1,0 +1,101 @@
+#pragma once
+// The multi-agent Q-learner, templated on its bootstrap target rule and its replay sampler:
+//   DqnLearner<DqnTarget, UniformSampler>           MADQN (the paper's baseline)
+//   DqnLearner<DoubleDqnTarget, PrioritizedSampler> the paper's method (with the dual action space)
+// Each agent m has its own Q-network theta_m (or all share one with a one-hot agent id); the M
+// networks are one BatchedMlp, so acting and updating cost one batched matmul per layer.
+//
+// A torch header: include it only from torch translation units (the learner and its tests).
+
+#include <torch/torch.h>
+
+#include <memory>
+
+#include "algorithms/dqn/dqn_config.h"
+#include "framework/core/learner.h"
+#include "framework/nn/torch_modules.h"
+#include "framework/replay/replay_buffer.h"
+
+namespace marl::algorithms {
+
+// eq. (34): the value of the next state is the target network's largest legal Q-value.
+struct DqnTarget {
+  static constexpr const char* kName = "dqn";
+  static constexpr bool kUsesOnlineNext = false;
+  static torch::Tensor next_value(const torch::Tensor& /*online_next*/, const torch::Tensor& target_next,
+                                  const torch::Tensor& next_mask) {
+    return nn::masked_max(target_next, next_mask);
+  }
+};
+
+// eq. (35): the online network picks the legal argmax, the target network evaluates it.
+struct DoubleDqnTarget {
+  static constexpr const char* kName = "double";
+  static constexpr bool kUsesOnlineNext = true;
+  static torch::Tensor next_value(const torch::Tensor& online_next, const torch::Tensor& target_next,
+                                  const torch::Tensor& next_mask) {
+    const torch::Tensor best = nn::masked_argmax(online_next, next_mask);
+    return target_next.gather(-1, best.unsqueeze(-1)).squeeze(-1);
+  }
+};
+
+// y = r + gamma * (1 - terminated) * next_value. A truncated transition (the horizon, not a
+// terminal state) still bootstraps.
+inline torch::Tensor bootstrap_targets(const torch::Tensor& rewards, const torch::Tensor& next_value,
+                                       const torch::Tensor& terminated, double gamma) {
+  return rewards + gamma * (1.0 - terminated) * next_value;
+}
+
+// A next-state mask with no legal action (possible only after a terminal state, where the value
+// is multiplied by 0) is replaced by an all-legal row so that max and argmax stay defined.
+inline torch::Tensor usable_next_mask(const torch::Tensor& next_mask) {
+  const torch::Tensor any_legal = next_mask.to(torch::kBool).any(-1, /*keepdim=*/true);
+  return torch::logical_or(next_mask.to(torch::kBool), any_legal.logical_not());
+}
+
+template <typename TargetRule, typename Sampler>
+class DqnLearner final : public Learner {
+ public:
+  DqnLearner(const EnvSpec& spec, DqnConfig config, const LearnerContext& context);
+
+  void act(const StepView& view, ActMode mode, Rng& rng, std::span<int> actions) override;
+  void observe(const TransitionView& transition) override;
+  int updates_due() override;
+  Stats update() override;
+  Stats end_episode() override;
+  Stats diagnostics() const override;
+  void save(BinaryWriter& out) const override;
+  void load(BinaryReader& in) override;
+
+  // Q-values [M, B, A] of observations [M, B, obs_dim] under the online or the target network.
+  torch::Tensor q_values(const torch::Tensor& observations, bool target = false);
+  double epsilon() const;
+  double beta() const;
+  const ReplayBuffer<Sampler>& buffer() const { return buffer_; }
+  nn::BatchedMlp& online() { return online_; }
+  nn::BatchedMlp& target() { return target_; }
+
+ private:
+  Sampler make_sampler() const;
+  torch::Tensor member_gradient_norms() const;               // [members], L2 over each network
+  void clip_gradients_per_member(const torch::Tensor& norms);
+
+  EnvSpec spec_;
+  DqnConfig config_;
+  LearnerContext context_;
+  torch::Device device_;
+  int members_;
+  nn::BatchedMlp online_{nullptr}, target_{nullptr};
+  std::unique_ptr<torch::optim::Adam> optimizer_;
+  ReplayBuffer<Sampler> buffer_;
+  Rng sample_rng_;
+  std::int64_t steps_ = 0, episodes_ = 0, updates_ = 0;
+  SampledIndices indices_;
+  ReplayBatch batch_;
+  std::vector<int> legal_;
+};
+
+// Builds the learner for the configured target rule and sampler.
+std::unique_ptr<Learner> make_dqn_learner(const EnvSpec& spec, const DqnConfig& config, const LearnerContext& context);
+
+}  // namespace marl::algorithms

@@ -1,0 +1,1 @@
+marl_add_benchmark(marl_replay_bench SOURCES bench_replay.cc)

@@ -1,0 +1,1 @@
+marl_add_benchmark(bench_uavbs_channel SOURCES bench_uavbs_channel.cc)

@@ -1,0 +1,348 @@
+// The one torch translation unit of framework/nn (torch headers are slow to compile, so the
+// batched MLP, the helpers, serialisation and thread control share it).
+
+#include <ATen/CPUGeneratorImpl.h>
+#include <ATen/Parallel.h>
+#include <torch/torch.h>
+
+#include <malloc.h>
+
+#include <cmath>
+#include <limits>
+#include <sstream>
+#include <string>
+
+#include "framework/core/error.h"
+#include "framework/nn/mlp_shape.h"
+#include "framework/nn/threads.h"
+#include "framework/nn/torch_modules.h"
+
+namespace marl::nn {
+namespace {
+
+std::string shape_text(at::IntArrayRef sizes) {
+  std::ostringstream text;
+  text << sizes;
+  return text.str();
+}
+
+// c10::Error messages carry a C++ backtrace; users need only the first part.
+std::string torch_message(const c10::Error& error) { return error.what_without_backtrace(); }
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------
+// Threads
+
+void set_torch_threads(int threads) {
+  if (threads < 1) throw Error("torch threads must be >= 1, got " + std::to_string(threads));
+  at::set_num_threads(threads);
+}
+
+int torch_threads() { return at::get_num_threads(); }
+
+bool tune_malloc_for_tensors() {
+  // Setting M_MMAP_THRESHOLD also turns off glibc's dynamic threshold adjustment.
+  const bool mmap_ok = mallopt(M_MMAP_THRESHOLD, 32 * 1024 * 1024) == 1;
+  const bool trim_ok = mallopt(M_TRIM_THRESHOLD, 1024 * 1024 * 1024) == 1;
+  return mmap_ok && trim_ok;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Activations
+
+torch::Tensor activate(const torch::Tensor& values, Activation activation) {
+  switch (activation) {
+    case Activation::kRelu: return torch::relu(values);
+    case Activation::kTanh: return torch::tanh(values);
+    case Activation::kElu: return torch::elu(values);
+    case Activation::kLeakyRelu: return torch::leaky_relu(values, 0.01);
+  }
+  throw Error("activate: unknown activation");
+}
+
+void activate_(torch::Tensor& values, Activation activation) {
+  switch (activation) {
+    case Activation::kRelu: values.relu_(); return;
+    case Activation::kTanh: values.tanh_(); return;
+    case Activation::kElu: torch::elu_(values); return;
+    case Activation::kLeakyRelu: torch::leaky_relu_(values, 0.01); return;
+  }
+  throw Error("activate_: unknown activation");
+}
+
+// ---------------------------------------------------------------------------------------------
+// BatchedMlp
+
+BatchedMlpImpl::BatchedMlpImpl(BatchedMlpOptions options) : options_(std::move(options)) {
+  if (options_.members < 1) throw Error("BatchedMlp: members must be >= 1, got " + std::to_string(options_.members));
+  for (const int width : options_.shape.widths())
+    if (width < 1) throw Error("BatchedMlp: every layer width must be >= 1, got " + std::to_string(width));
+  reset();
+}
+
+void BatchedMlpImpl::reset() {
+  weights_.clear();
+  biases_.clear();
+  const std::vector<int> widths = options_.shape.widths();
+  const std::int64_t members = options_.members;
+  for (std::size_t layer = 0; layer + 1 < widths.size(); ++layer) {
+    const std::string index = std::to_string(layer);
+    weights_.push_back(register_parameter("weight" + index, torch::empty({members, widths[layer], widths[layer + 1]})));
+    biases_.push_back(register_parameter("bias" + index, torch::empty({members, 1, widths[layer + 1]})));
+  }
+  reset_parameters(options_.seed);
+}
+
+void BatchedMlpImpl::reset_parameters(std::uint64_t seed) {
+  torch::NoGradGuard no_grad;
+  // A private generator: torch::manual_seed would reseed the process-wide generator that every
+  // other component (dropout, other networks) draws from.
+  at::Generator generator = at::detail::createCPUGenerator(seed);
+  for (std::size_t layer = 0; layer < weights_.size(); ++layer) {
+    const double fan_in = static_cast<double>(weights_[layer].size(1));
+    // kaiming_uniform(a = sqrt(5)): gain sqrt(2 / (1 + 5)), bound gain * sqrt(3 / fan_in) = 1 / sqrt(fan_in).
+    const double bound = 1.0 / std::sqrt(fan_in);
+    // Drawn on the CPU (the generator is a CPU one) and copied, so this also works after to(device).
+    const auto draw = [&](const torch::Tensor& like) {
+      return torch::empty(like.sizes(), torch::TensorOptions().dtype(like.dtype())).uniform_(-bound, bound, generator);
+    };
+    weights_[layer].copy_(draw(weights_[layer]));
+    biases_[layer].copy_(draw(biases_[layer]));
+  }
+}
+
+torch::Tensor BatchedMlpImpl::forward(const torch::Tensor& input) {
+  const std::int64_t members = options_.members;
+  const std::int64_t input_dim = options_.shape.input_dim;
+  torch::Tensor x;
+  if (input.dim() == 2 && input.size(1) == input_dim) {
+    x = input.unsqueeze(0).expand({members, input.size(0), input_dim});
+  } else if (input.dim() == 3 && input.size(0) == members && input.size(2) == input_dim) {
+    x = input;
+  } else {
+    throw Error("BatchedMlp: input has shape " + shape_text(input.sizes()) + ", expected [" +
+                std::to_string(members) + ", batch, " + std::to_string(input_dim) + "] or [batch, " +
+                std::to_string(input_dim) + "]");
+  }
+  const std::size_t last = weights_.size() - 1;
+  for (std::size_t layer = 0; layer <= last; ++layer) {
+    // bias [M, 1, out] broadcasts over the batch: x <- bias + x @ weight, one call for all members.
+    x = torch::baddbmm(biases_[layer], x, weights_[layer]);
+    if (layer != last) activate_(x, options_.activation);
+  }
+  return x;
+}
+
+void BatchedMlpImpl::pretty_print(std::ostream& stream) const {
+  stream << "marl::nn::BatchedMlp(members=" << options_.members << ", " << options_.shape.input_dim << " -> [";
+  for (std::size_t i = 0; i < options_.shape.hidden.size(); ++i)
+    stream << (i ? ", " : "") << options_.shape.hidden[i];
+  stream << "] -> " << options_.shape.output_dim << ", " << activation_name(options_.activation) << ")";
+}
+
+// ---------------------------------------------------------------------------------------------
+// Target network updates
+
+namespace {
+
+void check_same_tensors(const std::vector<torch::Tensor>& target, const std::vector<torch::Tensor>& online,
+                        const char* what, const char* operation) {
+  if (target.size() != online.size())
+    throw Error(std::string(operation) + ": target has " + std::to_string(target.size()) + " " + what +
+                ", online " + std::to_string(online.size()));
+  for (std::size_t i = 0; i < target.size(); ++i)
+    if (!target[i].sizes().equals(online[i].sizes()))
+      throw Error(std::string(operation) + ": " + what + " " + std::to_string(i) + " has shape " +
+                  shape_text(target[i].sizes()) + " in the target but " + shape_text(online[i].sizes()) +
+                  " in the online network");
+}
+
+}  // namespace
+
+void soft_update(torch::nn::Module& target, const torch::nn::Module& online, double tau) {
+  if (!(tau >= 0.0 && tau <= 1.0)) throw Error("soft_update: tau must be in [0, 1], got " + std::to_string(tau));
+  const std::vector<torch::Tensor> target_parameters = target.parameters();
+  const std::vector<torch::Tensor> online_parameters = online.parameters();
+  const std::vector<torch::Tensor> target_buffers = target.buffers();
+  const std::vector<torch::Tensor> online_buffers = online.buffers();
+  check_same_tensors(target_parameters, online_parameters, "parameters", "soft_update");
+  check_same_tensors(target_buffers, online_buffers, "buffers", "soft_update");
+  torch::NoGradGuard no_grad;
+  // lerp: target + tau * (online - target) = tau * online + (1 - tau) * target.
+  for (std::size_t i = 0; i < target_parameters.size(); ++i)
+    target_parameters[i].lerp_(online_parameters[i], tau);
+  for (std::size_t i = 0; i < target_buffers.size(); ++i) target_buffers[i].copy_(online_buffers[i]);
+}
+
+void hard_copy(torch::nn::Module& target, const torch::nn::Module& online) {
+  const std::vector<torch::Tensor> target_parameters = target.parameters();
+  const std::vector<torch::Tensor> online_parameters = online.parameters();
+  const std::vector<torch::Tensor> target_buffers = target.buffers();
+  const std::vector<torch::Tensor> online_buffers = online.buffers();
+  check_same_tensors(target_parameters, online_parameters, "parameters", "hard_copy");
+  check_same_tensors(target_buffers, online_buffers, "buffers", "hard_copy");
+  torch::NoGradGuard no_grad;
+  for (std::size_t i = 0; i < target_parameters.size(); ++i) target_parameters[i].copy_(online_parameters[i]);
+  for (std::size_t i = 0; i < target_buffers.size(); ++i) target_buffers[i].copy_(online_buffers[i]);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Masked action helpers
+
+namespace {
+
+// The mask as bool, after checking its shape and that no row is all-illegal.
+torch::Tensor legal_mask(const torch::Tensor& logits, const torch::Tensor& mask, const char* operation) {
+  if (!logits.sizes().equals(mask.sizes()))
+    throw Error(std::string(operation) + ": logits have shape " + shape_text(logits.sizes()) + " but the mask " +
+                shape_text(mask.sizes()));
+  if (logits.dim() < 1 || logits.size(-1) == 0)
+    throw Error(std::string(operation) + ": logits need a non-empty action dimension");
+  torch::Tensor legal = mask.to(torch::kBool);
+  // An all-illegal row would make argmax pick an illegal action and softmax return NaN.
+  if (legal.numel() > 0 && !legal.any(-1).all().item<bool>())
+    throw Error(std::string(operation) + ": a row of the action mask has no legal action");
+  return legal;
+}
+
+}  // namespace
+
+torch::Tensor mask_logits(const torch::Tensor& logits, const torch::Tensor& mask) {
+  const torch::Tensor legal = legal_mask(logits, mask, "mask_logits");
+  return logits.masked_fill(legal.logical_not(), -std::numeric_limits<double>::infinity());
+}
+
+torch::Tensor masked_argmax(const torch::Tensor& logits, const torch::Tensor& mask) {
+  return mask_logits(logits, mask).argmax(-1);
+}
+
+torch::Tensor masked_max(const torch::Tensor& logits, const torch::Tensor& mask) {
+  return std::get<0>(mask_logits(logits, mask).max(-1));
+}
+
+torch::Tensor masked_softmax(const torch::Tensor& logits, const torch::Tensor& mask) {
+  // exp(-inf - max) is exactly 0, and masked_fill passes no gradient to the filled entries.
+  return torch::softmax(mask_logits(logits, mask), -1);
+}
+
+torch::Tensor masked_log_softmax(const torch::Tensor& logits, const torch::Tensor& mask) {
+  return torch::log_softmax(mask_logits(logits, mask), -1);
+}
+
+torch::Tensor masked_entropy(const torch::Tensor& logits, const torch::Tensor& mask) {
+  const torch::Tensor legal = legal_mask(logits, mask, "masked_entropy");
+  const torch::Tensor log_probabilities =
+      torch::log_softmax(logits.masked_fill(legal.logical_not(), -std::numeric_limits<double>::infinity()), -1);
+  // Zero the -inf entries before multiplying: 0 * -inf would be NaN in value and gradient.
+  const torch::Tensor safe_log_probabilities = log_probabilities.masked_fill(legal.logical_not(), 0.0);
+  return -(safe_log_probabilities.exp() * safe_log_probabilities).masked_fill(legal.logical_not(), 0.0).sum(-1);
+}
+
+std::int64_t parameter_count(const torch::nn::Module& module) {
+  std::int64_t count = 0;
+  for (const torch::Tensor& parameter : module.parameters()) count += parameter.numel();
+  return count;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Serialisation
+
+namespace {
+
+std::vector<std::uint8_t> archive_bytes(torch::serialize::OutputArchive& archive) {
+  std::ostringstream stream(std::ios::binary);
+  archive.save_to(stream);
+  const std::string bytes = std::move(stream).str();
+  return std::vector<std::uint8_t>(bytes.begin(), bytes.end());
+}
+
+void open_archive(torch::serialize::InputArchive& archive, std::span<const std::uint8_t> bytes, const char* what) {
+  if (bytes.empty()) throw Error(std::string("cannot load ") + what + ": no data");
+  try {
+    archive.load_from(reinterpret_cast<const char*>(bytes.data()), bytes.size());
+  } catch (const c10::Error& error) {
+    throw Error(std::string("cannot load ") + what + ": the data is not a torch archive (" + torch_message(error) + ")");
+  }
+}
+
+// Reads every tensor of `module` (recursively) from `archive` into `loaded`, checking names,
+// shapes and dtypes, without changing the module.
+void read_module_tensors(const torch::nn::Module& module, torch::serialize::InputArchive& archive,
+                         const std::string& prefix, std::vector<std::pair<torch::Tensor, torch::Tensor>>& loaded) {
+  const auto read_all = [&](const torch::OrderedDict<std::string, torch::Tensor>& tensors, bool is_buffer) {
+    for (const auto& item : tensors) {
+      const std::string name = prefix + item.key();
+      torch::Tensor value;
+      if (!archive.try_read(item.key(), value, is_buffer))
+        throw Error("cannot load network: " + std::string(is_buffer ? "buffer '" : "parameter '") + name +
+                    "' is missing from the saved data");
+      if (!value.sizes().equals(item.value().sizes()) || value.dtype() != item.value().dtype())
+        throw Error("cannot load network: '" + name + "' is " + shape_text(value.sizes()) + " " +
+                    std::string(value.dtype().name()) + " in the saved data but " +
+                    shape_text(item.value().sizes()) + " " + std::string(item.value().dtype().name()) + " here");
+      loaded.emplace_back(item.value(), value);
+    }
+  };
+  read_all(module.named_parameters(/*recurse=*/false), false);
+  read_all(module.named_buffers(/*recurse=*/false), true);
+  for (const auto& child : module.named_children()) {
+    torch::serialize::InputArchive child_archive;
+    if (!archive.try_read(child.key(), child_archive))
+      throw Error("cannot load network: submodule '" + prefix + child.key() + "' is missing from the saved data");
+    read_module_tensors(*child.value(), child_archive, prefix + child.key() + ".", loaded);
+  }
+}
+
+}  // namespace
+
+std::vector<std::uint8_t> save_module_bytes(const torch::nn::Module& module) {
+  torch::serialize::OutputArchive archive;
+  module.save(archive);
+  return archive_bytes(archive);
+}
+
+void load_module_bytes(torch::nn::Module& module, std::span<const std::uint8_t> bytes) {
+  torch::serialize::InputArchive archive;
+  open_archive(archive, bytes, "network parameters");
+  std::vector<std::pair<torch::Tensor, torch::Tensor>> loaded;  // (destination, saved value)
+  try {
+    read_module_tensors(module, archive, "", loaded);
+  } catch (const c10::Error& error) {
+    throw Error("cannot load network parameters: " + torch_message(error));
+  }
+  // Everything matched: copy in place (not set_, which would swap storage under optimisers).
+  torch::NoGradGuard no_grad;
+  for (auto& [destination, value] : loaded) destination.copy_(value);
+}
+
+std::vector<std::uint8_t> save_optimizer_bytes(const torch::optim::Optimizer& optimizer) {
+  torch::serialize::OutputArchive archive;
+  optimizer.save(archive);
+  return archive_bytes(archive);
+}
+
+void load_optimizer_bytes(torch::optim::Optimizer& optimizer, std::span<const std::uint8_t> bytes) {
+  torch::serialize::InputArchive archive;
+  open_archive(archive, bytes, "optimizer state");
+  try {
+    optimizer.load(archive);
+  } catch (const c10::Error& error) {
+    throw Error("cannot load optimizer state: " + torch_message(error));
+  }
+  // torch matches saved state to parameters by position only; check that the moments fit.
+  if (dynamic_cast<torch::optim::Adam*>(&optimizer) != nullptr) {
+    for (const auto& group : optimizer.param_groups()) {
+      for (const torch::Tensor& parameter : group.params()) {
+        const auto found = optimizer.state().find(c10::guts::to_string(parameter.unsafeGetTensorImpl()));
+        if (found == optimizer.state().end()) continue;  // no step taken for this parameter yet
+        const auto& state = static_cast<const torch::optim::AdamParamState&>(*found->second);
+        if (!state.exp_avg().sizes().equals(parameter.sizes()))
+          throw Error("cannot load optimizer state: a saved Adam moment has shape " +
+                      shape_text(state.exp_avg().sizes()) + " but its parameter " + shape_text(parameter.sizes()));
+      }
+    }
+  }
+}
+
+}  // namespace marl::nn

@@ -1,0 +1,103 @@
+#pragma once
+// The torch side of framework/nn, for translation units that already use torch (algorithms and
+// their tests). Everything else includes the torch-free headers threads.h and mlp_shape.h.
+//
+// BatchedMlp evaluates M independent MLPs (one per agent, or an ensemble) as one network: each
+// layer's weights are stacked into [M, in, out] and applied with one batched matmul
+// (torch::baddbmm) for all members, instead of M small matmuls that each leave most of the
+// BLAS kernel idle.
+
+#include <torch/torch.h>
+
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "framework/nn/mlp_shape.h"
+
+namespace marl::nn {
+
+struct BatchedMlpOptions {
+  int members = 1;  // M independent networks
+  MlpShape shape;   // the shape every member has
+  Activation activation = Activation::kRelu;
+  std::uint64_t seed = 0;  // initialisation seed (a private generator; torch's global one is untouched)
+};
+
+class BatchedMlpImpl : public torch::nn::Cloneable<BatchedMlpImpl> {
+ public:
+  explicit BatchedMlpImpl(BatchedMlpOptions options);
+
+  // [M, B, in] -> [M, B, out]. A [B, in] input is shared by all members (broadcast).
+  torch::Tensor forward(const torch::Tensor& input);
+
+  // Registers the parameters and initialises them from options().seed (Cloneable's contract;
+  // clone() then overwrites them with copies).
+  void reset() override;
+  // Re-draws every parameter as torch::nn::Linear's default initialisation does it:
+  // kaiming-uniform with a = sqrt(5) for weights, which is U(-1/sqrt(fan_in), 1/sqrt(fan_in)),
+  // and the same bound for biases, fan_in = the layer's input width. The draws come from a CPU
+  // generator seeded with `seed`, so the same seed gives the same network on every run.
+  void reset_parameters(std::uint64_t seed);
+
+  const BatchedMlpOptions& options() const { return options_; }
+  int members() const { return options_.members; }
+  int num_layers() const { return static_cast<int>(weights_.size()); }
+  const torch::Tensor& weight(int layer) const { return weights_.at(static_cast<std::size_t>(layer)); }  // [M, in, out]
+  const torch::Tensor& bias(int layer) const { return biases_.at(static_cast<std::size_t>(layer)); }     // [M, 1, out]
+
+  void pretty_print(std::ostream& stream) const override;
+
+ private:
+  BatchedMlpOptions options_;
+  std::vector<torch::Tensor> weights_;
+  std::vector<torch::Tensor> biases_;
+};
+TORCH_MODULE(BatchedMlp);
+
+// The activation, out of place and in place (in place is safe for autograd right after a
+// matmul: these activations' backward needs only their output).
+torch::Tensor activate(const torch::Tensor& values, Activation activation);
+void activate_(torch::Tensor& values, Activation activation);
+
+// target <- tau * online + (1 - tau) * target for every parameter, in place and without
+// gradient tracking; buffers are copied. The modules must have the same parameter list
+// (marl::Error otherwise).
+void soft_update(torch::nn::Module& target, const torch::nn::Module& online, double tau);
+// target <- online for every parameter and buffer.
+void hard_copy(torch::nn::Module& target, const torch::nn::Module& online);
+
+// Masked action selection. `logits` is [..., A] floating point; `mask` has the same shape,
+// uint8 or bool, nonzero meaning legal. Every row must have at least one legal action
+// (marl::Error otherwise).
+// Logits with illegal entries replaced by -inf.
+torch::Tensor mask_logits(const torch::Tensor& logits, const torch::Tensor& mask);
+// Index of the largest legal logit, int64 [...].
+torch::Tensor masked_argmax(const torch::Tensor& logits, const torch::Tensor& mask);
+// The largest legal logit, [...] (for max_a Q(s', a) targets).
+torch::Tensor masked_max(const torch::Tensor& logits, const torch::Tensor& mask);
+// Softmax over legal actions; illegal actions get exactly probability 0 and zero gradient.
+torch::Tensor masked_softmax(const torch::Tensor& logits, const torch::Tensor& mask);
+// Log-softmax over legal actions; illegal entries are -inf. Gather legal actions from it, or
+// use masked_entropy: multiplying the -inf entries by their zero probabilities gives NaN.
+torch::Tensor masked_log_softmax(const torch::Tensor& logits, const torch::Tensor& mask);
+// Entropy of the masked softmax distribution, [...], with finite gradients.
+torch::Tensor masked_entropy(const torch::Tensor& logits, const torch::Tensor& mask);
+
+// Number of scalar parameters (all parameters, recursively).
+std::int64_t parameter_count(const torch::nn::Module& module);
+
+// A module's parameters and buffers as bytes (torch's archive format), and back. Loading
+// checks that every parameter and buffer is present with the same shape and dtype before it
+// changes anything, and throws marl::Error otherwise; values are copied into the existing
+// tensors, so optimisers keep pointing at them.
+std::vector<std::uint8_t> save_module_bytes(const torch::nn::Module& module);
+void load_module_bytes(torch::nn::Module& module, std::span<const std::uint8_t> bytes);
+
+// An optimiser's state (Adam: step counts and moment estimates) as bytes, and back. The
+// optimiser must be constructed over the same parameters in the same order as the saved one;
+// for Adam the moment shapes are checked against the parameters (marl::Error on mismatch).
+std::vector<std::uint8_t> save_optimizer_bytes(const torch::optim::Optimizer& optimizer);
+void load_optimizer_bytes(torch::optim::Optimizer& optimizer, std::span<const std::uint8_t> bytes);
+
+}  // namespace marl::nn

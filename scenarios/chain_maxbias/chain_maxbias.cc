@@ -1,0 +1,124 @@
+// The maximisation-bias MDP of Sutton & Barto (2018), Example 6.7. From state A, "right" (action
+// 1) ends the episode with reward 0; "left" (action 0) leads to state B with reward 0, from which
+// each of `b_actions` actions ends the episode with a reward drawn from N(mean, stddev), by
+// default N(-0.1, 1). Going left is worse in expectation, but the maximum of noisy estimates
+// over B's actions looks positive: Q-learning (and DQN) prefers left early on, Double Q-learning
+// much less. Observations are the one-hot state; actions beyond the two of A are masked in A.
+
+#include <algorithm>
+#include <cmath>
+
+#include "framework/core/error.h"
+#include "framework/core/registry.h"
+#include "framework/core/rng.h"
+
+namespace marl::scenarios {
+namespace {
+
+struct ChainConfig {
+  int b_actions = 10;
+  double mean = -0.1;
+  double stddev = 1.0;
+};
+
+class ChainMaxBias final : public MultiAgentEnv {
+ public:
+  explicit ChainMaxBias(ChainConfig config) : config_(config) {
+    spec_.name = "chain_maxbias";
+    spec_.num_agents = 1;
+    spec_.obs_dim = 2;
+    spec_.num_actions = std::max(2, config_.b_actions);
+    spec_.horizon = 2;
+    spec_.observation_fields = {{"in_a", 0, 1, "1 in state A"}, {"in_b", 1, 1, "1 in state B"}};
+    observations_.assign(2, 0.0f);
+    masks_.assign(spec_.num_actions, 0);
+    rewards_.assign(1, 0.0f);
+  }
+  const EnvSpec& spec() const override { return spec_; }
+
+  StepView reset(std::uint64_t seed) override {
+    rng_.seed(seed);
+    in_b_ = false;
+    step_ = 0;
+    done_ = false;
+    went_left_ = false;
+    rewards_[0] = 0.0f;
+    refresh();
+    return view();
+  }
+
+  StepView step(std::span<const int> actions) override {
+    if (done_) throw Error("chain_maxbias: step() after the episode ended; call reset()");
+    check_joint_action(spec_, masks_, actions, step_);
+    ++step_;
+    if (!in_b_) {
+      went_left_ = actions[0] == 0;
+      in_b_ = went_left_;
+      done_ = !went_left_;
+      rewards_[0] = 0.0f;
+    } else {
+      rewards_[0] = static_cast<float>(rng_.normal(config_.mean, config_.stddev));
+      done_ = true;
+    }
+    refresh();
+    return view();
+  }
+
+  EpisodeMetrics metrics() const override {
+    EpisodeMetrics metrics;
+    metrics.scalars["left_rate"] = went_left_ ? 1.0 : 0.0;
+    return metrics;
+  }
+
+ private:
+  void refresh() {
+    observations_[0] = (!in_b_ && !done_) ? 1.0f : 0.0f;
+    observations_[1] = (in_b_ && !done_) ? 1.0f : 0.0f;
+    std::fill(masks_.begin(), masks_.end(), 0);
+    if (in_b_) std::fill(masks_.begin(), masks_.begin() + config_.b_actions, 1);
+    else masks_[0] = masks_[1] = 1;
+  }
+  StepView view() const {
+    StepView v;
+    v.observations = observations_;
+    v.action_masks = masks_;
+    v.rewards = rewards_;
+    v.terminated = done_;
+    v.step = step_;
+    return v;
+  }
+
+  ChainConfig config_;
+  EnvSpec spec_;
+  Rng rng_;
+  bool in_b_ = false, done_ = false, went_left_ = false;
+  int step_ = 0;
+  std::vector<float> observations_, rewards_;
+  std::vector<std::uint8_t> masks_;
+};
+
+ScenarioInfo chain_info() {
+  using namespace config;
+  ScenarioInfo info;
+  info.name = "chain_maxbias";
+  info.description = "maximisation-bias MDP (Sutton & Barto, Example 6.7): Double DQN goes left less than DQN";
+  info.params = {
+      param_int("b_actions", 10, "actions in state B").range(1, 1000),
+      param_real("mean", -0.1, "mean reward of B's actions"),
+      param_real("stddev", 1.0, "standard deviation of B's rewards").at_least(0),
+  };
+  info.make = [](const Params& params, std::uint64_t) {
+    ChainConfig config;
+    config.b_actions = static_cast<int>(params.get_int("b_actions"));
+    config.mean = params.get_real("mean");
+    config.stddev = params.get_real("stddev");
+    return std::make_unique<ChainMaxBias>(config);
+  };
+  return info;
+}
+
+}  // namespace
+
+MARL_REGISTER_SCENARIO(chain_info);
+
+}  // namespace marl::scenarios

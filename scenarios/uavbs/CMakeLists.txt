@@ -1,0 +1,12 @@
+# The uavbs scenario: indoor users served by UAV base stations (shared/docs/uavbs-scenario.md).
+
+# Pure physics: geometry, path loss, SINR, MCS, energy.
+marl_add_component(marl_uavbs_physics SOURCES geometry.cc path_loss.cc sinr.cc mcs.cc energy.cc)
+# The channel kernels (path_loss.cc) are plain loops left to the auto-vectoriser. None of these
+# options changes a result: errno and floating-point traps are never used (they let sqrt and
+# selects vectorise), the dynamic cost model lets GCC vectorise at -O2 loops whose trip count is
+# not a multiple of the vector width, and no contraction into fused multiply-adds keeps the
+# kernel and the per-pair path (which shares geometry.cc's arithmetic) bit-identical on every
+# machine.
+set_source_files_properties(geometry.cc path_loss.cc PROPERTIES COMPILE_OPTIONS
+  "$<$<CXX_COMPILER_ID:GNU,Clang>:-fno-math-errno;-fno-trapping-math;-ffp-contract=off>;$<$<CXX_COMPILER_ID:GNU>:-fvect-cost-model=dynamic>")

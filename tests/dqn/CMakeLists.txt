@@ -1,0 +1,2 @@
+marl_add_test(marl_dqn_tests SOURCES test_dqn_targets.cc test_dqn_learning.cc)
+target_link_libraries(marl_dqn_tests PRIVATE marl_torch)

@@ -1,0 +1,155 @@
+// DQN and Double DQN targets against hand computations, masked targets, the bootstrap rule for
+// terminated vs truncated transitions, and a checkpoint round trip of the learner.
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "algorithms/dqn/dqn_learner.h"
+#include "framework/config/loader.h"
+#include "framework/core/archive.h"
+#include "framework/core/registry.h"
+#include "framework/train/experiment.h"
+
+namespace marl::algorithms {
+namespace {
+
+// One agent, a batch of two next states with three actions; action 2 is illegal in row 0.
+struct FixedBatch {
+  torch::Tensor online_next = torch::tensor({{{1.0f, 5.0f, 9.0f}, {4.0f, 2.0f, 3.0f}}});
+  torch::Tensor target_next = torch::tensor({{{2.0f, 1.0f, 7.0f}, {0.5f, 6.0f, 1.0f}}});
+  torch::Tensor mask = torch::tensor({{{1, 1, 0}, {1, 1, 1}}}, torch::kUInt8);
+  torch::Tensor rewards = torch::tensor({{1.0f, -1.0f}});
+  torch::Tensor terminated = torch::tensor({{0.0f, 0.0f}});
+};
+
+TEST(DqnTargets, VanillaUsesTheTargetNetworksLegalMaximum) {
+  FixedBatch b;
+  // Row 0: legal target values {2, 1} -> 2 (the illegal 7 is ignored). Row 1: max {0.5, 6, 1} = 6.
+  const auto next = DqnTarget::next_value(b.online_next, b.target_next, b.mask);
+  EXPECT_TRUE(torch::allclose(next, torch::tensor({{2.0f, 6.0f}})));
+  const auto y = bootstrap_targets(b.rewards, next, b.terminated, 0.9);
+  // y = r + 0.9 * next: 1 + 1.8 = 2.8, -1 + 5.4 = 4.4
+  EXPECT_TRUE(torch::allclose(y, torch::tensor({{2.8f, 4.4f}})));
+}
+
+TEST(DqnTargets, DoubleEvaluatesTheOnlineArgmaxWithTheTargetNetwork) {
+  FixedBatch b;
+  // Row 0: online legal argmax is action 1 (5 > 1; 9 is illegal) -> target value 1.
+  // Row 1: online argmax is action 0 (4) -> target value 0.5.
+  const auto next = DoubleDqnTarget::next_value(b.online_next, b.target_next, b.mask);
+  EXPECT_TRUE(torch::allclose(next, torch::tensor({{1.0f, 0.5f}})));
+  const auto y = bootstrap_targets(b.rewards, next, b.terminated, 0.9);
+  EXPECT_TRUE(torch::allclose(y, torch::tensor({{1.9f, -0.55f}})));
+}
+
+TEST(DqnTargets, TerminatedStopsTheBootstrapTruncatedDoesNot) {
+  const auto rewards = torch::tensor({{1.0f, 1.0f}});
+  const auto next = torch::tensor({{10.0f, 10.0f}});
+  // Column 0 terminated; column 1 only truncated (the trainer stores terminated = 0 for it).
+  const auto y = bootstrap_targets(rewards, next, torch::tensor({{1.0f, 0.0f}}), 0.5);
+  EXPECT_TRUE(torch::allclose(y, torch::tensor({{1.0f, 6.0f}})));
+}
+
+TEST(DqnTargets, EmptyNextMaskBecomesAllLegal) {
+  const auto mask = torch::tensor({{{0, 0, 0}, {0, 1, 0}}}, torch::kUInt8);
+  const auto usable = usable_next_mask(mask);
+  EXPECT_TRUE(torch::equal(usable, torch::tensor({{{true, true, true}, {false, true, false}}})));
+}
+
+LearnerContext context_with_seed(std::uint64_t seed) {
+  LearnerContext context;
+  context.seed = seed;
+  context.total_episodes = 10;
+  return context;
+}
+
+config::Params dqn_params(const std::vector<std::string>& sets) {
+  config::Table table;
+  config::apply_overrides(table, sets);
+  return config::validate_section("algo", dqn_schema(), table);
+}
+
+TEST(DqnLearner, MaskedGreedyActionsAndSeededInitialisation) {
+  EnvSpec spec;
+  spec.name = "test";
+  spec.num_agents = 3;
+  spec.obs_dim = 4;
+  spec.num_actions = 5;
+  spec.horizon = 10;
+  const auto params = dqn_params({"network.hidden=[16]", "replay.capacity=100", "replay.warmup=10"});
+  auto a = make_dqn_learner(spec, DqnConfig::from_params(params), context_with_seed(1));
+  auto b = make_dqn_learner(spec, DqnConfig::from_params(params), context_with_seed(1));
+  auto c = make_dqn_learner(spec, DqnConfig::from_params(params), context_with_seed(2));
+  std::vector<float> observations(12, 0.5f);
+  // Only action 3 is legal for agent 0, only 1 for agent 2; agent 1 may do anything.
+  std::vector<std::uint8_t> masks = {0, 0, 0, 1, 0, 1, 1, 1, 1, 1, 0, 1, 0, 0, 0};
+  StepView view;
+  view.observations = observations;
+  view.action_masks = masks;
+  std::vector<int> actions(3), again(3);
+  Rng rng(1);
+  a->act(view, ActMode::Greedy, rng, actions);
+  EXPECT_EQ(actions[0], 3);
+  EXPECT_EQ(actions[2], 1);
+  b->act(view, ActMode::Greedy, rng, again);
+  EXPECT_EQ(actions, again);
+  BinaryWriter wa, wc;
+  a->save(wa);
+  c->save(wc);
+  EXPECT_NE(wa.bytes(), wc.bytes());
+  // Exploring actions are legal too.
+  for (int i = 0; i < 50; ++i) {
+    a->act(view, ActMode::Explore, rng, actions);
+    EXPECT_EQ(actions[0], 3);
+    EXPECT_EQ(actions[2], 1);
+  }
+}
+
+TEST(DqnLearner, CheckpointRoundTripRestoresEverything) {
+  const ScenarioInfo& info = registries().scenarios.get("matrix_game");
+  config::Table scenario;
+  config::apply_overrides(scenario, {"steps=4", "noise_std=1.0"});
+  auto env = info.make(validate_scenario_table(info, scenario), 1);
+  for (const char* kind : {"uniform", "prioritized"}) {
+    const auto params = dqn_params({"network.hidden=[8]", "replay.capacity=64", "replay.warmup=8", "batch_size=4",
+                                    std::string("replay.kind=") + kind});
+    auto learner = make_dqn_learner(env->spec(), DqnConfig::from_params(params), context_with_seed(3));
+    Rng rng(4);
+    std::vector<int> actions(2);
+    StepView view = env->reset(1);
+    for (int step = 0; step < 40; ++step) {
+      learner->act(view, ActMode::Explore, rng, actions);
+      std::vector<float> observations(view.observations.begin(), view.observations.end());
+      std::vector<std::uint8_t> masks(view.action_masks.begin(), view.action_masks.end());
+      StepView next = env->step(actions);
+      learner->observe({observations, masks, {}, actions, next.rewards, next.observations, next.action_masks, {},
+                        next.terminated, next.truncated});
+      for (int due = learner->updates_due(); due > 0; --due) learner->update();
+      view = (next.truncated || next.terminated) ? env->reset(step) : next;
+    }
+    BinaryWriter saved;
+    learner->save(saved);
+    auto restored = make_dqn_learner(env->spec(), DqnConfig::from_params(params), context_with_seed(99));
+    BinaryReader in(saved.bytes(), "memory");
+    restored->load(in);
+    EXPECT_TRUE(in.at_end());
+    // The restored learner continues exactly as the original: same losses, same priorities,
+    // same sampling. (Checkpoint bytes are not compared: libtorch keys optimiser state by
+    // tensor addresses, so two equal optimisers serialise differently.)
+    for (int i = 0; i < 5; ++i) {
+      const Stats a = learner->update();
+      const Stats b = restored->update();
+      EXPECT_EQ(a.at("loss"), b.at("loss")) << kind << " update " << i;
+      EXPECT_EQ(a.at("td_abs_mean"), b.at("td_abs_mean")) << kind << " update " << i;
+    }
+    // A learner of another kind refuses the checkpoint.
+    const auto other = dqn_params({"network.hidden=[8]", "replay.capacity=64", "replay.warmup=8", "target=dqn",
+                                   std::string("replay.kind=") + kind});
+    auto wrong = make_dqn_learner(env->spec(), DqnConfig::from_params(other), context_with_seed(3));
+    BinaryReader in_wrong(saved.bytes(), "memory");
+    EXPECT_THROW(wrong->load(in_wrong), Error);
+  }
+}
+
+}  // namespace
+}  // namespace marl::algorithms

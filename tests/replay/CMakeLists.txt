@@ -1,0 +1,1 @@
+marl_add_test(marl_replay_tests SOURCES test_replay.cc)

@@ -1,0 +1,1 @@
+marl_add_test(marl_uavbs_physics_tests SOURCES test_uavbs_physics.cc)
