@@ -1,3 +1,2 @@
 # One folder per algorithm family: its code, its registration, its README.
-add_subdirectory(random)
-add_subdirectory(dqn)
+marl_add_all_subdirectories()

@@ -68,3 +68,17 @@ function(marl_check_blas)
   endforeach()
   message(WARNING "marl: could not find libblas.so.3 to check which BLAS libtorch uses")
 endfunction()
+
+# marl_add_all_subdirectories(): adds every direct subfolder that has a CMakeLists.txt, in
+# alphabetical order, except those listed in MARL_EXCLUDE. A new scenario, algorithm, test or
+# benchmark folder needs no edit of its parent's CMakeLists.txt.
+function(marl_add_all_subdirectories)
+  file(GLOB children RELATIVE ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_CURRENT_SOURCE_DIR}/*)
+  list(SORT children)
+  foreach(child ${children})
+    if(IS_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/${child} AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${child}/CMakeLists.txt
+       AND NOT child IN_LIST MARL_EXCLUDE)
+      add_subdirectory(${child})
+    endif()
+  endforeach()
+endfunction()

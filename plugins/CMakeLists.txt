@@ -1,2 +1,2 @@
 # Plugins shipped as examples; each folder builds one shared library into build/plugins/.
-add_subdirectory(example_corridor)
+marl_add_all_subdirectories()

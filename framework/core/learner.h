@@ -40,6 +40,11 @@ class Learner {
   // `rng`, which the trainer owns (and checkpoints); greedy evaluation passes its own stream.
   virtual void act(const StepView& view, ActMode mode, Rng& rng, std::span<int> actions) = 0;
 
+  // The environment the next episode runs in, given before its reset. Learners ignore it; the
+  // non-learning baselines (CBBA, planners) that the paper grants full information use it to
+  // reach the scenario's full-information view (e.g. dynamic_cast to uavbs::UavbsEnv).
+  virtual void attach(const MultiAgentEnv& env) {}
+
   // A training transition (never called during evaluation).
   virtual void observe(const TransitionView& transition) {}
   // How many update() calls are due after the latest observe().

@@ -39,6 +39,7 @@ EpisodeResult run_episode(MultiAgentEnv& env, Learner& learner, ActMode mode, Rn
   std::vector<std::uint8_t> masks;
   Stats update_sums;
 
+  learner.attach(env);
   StepView view = env.reset(seed);
   while (true) {
     learner.act(view, mode, rng, actions);
