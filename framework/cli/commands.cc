@@ -2,6 +2,8 @@
 
 #include "framework/cli/commands.h"
 
+#include <link.h>
+
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -32,6 +34,30 @@ std::vector<std::string> scenario_overrides(const std::vector<std::string>& sets
 }
 
 namespace {
+
+// libtorch does its matrix products in whatever libblas.so.3 the system's alternatives point
+// at; the reference BLAS is an order of magnitude slower than OpenBLAS.
+void warn_if_reference_blas() {
+  std::string found;
+  dl_iterate_phdr(
+      [](dl_phdr_info* info, std::size_t, void* data) {
+        const std::string name = info->dlpi_name ? info->dlpi_name : "";
+        if (name.find("libblas.so") != std::string::npos || name.find("openblas") != std::string::npos) {
+          std::error_code ec;
+          *static_cast<std::string*>(data) = fs::weakly_canonical(name, ec).string();
+          return 1;
+        }
+        return 0;
+      },
+      &found);
+  if (found.empty() || found.find("openblas") != std::string::npos || found.find("blis") != std::string::npos ||
+      found.find("mkl") != std::string::npos)
+    return;
+  std::fprintf(stderr,
+               "marl: warning: libtorch uses the reference BLAS (%s), which is slow; install libopenblas0-openmp "
+               "(apt-get install -y libopenblas0-openmp)\n",
+               found.c_str());
+}
 
 void print_schema(const config::Schema& schema, const std::string& indent, const std::string& prefix = "") {
   if (schema.empty()) {
@@ -118,6 +144,7 @@ const CommandRegistrar train_command({"train", "train a learner on a scenario fr
     command.add_flag("--resume", o->resume, "continue the run in the run folder from its last checkpoint");
     command.add_option("--stop-after", o->stop_after, "stop (resumably) after this many episodes in this invocation");
     return [o] {
+      warn_if_reference_blas();
       Experiment experiment = load_experiment(o->config, o->sets);
       TrainOptions options;
       options.run_dir = o->out;

@@ -1,0 +1,1 @@
+marl_add_benchmark(marl_dqn_bench SOURCES bench_dqn_update.cc LINK marl_torch)

@@ -1,0 +1,89 @@
+// One update of the multi-agent Q-learner (sample, targets, loss, backward, Adam, target update,
+// priority update) at uavbs sizes: 4 agents, observation 126, 47 actions, batch 256. The
+// counters give the achieved GFLOP/s (3x the forward FLOPs for the online pass, backward
+// included, plus the target and online next-state passes) and, for reference, the machine's
+// single-precision matmul throughput through the same libtorch.
+
+#include <benchmark/benchmark.h>
+#include <torch/torch.h>
+
+#include "algorithms/dqn/dqn_learner.h"
+#include "framework/config/loader.h"
+#include "framework/nn/threads.h"
+
+namespace marl::algorithms {
+namespace {
+
+// Keep freed tensor memory for reuse, as the marl binary does at start-up.
+const bool kMallocTuned = nn::tune_malloc_for_tensors();
+
+EnvSpec uavbs_sized_spec() {
+  EnvSpec spec;
+  spec.name = "bench";
+  spec.num_agents = 4;
+  spec.obs_dim = 126;
+  spec.num_actions = 47;
+  spec.horizon = 60;
+  return spec;
+}
+
+std::unique_ptr<Learner> filled_learner(const std::vector<std::string>& sets, const EnvSpec& spec) {
+  config::Table table;
+  config::apply_overrides(table, sets);
+  const DqnConfig config = DqnConfig::from_params(config::validate_section("algo", dqn_schema(), table));
+  LearnerContext context;
+  context.seed = 1;
+  context.total_episodes = 1000;
+  auto learner = make_dqn_learner(spec, config, context);
+  Rng rng(2);
+  const std::size_t obs = spec.observation_size(), masks = spec.mask_size();
+  std::vector<float> observations(obs), next(obs), rewards(spec.num_agents);
+  std::vector<std::uint8_t> mask(masks, 1);
+  std::vector<int> actions(spec.num_agents);
+  for (int i = 0; i < 5000; ++i) {
+    for (auto& x : observations) x = static_cast<float>(rng.uniform());
+    for (auto& x : next) x = static_cast<float>(rng.uniform());
+    for (auto& r : rewards) r = static_cast<float>(rng.normal());
+    for (auto& a : actions) a = static_cast<int>(rng.uniform_int(spec.num_actions));
+    learner->observe({observations, mask, {}, actions, rewards, next, mask, {}, i % 60 == 59, false});
+  }
+  return learner;
+}
+
+void run_update(benchmark::State& state, const std::vector<int>& hidden, bool prioritized) {
+  nn::set_torch_threads(static_cast<int>(state.range(0)));
+  const EnvSpec spec = uavbs_sized_spec();
+  std::string widths = "[";
+  for (std::size_t i = 0; i < hidden.size(); ++i) widths += (i ? "," : "") + std::to_string(hidden[i]);
+  widths += "]";
+  auto learner = filled_learner({"network.hidden=" + widths, std::string("replay.kind=") + (prioritized ? "prioritized" : "uniform"),
+                                 "replay.capacity=50000", "replay.warmup=1000", "batch_size=256"},
+                                spec);
+  for (auto _ : state) benchmark::DoNotOptimize(learner->update());
+  nn::MlpShape shape{spec.obs_dim, hidden, spec.num_actions};
+  // Online forward + backward (~3x forward) plus two next-state forwards (Double DQN).
+  const double flops = 5.0 * static_cast<double>(nn::mlp_forward_flops(shape)) * 256 * spec.num_agents;
+  state.counters["GFLOP/s"] = benchmark::Counter(flops * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
+}
+
+void BM_DqnUpdatePaper4x1024Uniform(benchmark::State& state) { run_update(state, {1024, 1024, 1024, 1024}, false); }
+void BM_DqnUpdatePaper4x1024Prioritized(benchmark::State& state) { run_update(state, {1024, 1024, 1024, 1024}, true); }
+void BM_DqnUpdateCpu2x256Uniform(benchmark::State& state) { run_update(state, {256, 256}, false); }
+void BM_DqnUpdateCpu2x256Prioritized(benchmark::State& state) { run_update(state, {256, 256}, true); }
+
+BENCHMARK(BM_DqnUpdatePaper4x1024Uniform)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->MinTime(2.0);
+BENCHMARK(BM_DqnUpdatePaper4x1024Prioritized)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->MinTime(2.0);
+BENCHMARK(BM_DqnUpdateCpu2x256Uniform)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_DqnUpdateCpu2x256Prioritized)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond);
+
+// The machine's matmul throughput through libtorch: [1024 x 1024] x [1024 x 1024] in float.
+void BM_TorchMatmul1024(benchmark::State& state) {
+  nn::set_torch_threads(static_cast<int>(state.range(0)));
+  const auto a = torch::rand({1024, 1024}), b = torch::rand({1024, 1024});
+  for (auto _ : state) benchmark::DoNotOptimize(torch::mm(a, b));
+  state.counters["GFLOP/s"] = benchmark::Counter(2.0 * 1024 * 1024 * 1024 * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
+}
+BENCHMARK(BM_TorchMatmul1024)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond);
+
+}  // namespace
+}  // namespace marl::algorithms
