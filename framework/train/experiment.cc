@@ -32,6 +32,7 @@ const Schema& trainer_schema() {
       param_string("progress", "auto", "progress display: a bar on a terminal, lines otherwise (auto)")
           .one_of({"auto", "bar", "lines", "none"}),
       param_real("progress_interval_s", 10.0, "seconds between progress lines (progress = \"lines\")").above(0),
+      param_bool("tensorboard", true, "also write TensorBoard event files (scalars) to <run>/tensorboard"),
   };
   return schema;
 }
@@ -139,6 +140,7 @@ Experiment experiment_from_tree(const Table& tree, const std::string& source, co
   settings.threads = static_cast<int>(trainer.get_int_or_auto("threads", cores));
   settings.progress = trainer.get_string("progress");
   settings.progress_interval_s = trainer.get_real("progress_interval_s");
+  settings.tensorboard = trainer.get_bool("tensorboard");
 
   Table run_values = run.values();
   run_values["name"].data = experiment.run_name;

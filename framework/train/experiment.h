@@ -22,6 +22,7 @@ struct TrainerSettings {
   int threads = 1;
   std::string progress;               // auto, bar, lines, none
   double progress_interval_s = 0;
+  bool tensorboard = true;            // also write TensorBoard event files (scalars)
 };
 
 struct Experiment {

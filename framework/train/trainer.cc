@@ -11,8 +11,10 @@
 #include "framework/core/archive.h"
 #include "framework/core/error.h"
 #include "framework/core/io.h"
+#include "framework/io/tensorboard.h"
 #include "framework/nn/threads.h"
 #include "framework/train/progress.h"
+#include "framework/train/statistics.h"
 #include "framework/train/table_file.h"
 
 namespace marl {
@@ -102,7 +104,7 @@ std::map<std::string, std::map<std::string, double>> summarize(const std::vector
     entry["count"] = static_cast<double>(defined.size());
     entry["defined"] = values.empty() ? 0.0 : static_cast<double>(defined.size()) / values.size();
     if (defined.empty()) {
-      entry["mean"] = entry["std"] = entry["min"] = entry["max"] = NAN;
+      entry["mean"] = entry["std"] = entry["min"] = entry["max"] = entry["ci95_low"] = entry["ci95_high"] = NAN;
       continue;
     }
     double sum = 0.0;
@@ -114,6 +116,9 @@ std::map<std::string, std::map<std::string, double>> summarize(const std::vector
     entry["std"] = defined.size() > 1 ? std::sqrt(squares / (defined.size() - 1)) : 0.0;
     entry["min"] = *std::min_element(defined.begin(), defined.end());
     entry["max"] = *std::max_element(defined.begin(), defined.end());
+    const ConfidenceInterval ci = bootstrap_mean_ci(defined, 0.95, 2000);
+    entry["ci95_low"] = ci.low;
+    entry["ci95_high"] = ci.high;
   }
   return summary;
 }
@@ -215,8 +220,10 @@ struct Trainer::State {
   Rng explore_rng;
   nlohmann::json eval_history = nlohmann::json::array();
   nlohmann::json last_eval_summary;
+  std::unique_ptr<TensorBoardWriter> tensorboard;
 
   void save_checkpoint() {
+    if (tensorboard) tensorboard->flush();
     train_table.write(run_dir / "train.csv");
     eval_table.write(run_dir / "eval.csv");
     write_file_atomically(run_dir / "eval_history.json", eval_history.dump(1) + "\n");
@@ -256,6 +263,11 @@ struct Trainer::State {
       entry[metric] = std::isnan(mean) ? nlohmann::json(nullptr) : nlohmann::json(mean);
     }
     eval_history.push_back(entry);
+    if (tensorboard) {
+      std::map<std::string, double> scalars;
+      for (const auto& [metric, stats] : summary) scalars["eval/" + metric] = stats.at("mean");
+      tensorboard->write_scalars(progress.episodes_done, scalars);
+    }
     last_eval_summary = nlohmann::json::object();
     for (const auto& [metric, stats] : summary)
       for (const auto& [name, value] : stats)
@@ -342,6 +354,7 @@ Trainer::Trainer(Experiment experiment, TrainOptions options) : state_(std::make
   }
   fs::create_directories(s.run_dir / "checkpoints");
   write_file_atomically(config_path, config::format_toml_document(e.resolved));
+  if (e.trainer.tensorboard) s.tensorboard = std::make_unique<TensorBoardWriter>(s.run_dir / "tensorboard");
 }
 
 Trainer::~Trainer() = default;
@@ -379,6 +392,12 @@ TrainOutcome Trainer::run() {
     s.progress.wall_s = wall_now();
     numbers["wall_s"] = s.progress.wall_s;
     s.train_table.add_row(numbers);
+    if (s.tensorboard) {
+      std::map<std::string, double> scalars;
+      for (const auto& [key, value] : numbers)
+        if (key != "episode" && key != "wall_s") scalars["train/" + key] = value;
+      s.tensorboard->write_scalars(s.progress.episodes_done, scalars);
+    }
 
     const bool last = s.progress.episodes_done == settings.episodes;
     if (last || (settings.eval_every > 0 && s.progress.episodes_done % settings.eval_every == 0)) s.run_evaluation();
