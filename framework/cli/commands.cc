@@ -17,6 +17,7 @@
 #include "framework/core/registry.h"
 #include "framework/nn/threads.h"
 #include "framework/train/experiment.h"
+#include "framework/train/sweep.h"
 #include "framework/train/trainer.h"
 
 namespace marl::cli {
@@ -202,6 +203,40 @@ const CommandRegistrar eval_command({"eval", "evaluate a trained run greedily on
       out["metrics"] = summary_json(summary);
       write_file_atomically(fs::path(o->run_dir) / "evaluation.json", out.dump(2) + "\n");
       return 0;
+    };
+  }});
+
+const CommandRegistrar sweep_command({"sweep", "run a grid of runs from a sweep file (skips finished runs, resumes started ones)",
+  [](CLI::App& command) -> std::function<int()> {
+    struct Options {
+      std::string file;
+      int jobs = 1;
+      bool dry_run = false;
+    };
+    auto o = std::make_shared<Options>();
+    command.add_option("sweep", o->file, "sweep file (TOML with [sweep] and [grid])")->required();
+    command.add_option("--jobs,-j", o->jobs, "runs trained at the same time")->check(CLI::Range(1, 1024));
+    command.add_flag("--dry-run", o->dry_run, "list the runs and their status, train nothing");
+    return [o] {
+      const Sweep sweep = load_sweep(o->file);
+      if (o->dry_run) {
+        for (const auto& run : sweep.runs) {
+          const RunStatus status = run_status(run.run_dir);
+          std::printf("%-9s %s\n", status == RunStatus::Finished ? "finished" : status == RunStatus::Started ? "started" : "pending",
+                      run.name.c_str());
+        }
+        std::printf("%zu runs in %s\n", sweep.runs.size(), sweep.folder.string().c_str());
+        return 0;
+      }
+      SweepOptions options;
+      options.jobs = o->jobs;
+      const SweepOutcome outcome = run_sweep(sweep, options);
+      const int rows = collect_sweep_results(sweep);
+      std::printf("sweep %s: %d run(s) trained, %d already finished, %d failed; %d result row(s) in %s\n",
+                  sweep.name.c_str(), outcome.completed, outcome.skipped, outcome.failed, rows,
+                  (sweep.folder / "results.csv").string().c_str());
+      for (const auto& failure : outcome.failures) std::printf("  failed: %s\n", failure.c_str());
+      return outcome.failed ? 1 : 0;
     };
   }});
 

@@ -187,7 +187,7 @@ TrainerCheckpoint read_checkpoint(const fs::path& path, Learner& learner) {
 void check_same_experiment(const config::Table& stored, const config::Table& current, const fs::path& stored_path) {
   auto strip = [](config::Table table) {
     if (auto trainer = table.find("trainer"); trainer != table.end() && trainer->second.is_table())
-      for (const char* key : {"episodes", "progress", "progress_interval_s"}) trainer->second.as_table().erase(key);
+      for (const char* key : {"episodes", "progress", "progress_interval_s", "threads"}) trainer->second.as_table().erase(key);
     return table;
   };
   const std::string a = config::format_toml_document(strip(stored));

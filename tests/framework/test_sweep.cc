@@ -1,0 +1,124 @@
+// Sweeps: grid expansion, validation before any run, skipping finished runs, resuming started
+// ones, and a killed sweep that loses no finished run.
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <sstream>
+#include <thread>
+
+#include "framework/core/io.h"
+#include "framework/train/sweep.h"
+#include "tests/framework/test_helpers.h"
+
+namespace marl {
+namespace {
+
+namespace fs = std::filesystem;
+using ::testing::HasSubstr;
+using marl::testing::error_of;
+using marl::testing::TempDir;
+
+std::string sweep_text(const fs::path& out, int episodes) {
+  const std::string climbing = fs::absolute("configs/matrix_game/climbing.toml").string();
+  return "[sweep]\nname = \"s\"\nout_dir = \"" + out.string() + "\"\nconfigs = [\"" + climbing +
+         "\"]\nset = [\"trainer.episodes=" + std::to_string(episodes) +
+         "\", \"trainer.eval_every=50\", \"trainer.checkpoint_every=50\"]\n"
+         "[grid]\n\"scenario.noise_std\" = [0.0, 1.0]\n\"run.seed\" = [1, 2, 3]\n";
+}
+
+SweepOptions options_with(int jobs) {
+  SweepOptions options;
+  options.jobs = jobs;
+  options.marl_binary = MARL_BINARY_PATH;
+  return options;
+}
+
+TEST(Sweep, ExpandsTheGridAndNamesRuns) {
+  TempDir dir;
+  const Sweep sweep = load_sweep(dir.write("s.toml", sweep_text(dir.path() / "out", 10)).string());
+  ASSERT_EQ(sweep.runs.size(), 6u);
+  EXPECT_EQ(sweep.axes, (std::vector<std::string>{"run.seed", "scenario.noise_std"}));
+  EXPECT_EQ(sweep.runs[0].name, "climbing__seed=1__noise_std=0.0");
+  EXPECT_EQ(sweep.runs[5].name, "climbing__seed=3__noise_std=1.0");
+  EXPECT_THAT(sweep.runs[5].overrides, ::testing::Contains("run.seed=3"));
+  EXPECT_EQ(sweep.runs[5].run_dir, dir.path() / "out" / "s" / "runs" / "climbing__seed=3__noise_std=1.0");
+}
+
+TEST(Sweep, EveryRunIsValidatedFirst) {
+  TempDir dir;
+  std::string text = sweep_text(dir.path() / "out", 10);
+  text += "\"scenario.steps\" = [1, 0]\n";
+  const std::string message = error_of([&] { load_sweep(dir.write("s.toml", text).string()); });
+  EXPECT_THAT(message, HasSubstr("run climbing__seed=1__noise_std=0.0__steps=0"));
+  EXPECT_THAT(message, HasSubstr("scenario.steps: expected an integer in [1, 100000], got 0"));
+  EXPECT_THAT(error_of([&] { load_sweep(dir.write("t.toml", "[sweep]\nconfig = []\n").string()); }),
+              HasSubstr("did you mean 'sweep.configs'"));
+  EXPECT_THAT(error_of([&] { load_sweep(dir.write("u.toml", "[sweep]\nconfigs = [\"x.toml\"]\n[grid]\n\"run.seed\" = 3\n").string()); }),
+              HasSubstr("grid.run.seed: expected a non-empty array"));
+}
+
+TEST(Sweep, SkipsFinishedRunsAndResumesStartedOnes) {
+  TempDir dir;
+  const Sweep sweep = load_sweep(dir.write("s.toml", sweep_text(dir.path() / "out", 120)).string());
+  SweepOutcome first = run_sweep(sweep, options_with(2));
+  EXPECT_EQ(first.completed, 6);
+  EXPECT_EQ(first.failed, 0) << (first.failures.empty() ? "" : first.failures[0]);
+  EXPECT_EQ(collect_sweep_results(sweep), 6);
+  const fs::path victim = sweep.runs[2].run_dir;
+  const std::string train_before = read_text_file(victim / "train.csv");
+  // Make one run look interrupted after its checkpoint at episode 100.
+  fs::remove(victim / "summary.json");
+  fs::remove(victim / "checkpoints" / "episode_000000120.ckpt");
+  EXPECT_EQ(run_status(victim), RunStatus::Started);
+  SweepOutcome second = run_sweep(sweep, options_with(2));
+  EXPECT_EQ(second.skipped, 5);
+  EXPECT_EQ(second.completed, 1);
+  EXPECT_EQ(run_status(victim), RunStatus::Finished);
+  // The resumed run's numbers are those of the uninterrupted one (wall-clock column aside).
+  auto strip_wall = [](const std::string& csv) {
+    std::string out;
+    std::istringstream in(csv);
+    for (std::string line; std::getline(in, line);) out += line.substr(0, line.rfind(',')) + "\n";
+    return out;
+  };
+  EXPECT_EQ(strip_wall(read_text_file(victim / "train.csv")), strip_wall(train_before));
+}
+
+TEST(Sweep, AKilledSweepLosesNoFinishedRun) {
+  TempDir dir;
+  const auto file = dir.write("s.toml", sweep_text(dir.path() / "out", 4000));
+  const Sweep sweep = load_sweep(file.string());
+  const pid_t pid = ::fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    ::setpgid(0, 0);  // its own process group, so that the kill takes its children too
+    ::execl(MARL_BINARY_PATH, MARL_BINARY_PATH, "sweep", file.c_str(), "--jobs", "1", static_cast<char*>(nullptr));
+    ::_exit(127);
+  }
+  ::setpgid(pid, pid);
+  // Wait (at most 60 s) until the first run has finished and the second has started.
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+  while (std::chrono::steady_clock::now() < deadline &&
+         !(run_status(sweep.runs[0].run_dir) == RunStatus::Finished && fs::exists(sweep.runs[1].run_dir / "config.toml")))
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  ::kill(-pid, SIGKILL);
+  ::waitpid(pid, nullptr, 0);
+  ASSERT_EQ(run_status(sweep.runs[0].run_dir), RunStatus::Finished);
+  const std::string finished_train = read_text_file(sweep.runs[0].run_dir / "train.csv");
+  // Continuing the sweep keeps the finished run as it was and completes the rest.
+  const SweepOutcome rest = run_sweep(sweep, options_with(2));
+  EXPECT_EQ(rest.failed, 0) << (rest.failures.empty() ? "" : rest.failures[0]);
+  EXPECT_EQ(rest.skipped, 1);
+  EXPECT_EQ(rest.completed, 5);
+  EXPECT_EQ(read_text_file(sweep.runs[0].run_dir / "train.csv"), finished_train);
+  for (const auto& run : sweep.runs) EXPECT_EQ(run_status(run.run_dir), RunStatus::Finished) << run.name;
+}
+
+}  // namespace
+}  // namespace marl
