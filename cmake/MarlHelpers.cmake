@@ -5,7 +5,7 @@
 function(marl_define_dependency_targets)
   add_library(marl_deps INTERFACE)
   target_link_libraries(marl_deps INTERFACE Eigen3::Eigen Boost::boost Boost::filesystem
-    tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json CLI11::CLI11 fmt::fmt Threads::Threads ${CMAKE_DL_LIBS})
+    tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json CLI11::CLI11 fmt::fmt SQLite::SQLite3 Threads::Threads ${CMAKE_DL_LIBS})
   add_library(marl_torch INTERFACE)
   target_link_libraries(marl_torch INTERFACE ${TORCH_LIBRARIES})
 endfunction()

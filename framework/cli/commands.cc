@@ -17,6 +17,8 @@
 #include "framework/core/registry.h"
 #include "framework/nn/threads.h"
 #include "framework/train/experiment.h"
+#include "framework/train/report.h"
+#include "framework/train/results_store.h"
 #include "framework/train/sweep.h"
 #include "framework/train/trainer.h"
 
@@ -232,11 +234,31 @@ const CommandRegistrar sweep_command({"sweep", "run a grid of runs from a sweep 
       options.jobs = o->jobs;
       const SweepOutcome outcome = run_sweep(sweep, options);
       const int rows = collect_sweep_results(sweep);
+      write_results_store(sweep);
       std::printf("sweep %s: %d run(s) trained, %d already finished, %d failed; %d result row(s) in %s\n",
                   sweep.name.c_str(), outcome.completed, outcome.skipped, outcome.failed, rows,
                   (sweep.folder / "results.csv").string().c_str());
       for (const auto& failure : outcome.failures) std::printf("  failed: %s\n", failure.c_str());
       return outcome.failed ? 1 : 0;
+    };
+  }});
+
+const CommandRegistrar report_command({"report", "paper-style tables of a sweep (text, Markdown or CSV)",
+  [](CLI::App& command) -> std::function<int()> {
+    struct Options {
+      std::string folder;
+      std::string format = "text";
+    };
+    auto o = std::make_shared<Options>();
+    command.add_option("folder", o->folder, "sweep folder (holding results.sqlite)")->required();
+    command.add_option("--format", o->format, "text, markdown or csv")->check(CLI::IsMember({"text", "markdown", "csv"}));
+    return [o] {
+      const auto results = read_results_store(fs::path(o->folder) / "results.sqlite");
+      const ReportFormat format = o->format == "markdown" ? ReportFormat::Markdown
+                                  : o->format == "csv"    ? ReportFormat::Csv
+                                                          : ReportFormat::Text;
+      std::fputs(render_report(results, format).c_str(), stdout);
+      return 0;
     };
   }});
 

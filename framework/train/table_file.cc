@@ -75,4 +75,10 @@ TableFile TableFile::read(const std::filesystem::path& path, std::size_t keep_ro
   return table;
 }
 
+TableFile TableFile::read_all(const std::filesystem::path& path) {
+  std::size_t lines = 0;
+  for (char c : read_text_file(path)) lines += c == '\n';
+  return read(path, lines > 0 ? lines - 1 : 0);
+}
+
 }  // namespace marl

@@ -27,6 +27,8 @@ class TableFile {
   // Reads a table written by write(), keeping its first `keep_rows` rows; throws when the file
   // has fewer.
   static TableFile read(const std::filesystem::path& path, std::size_t keep_rows);
+  // Reads every row.
+  static TableFile read_all(const std::filesystem::path& path);
 
   static std::string format_number(double value);  // "" for NaN (a missing value)
 

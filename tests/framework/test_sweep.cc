@@ -122,3 +122,56 @@ TEST(Sweep, AKilledSweepLosesNoFinishedRun) {
 
 }  // namespace
 }  // namespace marl
+
+#include <sqlite3.h>
+
+#include "framework/train/report.h"
+#include "framework/train/results_store.h"
+
+namespace marl {
+namespace {
+
+TEST(ResultsStore, HoldsEveryFinishedRunAndFeedsTheReport) {
+  TempDir dir;
+  const std::string climbing = std::filesystem::absolute("configs/matrix_game/climbing.toml").string();
+  const std::string penalty = std::filesystem::absolute("configs/matrix_game/penalty.toml").string();
+  const auto file = dir.write("s.toml", "[sweep]\nname = \"r\"\nout_dir = \"" + (dir.path() / "out").string() +
+                                            "\"\nconfigs = [\"" + climbing + "\", \"" + penalty +
+                                            "\"]\nset = [\"trainer.episodes=20\", \"trainer.eval_episodes=3\"]\n"
+                                            "[grid]\n\"scenario.noise_std\" = [0.0, 0.5]\n");
+  const Sweep sweep = load_sweep(file.string());
+  SweepOptions options;
+  options.jobs = 2;
+  options.marl_binary = MARL_BINARY_PATH;
+  ASSERT_EQ(run_sweep(sweep, options).completed, 4);
+  EXPECT_EQ(write_results_store(sweep), 4);
+
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open_v2((sweep.folder / "results.sqlite").c_str(), &db, SQLITE_OPEN_READONLY, nullptr), SQLITE_OK);
+  auto count = [&](const char* sql) {
+    sqlite3_stmt* statement = nullptr;
+    EXPECT_EQ(sqlite3_prepare_v2(db, sql, -1, &statement, nullptr), SQLITE_OK) << sql;
+    EXPECT_EQ(sqlite3_step(statement), SQLITE_ROW);
+    const auto value = sqlite3_column_int64(statement, 0);
+    sqlite3_finalize(statement);
+    return value;
+  };
+  EXPECT_EQ(count("SELECT COUNT(*) FROM runs WHERE algorithm = 'random' AND scenario = 'matrix_game'"), 4);
+  EXPECT_EQ(count("SELECT COUNT(*) FROM grid WHERE key = 'scenario.noise_std' AND value = '0.5'"), 2);
+  EXPECT_EQ(count("SELECT COUNT(*) FROM final_metrics WHERE metric = 'return'"), 4);
+  // One evaluation (at the end) of 3 episodes per run, with these metrics per episode.
+  EXPECT_EQ(count("SELECT COUNT(DISTINCT run || eval_episode) FROM eval_episodes"), 12);
+  sqlite3_close(db);
+
+  const auto results = read_results_store(sweep.folder / "results.sqlite");
+  const std::string text = render_report(results, ReportFormat::Text);
+  EXPECT_THAT(text, HasSubstr("Converged average total reward (Table VI)"));
+  EXPECT_THAT(text, HasSubstr("climbing"));
+  EXPECT_THAT(text, HasSubstr("(n=2)"));
+  const std::string markdown = render_report(results, ReportFormat::Markdown);
+  EXPECT_THAT(markdown, HasSubstr("| algorithm |"));
+  EXPECT_THAT(render_report(results, ReportFormat::Csv), HasSubstr("algorithm,return"));
+}
+
+}  // namespace
+}  // namespace marl

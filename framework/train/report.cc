@@ -1,0 +1,106 @@
+#include "framework/train/report.h"
+
+#include <cmath>
+#include <fmt/format.h>
+#include <map>
+#include <set>
+
+namespace marl {
+namespace {
+
+struct TableSpec {
+  std::string title;
+  std::vector<std::string> metrics;  // the first one present is used
+  double scale = 1.0;
+  int decimals = 2;
+};
+
+std::string column_key(const StoredResult& result) {
+  for (const auto& [key, value] : result.grid)
+    if (key.find("sinr_threshold") != std::string::npos) return value;
+  return "all";
+}
+
+}  // namespace
+
+std::string render_report(const std::vector<StoredResult>& results, ReportFormat format) {
+  const std::vector<TableSpec> tables = {
+      {"Converged average total reward (Table VI)", {"total_reward", "return"}, 1.0, 2},
+      {"Connection percentage (Table VII)", {"connection_ratio"}, 100.0, 1},
+      {"Steps to full association (Fig. 11)", {"steps_to_full"}, 1.0, 1},
+      {"Average power, W (Fig. 12)", {"avg_power_w"}, 1.0, 1},
+  };
+  std::set<std::string> metrics_present;
+  for (const auto& r : results) metrics_present.insert(r.metric);
+  std::string out;
+  for (const auto& table : tables) {
+    std::string metric;
+    for (const auto& candidate : table.metrics)
+      if (metrics_present.count(candidate)) {
+        metric = candidate;
+        break;
+      }
+    if (metric.empty()) continue;
+    // config -> column -> (sum, count)
+    std::map<std::string, std::map<std::string, std::pair<double, int>>> cells;
+    std::set<std::string> columns;
+    for (const auto& r : results) {
+      if (r.metric != metric) continue;
+      const std::string column = column_key(r);
+      columns.insert(column);
+      auto& cell = cells[r.config][column];
+      if (!std::isnan(r.mean)) {
+        cell.first += r.mean * table.scale;
+        cell.second += 1;
+      }
+    }
+    std::vector<std::string> header = {"algorithm"};
+    for (const auto& c : columns) header.push_back(c == "all" ? metric : c + " dB");
+    std::vector<std::vector<std::string>> rows;
+    for (const auto& [config, by_column] : cells) {
+      std::vector<std::string> row = {config};
+      for (const auto& c : columns) {
+        auto found = by_column.find(c);
+        if (found == by_column.end() || found->second.second == 0) row.push_back("-");
+        else row.push_back(fmt::format("{:.{}f} (n={})", found->second.first / found->second.second, table.decimals,
+                                       found->second.second));
+      }
+      rows.push_back(row);
+    }
+    if (format == ReportFormat::Csv) {
+      out += "# " + table.title + "\n";
+      for (std::size_t i = 0; i < header.size(); ++i) out += (i ? "," : "") + header[i];
+      out += "\n";
+      for (const auto& row : rows) {
+        for (std::size_t i = 0; i < row.size(); ++i) out += (i ? "," : "") + row[i];
+        out += "\n";
+      }
+      out += "\n";
+      continue;
+    }
+    std::vector<std::size_t> widths(header.size());
+    for (std::size_t i = 0; i < header.size(); ++i) widths[i] = header[i].size();
+    for (const auto& row : rows)
+      for (std::size_t i = 0; i < row.size(); ++i) widths[i] = std::max(widths[i], row[i].size());
+    auto line = [&](const std::vector<std::string>& cells_of_row) {
+      std::string text = format == ReportFormat::Markdown ? "|" : "";
+      for (std::size_t i = 0; i < cells_of_row.size(); ++i)
+        text += format == ReportFormat::Markdown ? fmt::format(" {:<{}} |", cells_of_row[i], widths[i])
+                                                 : fmt::format("{:<{}}  ", cells_of_row[i], widths[i]);
+      return text + "\n";
+    };
+    out += (format == ReportFormat::Markdown ? "### " : "") + table.title + "\n\n";
+    out += line(header);
+    if (format == ReportFormat::Markdown) {
+      std::string rule = "|";
+      for (auto w : widths) rule += std::string(w + 2, '-') + "|";
+      out += rule + "\n";
+    }
+    for (const auto& row : rows) out += line(row);
+    out += "\n";
+  }
+  if (out.empty()) out = "no finished runs with reportable metrics\n";
+  return out;
+}
+
+}  // namespace marl

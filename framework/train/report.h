@@ -1,0 +1,22 @@
+#pragma once
+// `marl report DIR`: the paper-style tables of a sweep from its results store. Rows are the
+// base configs (algorithm presets), columns the values of the SINR-threshold axis when the
+// sweep has one; a cell is the mean over the runs in it (seeds, user counts) of each run's final
+// greedy-evaluation mean, with the number of runs.
+//   Table VI   converged average total reward   (metric "total_reward", else "return")
+//   Table VII  connection percentage            (100 x "connection_ratio")
+//   Fig. 11    steps to full association        ("steps_to_full", over the runs that reached it)
+//   Fig. 12    average power                    ("avg_power_w")
+
+#include <string>
+#include <vector>
+
+#include "framework/train/results_store.h"
+
+namespace marl {
+
+enum class ReportFormat { Text, Markdown, Csv };
+
+std::string render_report(const std::vector<StoredResult>& results, ReportFormat format);
+
+}  // namespace marl

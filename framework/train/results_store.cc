@@ -1,0 +1,167 @@
+#include "framework/train/results_store.h"
+
+#include <sqlite3.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <map>
+#include <nlohmann/json.hpp>
+
+#include "framework/core/error.h"
+#include "framework/core/io.h"
+#include "framework/train/table_file.h"
+
+namespace marl {
+namespace fs = std::filesystem;
+
+namespace {
+
+class Database {
+ public:
+  Database(const fs::path& path, int flags) : path_(path) {
+    if (sqlite3_open_v2(path.c_str(), &db_, flags, nullptr) != SQLITE_OK)
+      throw Error(path.string() + ": cannot open the results store: " + sqlite3_errmsg(db_));
+  }
+  ~Database() { sqlite3_close(db_); }
+  void exec(const std::string& sql) {
+    char* message = nullptr;
+    if (sqlite3_exec(db_, sql.c_str(), nullptr, nullptr, &message) != SQLITE_OK) {
+      const std::string text = message ? message : "?";
+      sqlite3_free(message);
+      throw Error(path_.string() + ": " + text);
+    }
+  }
+  sqlite3_stmt* prepare(const std::string& sql) {
+    sqlite3_stmt* statement = nullptr;
+    if (sqlite3_prepare_v2(db_, sql.c_str(), -1, &statement, nullptr) != SQLITE_OK)
+      throw Error(path_.string() + ": " + sqlite3_errmsg(db_));
+    return statement;
+  }
+  void step_and_reset(sqlite3_stmt* statement) {
+    if (sqlite3_step(statement) != SQLITE_DONE) throw Error(path_.string() + ": " + sqlite3_errmsg(db_));
+    sqlite3_reset(statement);
+    sqlite3_clear_bindings(statement);
+  }
+
+ private:
+  fs::path path_;
+  sqlite3* db_ = nullptr;
+};
+
+void bind_value(sqlite3_stmt* s, int i, const std::string& v) { sqlite3_bind_text(s, i, v.c_str(), -1, SQLITE_TRANSIENT); }
+void bind_value(sqlite3_stmt* s, int i, double v) {
+  if (std::isnan(v)) sqlite3_bind_null(s, i);
+  else sqlite3_bind_double(s, i, v);
+}
+void bind_value(sqlite3_stmt* s, int i, std::int64_t v) { sqlite3_bind_int64(s, i, v); }
+
+double json_number(const nlohmann::json& value) { return value.is_number() ? value.get<double>() : NAN; }
+
+}  // namespace
+
+int write_results_store(const Sweep& sweep) {
+  const fs::path final_path = sweep.folder / "results.sqlite";
+  const fs::path temporary = final_path.string() + ".tmp." + std::to_string(::getpid());
+  fs::remove(temporary);
+  int stored = 0;
+  {
+    Database db(temporary, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE);
+    db.exec(
+        "CREATE TABLE runs(run TEXT PRIMARY KEY, config TEXT, algorithm TEXT, scenario TEXT, seed INTEGER,"
+        " episodes INTEGER, total_steps INTEGER, wall_s REAL);"
+        "CREATE TABLE grid(run TEXT, key TEXT, value TEXT);"
+        "CREATE TABLE final_metrics(run TEXT, metric TEXT, mean REAL, std REAL, ci95_low REAL, ci95_high REAL,"
+        " count INTEGER);"
+        "CREATE TABLE eval_episodes(run TEXT, train_episode INTEGER, eval_episode INTEGER, seed INTEGER,"
+        " metric TEXT, value REAL);"
+        "BEGIN;");
+    sqlite3_stmt* run_row = db.prepare("INSERT INTO runs VALUES(?,?,?,?,?,?,?,?)");
+    sqlite3_stmt* grid_row = db.prepare("INSERT INTO grid VALUES(?,?,?)");
+    sqlite3_stmt* metric_row = db.prepare("INSERT INTO final_metrics VALUES(?,?,?,?,?,?,?)");
+    sqlite3_stmt* episode_row = db.prepare("INSERT INTO eval_episodes VALUES(?,?,?,?,?,?)");
+    for (const auto& run : sweep.runs) {
+      if (run_status(run.run_dir) != RunStatus::Finished) continue;
+      const auto summary = nlohmann::json::parse(read_text_file(run.run_dir / "summary.json"));
+      bind_value(run_row, 1, run.name);
+      bind_value(run_row, 2, fs::path(run.config).stem().string());
+      bind_value(run_row, 3, summary.value("algorithm", std::string()));
+      bind_value(run_row, 4, summary.value("scenario", std::string()));
+      bind_value(run_row, 5, summary.value("seed", std::int64_t{0}));
+      bind_value(run_row, 6, summary.value("episodes", std::int64_t{0}));
+      bind_value(run_row, 7, summary.value("total_steps", std::int64_t{0}));
+      bind_value(run_row, 8, summary.value("wall_s", 0.0));
+      db.step_and_reset(run_row);
+      for (std::size_t a = 0; a < sweep.axes.size(); ++a) {
+        const std::string& assignment = run.overrides[run.overrides.size() - sweep.axes.size() + a];
+        bind_value(grid_row, 1, run.name);
+        bind_value(grid_row, 2, sweep.axes[a]);
+        std::string value = assignment.substr(assignment.find('=') + 1);
+        if (value.size() >= 2 && value.front() == '"' && value.back() == '"') value = value.substr(1, value.size() - 2);
+        bind_value(grid_row, 3, value);
+        db.step_and_reset(grid_row);
+      }
+      for (const auto& [metric, stats] : summary["final_eval"].items()) {
+        bind_value(metric_row, 1, run.name);
+        bind_value(metric_row, 2, metric);
+        bind_value(metric_row, 3, json_number(stats.value("mean", nlohmann::json())));
+        bind_value(metric_row, 4, json_number(stats.value("std", nlohmann::json())));
+        bind_value(metric_row, 5, json_number(stats.value("ci95_low", nlohmann::json())));
+        bind_value(metric_row, 6, json_number(stats.value("ci95_high", nlohmann::json())));
+        bind_value(metric_row, 7, static_cast<std::int64_t>(json_number(stats.value("count", nlohmann::json()))));
+        db.step_and_reset(metric_row);
+      }
+      const TableFile all = TableFile::read_all(run.run_dir / "eval.csv");
+      for (const auto& row : all.rows()) {
+        for (const auto& [column, value] : row) {
+          if (column == "train_episode" || column == "eval_episode" || column == "seed") continue;
+          bind_value(episode_row, 1, run.name);
+          bind_value(episode_row, 2, static_cast<std::int64_t>(std::stoll(row.at("train_episode"))));
+          bind_value(episode_row, 3, static_cast<std::int64_t>(std::stoll(row.at("eval_episode"))));
+          bind_value(episode_row, 4, static_cast<std::int64_t>(std::stoll(row.at("seed"))));
+          bind_value(episode_row, 5, column);
+          bind_value(episode_row, 6, value.empty() ? NAN : std::stod(value));
+          db.step_and_reset(episode_row);
+        }
+      }
+      ++stored;
+    }
+    for (auto* statement : {run_row, grid_row, metric_row, episode_row}) sqlite3_finalize(statement);
+    db.exec("COMMIT;");
+  }
+  fs::rename(temporary, final_path);
+  return stored;
+}
+
+std::vector<StoredResult> read_results_store(const fs::path& path) {
+  if (!fs::exists(path)) throw Error(path.string() + ": no results store (run marl sweep first)");
+  Database db(path, SQLITE_OPEN_READONLY);
+  std::map<std::string, std::vector<std::pair<std::string, std::string>>> grids;
+  {
+    sqlite3_stmt* s = db.prepare("SELECT run, key, value FROM grid ORDER BY run, key");
+    while (sqlite3_step(s) == SQLITE_ROW)
+      grids[reinterpret_cast<const char*>(sqlite3_column_text(s, 0))].emplace_back(
+          reinterpret_cast<const char*>(sqlite3_column_text(s, 1)), reinterpret_cast<const char*>(sqlite3_column_text(s, 2)));
+    sqlite3_finalize(s);
+  }
+  std::vector<StoredResult> results;
+  sqlite3_stmt* s = db.prepare(
+      "SELECT r.run, r.config, r.algorithm, m.metric, m.mean, m.ci95_low, m.ci95_high FROM final_metrics m "
+      "JOIN runs r ON r.run = m.run ORDER BY r.run, m.metric");
+  while (sqlite3_step(s) == SQLITE_ROW) {
+    StoredResult result;
+    result.run = reinterpret_cast<const char*>(sqlite3_column_text(s, 0));
+    result.config = reinterpret_cast<const char*>(sqlite3_column_text(s, 1));
+    result.algorithm = reinterpret_cast<const char*>(sqlite3_column_text(s, 2));
+    result.metric = reinterpret_cast<const char*>(sqlite3_column_text(s, 3));
+    auto column = [&](int i) { return sqlite3_column_type(s, i) == SQLITE_NULL ? NAN : sqlite3_column_double(s, i); };
+    result.mean = column(4);
+    result.ci95_low = column(5);
+    result.ci95_high = column(6);
+    result.grid = grids[result.run];
+    results.push_back(std::move(result));
+  }
+  sqlite3_finalize(s);
+  return results;
+}
+
+}  // namespace marl

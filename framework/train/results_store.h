@@ -1,0 +1,32 @@
+#pragma once
+// The results store of a sweep: one SQLite file, <sweep>/results.sqlite, that users can query.
+//
+//   runs(run, config, algorithm, scenario, seed, episodes, total_steps, wall_s)
+//   grid(run, key, value)                         the sweep's grid point of each run
+//   final_metrics(run, metric, mean, std, ci95_low, ci95_high, count)
+//   eval_episodes(run, train_episode, eval_episode, seed, metric, value)
+//
+// Rebuilt from the run folders (the source of truth) into a temporary file that replaces the
+// old one atomically, so a reader never sees a half-written store.
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "framework/train/sweep.h"
+
+namespace marl {
+
+// Writes the store for every finished run of the sweep; returns the number of runs stored.
+int write_results_store(const Sweep& sweep);
+
+// One row of final_metrics joined with its run's algorithm (config stem) and grid values.
+struct StoredResult {
+  std::string run, config, algorithm;
+  std::vector<std::pair<std::string, std::string>> grid;
+  std::string metric;
+  double mean = 0, ci95_low = 0, ci95_high = 0;
+};
+std::vector<StoredResult> read_results_store(const std::filesystem::path& path);
+
+}  // namespace marl
