@@ -1,1 +1,2 @@
 marl_add_benchmark(bench_uavbs_channel SOURCES bench_uavbs_channel.cc)
+marl_add_benchmark(bench_uavbs_env SOURCES bench_uavbs_env.cc)

@@ -243,6 +243,47 @@ const CommandRegistrar sweep_command({"sweep", "run a grid of runs from a sweep 
     };
   }});
 
+const CommandRegistrar compare_command({"compare", "compare the final greedy evaluations of runs side by side",
+  [](CLI::App& command) -> std::function<int()> {
+    struct Options {
+      std::vector<std::string> runs;
+      std::vector<std::string> metrics;
+    };
+    auto o = std::make_shared<Options>();
+    command.add_option("runs", o->runs, "run folders")->required();
+    command.add_option("--metrics", o->metrics, "metrics to show (default: all)")->delimiter(',');
+    return [o] {
+      std::vector<nlohmann::json> summaries;
+      std::vector<std::string> metrics = o->metrics;
+      for (const auto& run : o->runs) {
+        const fs::path path = fs::path(run) / "summary.json";
+        if (!fs::exists(path)) throw Error(run + ": no summary.json (not a finished run folder)");
+        summaries.push_back(nlohmann::json::parse(read_text_file(path)));
+        if (o->metrics.empty())
+          for (const auto& [metric, stats] : summaries.back()["final_eval"].items())
+            if (std::find(metrics.begin(), metrics.end(), metric) == metrics.end()) metrics.push_back(metric);
+      }
+      std::printf("%-26s", "metric (greedy mean)");
+      for (const auto& summary : summaries) std::printf(" %22s", summary.value("run", std::string("?")).c_str());
+      std::printf("\n");
+      for (const auto& metric : metrics) {
+        std::printf("%-26s", metric.c_str());
+        for (const auto& summary : summaries) {
+          const auto& stats = summary["final_eval"];
+          if (!stats.contains(metric) || stats[metric]["mean"].is_null()) {
+            std::printf(" %22s", "-");
+            continue;
+          }
+          const double defined = stats[metric].value("defined", 1.0);
+          std::printf(" %22s", (fmt::format("{:.3f}", stats[metric]["mean"].get<double>()) +
+                                (defined < 1.0 ? fmt::format(" ({:.0f}%)", 100 * defined) : "")).c_str());
+        }
+        std::printf("\n");
+      }
+      return 0;
+    };
+  }});
+
 const CommandRegistrar report_command({"report", "paper-style tables of a sweep (text, Markdown or CSV)",
   [](CLI::App& command) -> std::function<int()> {
     struct Options {

@@ -10,3 +10,6 @@ marl_add_component(marl_uavbs_physics SOURCES geometry.cc path_loss.cc sinr.cc m
 # machine.
 set_source_files_properties(geometry.cc path_loss.cc PROPERTIES COMPILE_OPTIONS
   "$<$<CXX_COMPILER_ID:GNU,Clang>:-fno-math-errno;-fno-trapping-math;-ffp-contract=off>;$<$<CXX_COMPILER_ID:GNU>:-fvect-cost-model=dynamic>")
+
+# The environment (registered as scenario "uavbs") and its commands (marl probe, marl rollout).
+marl_add_component(marl_scenario_uavbs SOURCES uavbs_env.cc uavbs_commands.cc DEPENDS marl_uavbs_physics)

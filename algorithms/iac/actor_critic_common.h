@@ -1,0 +1,71 @@
+#pragma once
+// Torch helpers shared by the actor-critic learners (iac, maddpg): device selection, host
+// buffers as tensors, per-member gradient norms and clipping of a BatchedMlp (each agent's
+// network clipped by its own norm, as M separate networks would be), and sampling an action
+// from a host probability row. A torch header: torch translation units only.
+
+#include <torch/torch.h>
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "framework/core/error.h"
+#include "framework/core/rng.h"
+#include "framework/nn/torch_modules.h"
+
+namespace marl::algorithms::ac {
+
+inline torch::Device resolve_device(const std::string& device) {
+  if (device == "cpu") return torch::kCPU;
+  if (torch::cuda::is_available()) return torch::kCUDA;
+  if (device == "auto") return torch::kCPU;
+  throw Error("algo.device = \"cuda\": this libtorch build has no usable CUDA device; use \"cpu\" or \"auto\"");
+}
+
+// A host buffer as a tensor on `device` (copied).
+template <typename T>
+torch::Tensor to_tensor(const std::vector<T>& values, torch::IntArrayRef shape, torch::ScalarType type,
+                        const torch::Device& device) {
+  auto host = torch::from_blob(const_cast<T*>(values.data()), shape, type);
+  return device.is_cpu() ? host.clone() : host.to(device);
+}
+
+// [members]: the L2 norm of each member's gradient over all of the network's parameters.
+inline torch::Tensor member_gradient_norms(const nn::BatchedMlp& net) {
+  torch::NoGradGuard no_grad;
+  torch::Tensor squared;
+  for (const auto& parameter : net->parameters()) {
+    if (!parameter.grad().defined()) continue;
+    const torch::Tensor s = parameter.grad().pow(2).sum({1, 2});
+    squared = squared.defined() ? squared + s : s;
+  }
+  if (!squared.defined()) return torch::zeros({net->members()});
+  return squared.sqrt();
+}
+
+// Scales member m's gradient by min(1, max_norm / norm_m).
+inline void clip_member_gradients(nn::BatchedMlp& net, const torch::Tensor& norms, double max_norm) {
+  torch::NoGradGuard no_grad;
+  const torch::Tensor scale = (max_norm / (norms + 1e-6)).clamp_max(1.0).view({net->members(), 1, 1});
+  for (auto& parameter : net->parameters())
+    if (parameter.grad().defined()) parameter.mutable_grad().mul_(scale);
+}
+
+// Draws an index from `probabilities[0..n)` (illegal entries are 0) with one uniform draw; the
+// last legal entry absorbs rounding. Throws when no entry is legal.
+inline int sample_legal(const float* probabilities, const std::uint8_t* mask, int n, Rng& rng) {
+  const double u = rng.uniform();
+  double cumulative = 0;
+  int last = -1;
+  for (int a = 0; a < n; ++a) {
+    if (!mask[a]) continue;
+    last = a;
+    cumulative += probabilities[a];
+    if (u < cumulative) return a;
+  }
+  if (last < 0) throw Error("actor-critic: an agent has no legal action");
+  return last;
+}
+
+}  // namespace marl::algorithms::ac

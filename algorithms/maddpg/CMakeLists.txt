@@ -1,0 +1,1 @@
+marl_add_component(marl_algorithm_maddpg TORCH SOURCES maddpg_config.cc maddpg_learner.cc)

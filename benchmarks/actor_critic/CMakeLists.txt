@@ -1,0 +1,1 @@
+marl_add_benchmark(marl_actor_critic_bench SOURCES bench_actor_critic.cc LINK marl_torch)

@@ -1,0 +1,233 @@
+#include "scenarios/task_allocation/task_allocation.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "framework/core/error.h"
+#include "framework/core/registry.h"
+
+namespace marl::scenarios {
+
+const config::Schema& task_allocation_schema() {
+  using namespace config;
+  static const Schema schema = {
+      param_int("agents", 4, "number of agents").range(1, 64),
+      param_int("tasks", 12, "number of tasks").range(1, 256),
+      param_int("bundle_size", 3, "L: the most tasks one agent takes (also the episode's steps)").range(1, 32),
+      param_real("discount", 0.8, "score discount per position in an agent's path (DMG holds for any value)")
+          .above(0)
+          .at_most(1),
+      param_real("length_scale", 0.5, "base score c_ij = v_j * exp(-distance / length_scale)").above(0),
+      param_real("value_min", 1.0, "smallest task value (values are uniform in [value_min, value_max])").above(0),
+      param_real("value_max", 10.0, "largest task value").above(0),
+  };
+  return schema;
+}
+
+TaskAllocationConfig TaskAllocationConfig::from_params(const config::Params& params) {
+  TaskAllocationConfig config;
+  config.agents = static_cast<int>(params.get_int("agents"));
+  config.tasks = static_cast<int>(params.get_int("tasks"));
+  config.bundle_size = static_cast<int>(params.get_int("bundle_size"));
+  config.discount = params.get_real("discount");
+  config.length_scale = params.get_real("length_scale");
+  config.value_min = params.get_real("value_min");
+  config.value_max = params.get_real("value_max");
+  if (config.value_max < config.value_min) params.fail("value_max", "must be at least value_min");
+  return config;
+}
+
+TaskAllocationInstance TaskAllocationInstance::generate(const TaskAllocationConfig& config, std::uint64_t seed) {
+  TaskAllocationInstance instance;
+  instance.agents = config.agents;
+  instance.tasks = config.tasks;
+  instance.bundle_size = config.bundle_size;
+  instance.discount = config.discount;
+  Rng rng(seed);
+  instance.agent_xy.resize(2 * static_cast<std::size_t>(config.agents));
+  instance.task_xy.resize(2 * static_cast<std::size_t>(config.tasks));
+  instance.values.resize(config.tasks);
+  for (auto& x : instance.agent_xy) x = rng.uniform();
+  for (auto& x : instance.task_xy) x = rng.uniform();
+  for (auto& v : instance.values) v = rng.uniform(config.value_min, config.value_max);
+  instance.base.resize(static_cast<std::size_t>(config.agents) * config.tasks);
+  for (int i = 0; i < config.agents; ++i)
+    for (int j = 0; j < config.tasks; ++j) {
+      const double dx = instance.agent_xy[2 * i] - instance.task_xy[2 * j];
+      const double dy = instance.agent_xy[2 * i + 1] - instance.task_xy[2 * j + 1];
+      instance.base[static_cast<std::size_t>(i) * config.tasks + j] =
+          instance.values[j] * std::exp(-std::sqrt(dx * dx + dy * dy) / config.length_scale);
+    }
+  return instance;
+}
+
+double TaskAllocationInstance::path_score(int agent, std::span<const int> path) const {
+  double score = 0.0, weight = 1.0;
+  for (int task : path) {
+    score += weight * base_score(agent, task);
+    weight *= discount;
+  }
+  return score;
+}
+
+double TaskAllocationInstance::bundle_score(int agent, std::span<const int> bundle) const {
+  std::vector<double> scores;
+  scores.reserve(bundle.size());
+  for (int task : bundle) scores.push_back(base_score(agent, task));
+  std::sort(scores.begin(), scores.end(), std::greater<>());
+  double score = 0.0, weight = 1.0;
+  for (double c : scores) {
+    score += weight * c;
+    weight *= discount;
+  }
+  return score;
+}
+
+double TaskAllocationInstance::assignment_score(std::span<const int> task_owner) const {
+  std::vector<std::vector<int>> bundles(agents);
+  for (int task = 0; task < static_cast<int>(task_owner.size()); ++task)
+    if (task_owner[task] >= 0) bundles[task_owner[task]].push_back(task);
+  double total = 0.0;
+  for (int agent = 0; agent < agents; ++agent) total += bundle_score(agent, bundles[agent]);
+  return total;
+}
+
+// ---------------------------------------------------------------- the environment
+
+namespace {
+constexpr int kPerTask = 5;  // dx, dy, value, free, base score
+constexpr int kOwn = 3;      // x, y, time
+}  // namespace
+
+TaskAllocationEnv::TaskAllocationEnv(TaskAllocationConfig config) : config_(config) {
+  spec_.name = "task_allocation";
+  spec_.num_agents = config_.agents;
+  spec_.obs_dim = kOwn + kPerTask * config_.tasks;
+  spec_.num_actions = config_.tasks + 1;
+  spec_.state_dim = 0;
+  spec_.horizon = config_.bundle_size;
+  spec_.seed_dependent = true;
+  spec_.observation_fields = {
+      {"position", 0, 2, "the agent's position in the unit square"},
+      {"time", 2, 1, "step / bundle_size"},
+      {"tasks", kOwn, kPerTask * config_.tasks,
+       "per task: offset from the agent (dx, dy), value / value_max, 1 if still free, base score / value_max"},
+  };
+  for (int j = 0; j < config_.tasks; ++j) spec_.action_names.push_back("task_" + std::to_string(j));
+  spec_.action_names.push_back("none");
+  observations_.assign(spec_.observation_size(), 0.0f);
+  rewards_.assign(spec_.num_agents, 0.0f);
+  masks_.assign(spec_.mask_size(), 0);
+}
+
+void TaskAllocationEnv::write_observations_and_masks() {
+  const int tasks = config_.tasks;
+  const double scale = config_.value_max;
+  for (int i = 0; i < config_.agents; ++i) {
+    float* obs = observations_.data() + static_cast<std::size_t>(i) * spec_.obs_dim;
+    obs[0] = static_cast<float>(instance_.agent_xy[2 * i]);
+    obs[1] = static_cast<float>(instance_.agent_xy[2 * i + 1]);
+    obs[2] = static_cast<float>(step_) / static_cast<float>(config_.bundle_size);
+    std::uint8_t* mask = masks_.data() + static_cast<std::size_t>(i) * spec_.num_actions;
+    for (int j = 0; j < tasks; ++j) {
+      float* t = obs + kOwn + kPerTask * j;
+      t[0] = static_cast<float>(instance_.task_xy[2 * j] - instance_.agent_xy[2 * i]);
+      t[1] = static_cast<float>(instance_.task_xy[2 * j + 1] - instance_.agent_xy[2 * i + 1]);
+      t[2] = static_cast<float>(instance_.values[j] / scale);
+      t[3] = owner_[j] < 0 ? 1.0f : 0.0f;
+      t[4] = static_cast<float>(instance_.base_score(i, j) / scale);
+      mask[j] = owner_[j] < 0 && !truncated_;
+    }
+    mask[tasks] = 1;  // none is always legal
+  }
+}
+
+StepView TaskAllocationEnv::view() const {
+  StepView view;
+  view.observations = observations_;
+  view.action_masks = masks_;
+  view.rewards = rewards_;
+  view.terminated = truncated_;  // the episode ends by its nature after L picks
+  view.truncated = false;
+  view.step = step_;
+  return view;
+}
+
+StepView TaskAllocationEnv::reset(std::uint64_t seed) {
+  instance_ = TaskAllocationInstance::generate(config_, seed);
+  owner_.assign(config_.tasks, -1);
+  bundles_.assign(config_.agents, {});
+  step_ = 0;
+  collisions_ = 0;
+  total_score_ = 0.0;
+  truncated_ = false;
+  std::fill(rewards_.begin(), rewards_.end(), 0.0f);
+  write_observations_and_masks();
+  return view();
+}
+
+StepView TaskAllocationEnv::step(std::span<const int> actions) {
+  if (truncated_) throw Error("task_allocation: step() after the episode ended; call reset()");
+  check_joint_action(spec_, masks_, actions, step_);
+  // Marginal score of each pick; the best claim on a task wins it.
+  std::vector<double> gain(config_.agents, 0.0);
+  std::vector<int> claimant(config_.tasks, -1);
+  for (int i = 0; i < config_.agents; ++i) {
+    const int task = actions[i];
+    if (task == none_action()) continue;
+    std::vector<int> with = bundles_[i];
+    with.push_back(task);
+    gain[i] = instance_.bundle_score(i, with) - instance_.bundle_score(i, bundles_[i]);
+    const int other = claimant[task];
+    if (other < 0 || gain[i] > gain[other]) claimant[task] = i;  // ties: the lower index, seen first
+  }
+  for (int i = 0; i < config_.agents; ++i) {
+    const int task = actions[i];
+    if (task == none_action()) continue;
+    if (claimant[task] != i) {
+      ++collisions_;
+      continue;
+    }
+    owner_[task] = i;
+    bundles_[i].push_back(task);
+  }
+  const double total = instance_.assignment_score(owner_);
+  const float reward = static_cast<float>(total - total_score_);
+  total_score_ = total;
+  std::fill(rewards_.begin(), rewards_.end(), reward);
+  ++step_;
+  truncated_ = step_ >= config_.bundle_size;
+  write_observations_and_masks();
+  return view();
+}
+
+EpisodeMetrics TaskAllocationEnv::metrics() const {
+  EpisodeMetrics metrics;
+  int assigned = 0;
+  for (int owner : owner_) assigned += owner >= 0;
+  metrics.scalars["total_score"] = total_score_;
+  metrics.scalars["tasks_assigned"] = assigned;
+  metrics.scalars["assigned_ratio"] = static_cast<double>(assigned) /
+                                      std::min(config_.tasks, config_.agents * config_.bundle_size);
+  metrics.scalars["collisions"] = collisions_;
+  return metrics;
+}
+
+namespace {
+
+ScenarioInfo task_allocation_info() {
+  ScenarioInfo info;
+  info.name = "task_allocation";
+  info.description = "agents pick bundles of tasks with diminishing marginal gains (the CBBA test bed)";
+  info.params = task_allocation_schema();
+  info.make = [](const config::Params& params, std::uint64_t) {
+    return std::make_unique<TaskAllocationEnv>(TaskAllocationConfig::from_params(params));
+  };
+  return info;
+}
+
+}  // namespace
+
+MARL_REGISTER_SCENARIO(task_allocation_info);
+
+}  // namespace marl::scenarios

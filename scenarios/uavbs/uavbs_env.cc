@@ -1,0 +1,769 @@
+#include "scenarios/uavbs/uavbs_env.h"
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fmt/format.h>
+#include <fstream>
+#include <limits>
+#include <sstream>
+
+#include "framework/core/error.h"
+#include "framework/core/registry.h"
+
+namespace marl::uavbs {
+
+// ---------------------------------------------------------------------------------------------
+// Parameters
+
+const config::Schema& uavbs_schema() {
+  using namespace config;
+  static const Schema schema = {
+      // building
+      param_real_list("building.size_m", {40.0, 40.0, 50.0}, "building box [xb, yb, zb] in metres")
+          .with_length(3).above(0),
+      param_int("building.floors", 10, "number of floors (floor height = zb / floors)").range(1, 1000),
+      param_table_list("building.walls",
+                       {param_string("axis", "x", "the plane of the wall: \"x\" (x = at_m) or \"y\" (y = at_m)")
+                            .one_of({"x", "y"}),
+                        param_real("at_m", 20.0, "the wall's coordinate on its axis (m)"),
+                        param_real("from_m", 0.0, "extent along the other horizontal axis: start (m)"),
+                        param_real("to_m", 40.0, "extent along the other horizontal axis: end (m)"),
+                        param_real("z_from_m", 0.0, "vertical extent: bottom (m)"),
+                        param_real("z_to_m", 50.0, "vertical extent: top (m)")},
+                       "interior walls ([[building.walls]]), each adds channel.interior_wall_loss_db"),
+      // users
+      param_int("users.count", 40, "number of indoor users N (a layout file gives its own count)").range(1, 100000),
+      param_int("users.max_count", 40, "N_max: user slots of the observation and the action space").range(1, 100000),
+      param_real("users.margin_m", 0.5, "distance of users from the outer walls (m)").at_least(0),
+      param_real("users.height_m", 1.0, "user height above its floor (m)").above(0),
+      param_string("users.layout", "fixed",
+                   "\"fixed\": one layout from the run seed for every episode; \"per_episode\": from each reset seed")
+          .one_of({"fixed", "per_episode"}),
+      param_string("users.layout_file", "", "CSV of users (header x,y,z, one user per row); \"\": drawn at random"),
+      // uav
+      param_int("uav.count", 4, "number of UAV-BSs M (one per side: east, north, west, south)").range(1, 4),
+      param_real("uav.grid_step_m", 5.0, "grid step g of the operational regions and of one move (m)").above(0),
+      param_real("uav.min_offset_m", 5.0, "closest distance of a UAV to its facade (m)").above(0),
+      param_real("uav.max_offset_m", 20.0, "farthest distance of a UAV from its facade (m)").above(0),
+      param_real("uav.z_min_m", 2.5, "lowest UAV height (m)").at_least(0),
+      param_real("uav.z_max_m", 47.5, "highest UAV height (m)").at_least(0),
+      param_real("uav.start_offset_m", 10.0, "distance from the facade of the start positions (the paper's h)").above(0),
+      param_real_matrix("uav.start_positions", {},
+                        "start positions [[x, y, z], ...], one per UAV in side order; []: drawn with the layout")
+          .with_length(3),
+      param_real("uav.battery_mah", 5870.0, "battery capacity (mAh)").above(0),
+      param_real("uav.battery_v", 15.2, "battery voltage (V)").above(0),
+      param_bool("uav.mask_out_of_region", false, "mask moves leaving the region (default: stay and pay zeta1)"),
+      param_real("uav.speed_mps", 20.0, "flight speed V (m/s) of the propulsion power").above(0),
+      // channel
+      param_real("channel.carrier_ghz", 2.0, "carrier frequency f (GHz), eq. 3").above(0),
+      param_real("channel.g1", 14.0, "g1 (dB), eqs. 4-5").at_least(0),
+      param_real("channel.g2", 15.0, "g2 (dB), eqs. 4-5").at_least(0),
+      param_real("channel.g3", 0.5, "g3 (dB per indoor metre), eq. 6").at_least(0),
+      param_real("channel.interior_wall_loss_db", 5.0, "loss per interior wall crossed (dB)").at_least(0),
+      param_real("channel.user_tx_dbm", 20.0, "user transmit power P_I (dBm)").range(-100, 100),
+      param_real("channel.noise_dbm", -120.0, "noise power sigma^2 (dBm)").range(-300, 100),
+      param_real("channel.bandwidth_mhz", 20.0, "bandwidth (MHz)").above(0),
+      param_real("channel.sinr_threshold_db", -4.4, "association threshold Gamma (dB), constraint C3").range(-100, 100),
+      param_string("channel.sinr_threshold", "",
+                   "named threshold overriding sinr_threshold_db: \"qpsk\" -4.4, \"16qam\" 4.2, \"64qam\" 10.0")
+          .one_of({"", "qpsk", "16qam", "64qam"}),
+      param_real("channel.sensing_snr_db", -6.4, "a UAV observes an unserved user whose SNR is at least this (dB)")
+          .range(-100, 100),
+      param_string("channel.floor_loss", "paper", "floor penetration: \"paper\" (eq. 5) or \"winner_a1\"")
+          .one_of({"paper", "winner_a1"}),
+      // energy
+      param_string("energy.move_model", "paper",
+                   "\"paper\": P_p(V) for the whole slot of a move; \"physical\": P_p for g / V, P_h for the rest")
+          .one_of({"paper", "physical"}),
+      param_real("energy.profile_drag_coefficient", 0.012, "delta (Table IV)").above(0),
+      param_real("energy.air_density_kg_m3", 1.225, "rho (Table IV)").above(0),
+      param_real("energy.rotor_solidity", 0.05, "s (Table IV)").above(0),
+      param_real("energy.rotor_disc_area_m2", 0.503, "A (Table IV)").above(0),
+      param_real("energy.blade_angular_velocity_rad_s", 300.0, "Omega (Table IV)").above(0),
+      param_real("energy.rotor_radius_m", 0.4, "R (Table IV)").above(0),
+      param_real("energy.tip_speed_m_s", 120.0, "V_tip (Table IV)").above(0),
+      param_real("energy.fuselage_drag_ratio", 0.6, "d0 (Table IV)").above(0),
+      param_real("energy.mean_induced_velocity_m_s", 4.03, "V_i (Table IV)").above(0),
+      param_real("energy.induced_power_correction", 0.1, "k (Table IV)").at_least(0),
+      param_real("energy.mass_kg", 1.375, "aircraft mass (kg; W = mass * 9.80665 N)").above(0),
+      // episode
+      param_int("episode.max_steps", 60, "horizon T (slots)").range(1, 1000000),
+      param_real("episode.slot_s", 30.0, "slot length delta_t (s)").above(0),
+      // actions, association
+      param_string("action_space", "dual", "\"dual\": the paper's dual-mode masks; \"flat\": everything, zeta2 for wrong modes")
+          .one_of({"dual", "flat"}),
+      param_bool("dual.allow_hover_in_association", false, "dual space: also allow hover in association mode"),
+      param_string("association.rule", "joint", "\"joint\": all requests succeed or none (C3); \"per_link\"")
+          .one_of({"joint", "per_link"}),
+      // reward
+      param_string("reward.shaping", "paper",
+                   "\"paper\": r_m = max observed D (eq. 31); \"potential\": gamma Phi(s') - Phi(s)")
+          .one_of({"paper", "potential"}),
+      param_real_list("reward.w", {1.0, 1.0, 1.0, 1.0, 0.1}, "weights w1..w5 of eq. 33").with_length(5),
+      param_real("reward.zeta1", 1.0, "value of the out-of-region term (weighted by w3)").at_least(0),
+      param_real("reward.zeta2", 1.0, "value of the wrong-mode term (weighted by w4, flat space)").at_least(0),
+      param_real("reward.time_penalty", 0.0, "w6: subtracted from every agent's reward each slot"),
+      param_real("reward.gamma", 0.99, "discount of the potential shaping").range(0, 1),
+      param_real("observation.snr_scale_db", 60.0, "SNR normalisation: D = clip(SNR_dB / scale, -1, 1)").above(0),
+  };
+  return schema;
+}
+
+namespace {
+
+std::string trim(std::string text) {
+  const auto first = text.find_first_not_of(" \t\r\n");
+  if (first == std::string::npos) return "";
+  const auto last = text.find_last_not_of(" \t\r\n");
+  return text.substr(first, last - first + 1);
+}
+
+template <typename Body>
+void guard(const config::Params& params, const std::string& key, Body&& body) {
+  try {
+    body();
+  } catch (const Error& error) {
+    params.fail(key, error.what());
+  }
+}
+
+std::string vec_text(const Vec3& v) { return fmt::format("[{}, {}, {}]", v.x(), v.y(), v.z()); }
+
+// A relative layout file is looked up beside the config file that set it, then from the
+// working directory.
+std::string resolve_layout_path(const config::Params& params, const std::string& path) {
+  namespace fs = std::filesystem;
+  if (path.empty() || fs::path(path).is_absolute()) return path;
+  const config::Origin& origin = params.origin("users.layout_file");
+  if (origin.source != "default" && origin.source != "--set" && !origin.source.empty()) {
+    const fs::path beside = fs::path(origin.source).parent_path() / path;
+    if (fs::exists(beside)) return beside.string();
+  }
+  return path;
+}
+
+}  // namespace
+
+std::vector<Vec3> read_layout_file(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw Error(fmt::format("{}: cannot open the layout file", path));
+  std::string line;
+  int number = 0;
+  bool header = false;
+  std::vector<Vec3> users;
+  while (std::getline(in, line)) {
+    ++number;
+    const std::string text = trim(line);
+    if (text.empty() || text[0] == '#') continue;
+    std::vector<std::string> cells;
+    std::stringstream stream(text);
+    std::string cell;
+    while (std::getline(stream, cell, ',')) cells.push_back(trim(cell));
+    if (!text.empty() && text.back() == ',') cells.push_back("");
+    if (!header) {
+      if (cells != std::vector<std::string>{"x", "y", "z"})
+        throw Error(fmt::format("{}:{}: the header must be \"x,y,z\", got \"{}\"", path, number, text));
+      header = true;
+      continue;
+    }
+    if (cells.size() != 3)
+      throw Error(fmt::format("{}:{}: expected 3 values x,y,z, got {}", path, number, cells.size()));
+    Vec3 user;
+    for (int axis = 0; axis < 3; ++axis) {
+      std::size_t used = 0;
+      double value = 0.0;
+      try {
+        value = std::stod(cells[axis], &used);
+      } catch (const std::exception&) {
+        used = 0;
+      }
+      if (used == 0 || used != cells[axis].size() || !std::isfinite(value))
+        throw Error(fmt::format("{}:{}: \"{}\" is not a number", path, number, cells[axis]));
+      user[axis] = value;
+    }
+    users.push_back(user);
+  }
+  if (!header) throw Error(fmt::format("{}: empty layout file (expected the header \"x,y,z\")", path));
+  if (users.empty()) throw Error(fmt::format("{}: no users after the header", path));
+  return users;
+}
+
+UavbsConfig UavbsConfig::from_params(const config::Params& params) {
+  UavbsConfig c;
+  const auto size = params.get_real_list("building.size_m");
+  c.building.size_m = Vec3(size[0], size[1], size[2]);
+  c.building.floors = static_cast<int>(params.get_int("building.floors"));
+  for (const auto& wall : params.get_table_list("building.walls")) {
+    InteriorWall w;
+    w.axis = wall.get_string("axis") == "x" ? WallAxis::x : WallAxis::y;
+    w.at_m = wall.get_real("at_m");
+    w.from_m = wall.get_real("from_m");
+    w.to_m = wall.get_real("to_m");
+    w.z_from_m = wall.get_real("z_from_m");
+    w.z_to_m = wall.get_real("z_to_m");
+    c.building.walls.push_back(w);
+  }
+  guard(params, c.building.walls.empty() ? "building.size_m" : "building.walls",
+        [&] { validate_building(c.building); });
+
+  c.users.count = static_cast<int>(params.get_int("users.count"));
+  c.max_users = static_cast<int>(params.get_int("users.max_count"));
+  c.users.margin_m = params.get_real("users.margin_m");
+  c.users.height_m = params.get_real("users.height_m");
+  c.layout = params.get_string("users.layout") == "fixed" ? LayoutMode::fixed : LayoutMode::per_episode;
+  guard(params, "users.margin_m", [&] { validate_user_layout_params(c.building, c.users); });
+  if (!params.get_string("users.layout_file").empty()) {
+    c.layout_file = resolve_layout_path(params, params.get_string("users.layout_file"));
+    guard(params, "users.layout_file", [&] { c.file_users_m = read_layout_file(c.layout_file); });
+    for (std::size_t i = 0; i < c.file_users_m.size(); ++i)
+      if (!strictly_inside(c.building, c.file_users_m[i]))
+        params.fail("users.layout_file",
+                    fmt::format("{}: user {} (data row {}) at {} is not strictly inside the building [0, {}] x [0, {}] x [0, {}]",
+                                c.layout_file, i, i + 1, vec_text(c.file_users_m[i]), c.building.size_m.x(),
+                                c.building.size_m.y(), c.building.size_m.z()));
+    const int rows = static_cast<int>(c.file_users_m.size());
+    c.users.count = rows;
+  }
+  if (c.users.count > c.max_users)
+    params.fail(c.layout_file.empty() ? "users.count" : "users.layout_file",
+                fmt::format("{} users exceed users.max_count = {}", c.users.count, c.max_users));
+
+  c.uav_count = static_cast<int>(params.get_int("uav.count"));
+  c.region.grid_step_m = params.get_real("uav.grid_step_m");
+  c.region.min_offset_m = params.get_real("uav.min_offset_m");
+  c.region.max_offset_m = params.get_real("uav.max_offset_m");
+  c.region.z_min_m = params.get_real("uav.z_min_m");
+  c.region.z_max_m = params.get_real("uav.z_max_m");
+  c.region.start_offset_m = params.get_real("uav.start_offset_m");
+  guard(params, "uav.min_offset_m", [&] { validate_region_params(c.region); });
+  const auto regions = operational_regions(c.building, c.region, c.uav_count);
+  for (const auto& row : params.get_real_matrix("uav.start_positions")) c.start_positions_m.emplace_back(row[0], row[1], row[2]);
+  if (!c.start_positions_m.empty()) {
+    if (static_cast<int>(c.start_positions_m.size()) != c.uav_count)
+      params.fail("uav.start_positions", fmt::format("has {} positions for uav.count = {} UAVs",
+                                                     c.start_positions_m.size(), c.uav_count));
+    for (int m = 0; m < c.uav_count; ++m) {
+      const auto& region = regions[m];
+      const Vec3& p = c.start_positions_m[m];
+      if (!region.contains(p))
+        params.fail("uav.start_positions",
+                    fmt::format("UAV {} ({}) at {} is outside its region {} .. {}", m, side_name(region.side), vec_text(p),
+                                vec_text(region.lower_m), vec_text(region.upper_m)));
+      if (!region.is_on_grid(p))
+        params.fail("uav.start_positions",
+                    fmt::format("UAV {} ({}) at {} is not on the grid (lower corner {} plus multiples of {} m)", m,
+                                side_name(region.side), vec_text(p), vec_text(region.lower_m), region.grid_step_m));
+    }
+  }
+  c.battery_mah = params.get_real("uav.battery_mah");
+  c.battery_v = params.get_real("uav.battery_v");
+  c.mask_out_of_region = params.get_bool("uav.mask_out_of_region");
+  c.speed_mps = params.get_real("uav.speed_mps");
+
+  c.channel.carrier_ghz = params.get_real("channel.carrier_ghz");
+  c.channel.g1 = params.get_real("channel.g1");
+  c.channel.g2 = params.get_real("channel.g2");
+  c.channel.g3 = params.get_real("channel.g3");
+  c.channel.interior_wall_loss_db = params.get_real("channel.interior_wall_loss_db");
+  c.channel.user_tx_dbm = params.get_real("channel.user_tx_dbm");
+  c.channel.noise_dbm = params.get_real("channel.noise_dbm");
+  c.channel.bandwidth_mhz = params.get_real("channel.bandwidth_mhz");
+  c.channel.sinr_threshold_db = params.get_real("channel.sinr_threshold_db");
+  if (const std::string& preset = params.get_string("channel.sinr_threshold"); !preset.empty())
+    c.channel.sinr_threshold_db = *sinr_threshold_preset_db(preset);
+  c.channel.sensing_snr_db = params.get_real("channel.sensing_snr_db");
+  c.channel.floor_loss = *parse_floor_loss_model(params.get_string("channel.floor_loss"));
+  guard(params, "channel.carrier_ghz", [&] { validate_channel_params(c.channel); });
+  if (c.channel.sinr_threshold_db < c.channel.sensing_snr_db)
+    params.fail(params.get_string("channel.sinr_threshold").empty() ? "channel.sinr_threshold_db" : "channel.sinr_threshold",
+                fmt::format("the association threshold {} dB is below channel.sensing_snr_db = {} dB: a candidate "
+                            "must be observable", c.channel.sinr_threshold_db, c.channel.sensing_snr_db));
+
+  c.move_model = *parse_move_energy_model(params.get_string("energy.move_model"));
+  c.rotorcraft.profile_drag_coefficient = params.get_real("energy.profile_drag_coefficient");
+  c.rotorcraft.air_density_kg_m3 = params.get_real("energy.air_density_kg_m3");
+  c.rotorcraft.rotor_solidity = params.get_real("energy.rotor_solidity");
+  c.rotorcraft.rotor_disc_area_m2 = params.get_real("energy.rotor_disc_area_m2");
+  c.rotorcraft.blade_angular_velocity_rad_s = params.get_real("energy.blade_angular_velocity_rad_s");
+  c.rotorcraft.rotor_radius_m = params.get_real("energy.rotor_radius_m");
+  c.rotorcraft.tip_speed_m_s = params.get_real("energy.tip_speed_m_s");
+  c.rotorcraft.fuselage_drag_ratio = params.get_real("energy.fuselage_drag_ratio");
+  c.rotorcraft.mean_induced_velocity_m_s = params.get_real("energy.mean_induced_velocity_m_s");
+  c.rotorcraft.induced_power_correction = params.get_real("energy.induced_power_correction");
+  c.rotorcraft.mass_kg = params.get_real("energy.mass_kg");
+  guard(params, "energy.mass_kg", [&] { validate_rotorcraft_params(c.rotorcraft); });
+
+  c.max_steps = static_cast<int>(params.get_int("episode.max_steps"));
+  c.slot_s = params.get_real("episode.slot_s");
+  if (c.move_model == MoveEnergyModel::physical && c.region.grid_step_m / c.speed_mps > c.slot_s)
+    params.fail("energy.move_model", fmt::format("\"physical\": one grid step ({} m at {} m/s) takes longer than a slot ({} s)",
+                                                 c.region.grid_step_m, c.speed_mps, c.slot_s));
+
+  c.action_space = params.get_string("action_space") == "dual" ? ActionSpace::dual : ActionSpace::flat;
+  c.allow_hover_in_association = params.get_bool("dual.allow_hover_in_association");
+  c.association = params.get_string("association.rule") == "joint" ? AssociationRule::joint : AssociationRule::per_link;
+  c.shaping = params.get_string("reward.shaping") == "paper" ? RewardShaping::paper : RewardShaping::potential;
+  const auto w = params.get_real_list("reward.w");
+  std::copy(w.begin(), w.end(), c.w.begin());
+  c.zeta1 = params.get_real("reward.zeta1");
+  c.zeta2 = params.get_real("reward.zeta2");
+  c.time_penalty = params.get_real("reward.time_penalty");
+  c.gamma = params.get_real("reward.gamma");
+  c.snr_scale_db = params.get_real("observation.snr_scale_db");
+  return c;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Environment
+
+namespace {
+
+constexpr std::array<std::array<int, 3>, kMoveActionCount> kMoveDelta = {{
+    {0, 0, 0}, {1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {0, 0, 1}, {0, 0, -1}}};
+
+std::array<int, 3> grid_index_of(const OperationalRegion& region, const Vec3& p) {
+  std::array<int, 3> index{};
+  for (int axis = 0; axis < 3; ++axis)
+    index[axis] = static_cast<int>(std::lround((p[axis] - region.lower_m[axis]) / region.grid_step_m));
+  return index;
+}
+
+}  // namespace
+
+UavbsEnv::UavbsEnv(UavbsConfig config, std::uint64_t run_seed) : config_(std::move(config)) {
+  model_ = make_path_loss_model(config_.building, config_.channel);
+  regions_ = operational_regions(config_.building, config_.region, config_.uav_count);
+  uav_count_ = config_.uav_count;
+  action_count_ = config_.action_count();
+  obs_dim_ = config_.obs_dim();
+  battery_j_ = config_.battery_j();
+  noise_mw_ = dbm_to_mw(config_.channel.noise_dbm);
+  gamma_db_ = config_.channel.sinr_threshold_db;
+  sensing_db_ = config_.channel.sensing_snr_db;
+  inv_snr_scale_ = 1.0 / config_.snr_scale_db;
+  SlotEnergyParams slot;
+  slot.slot_s = config_.slot_s;
+  slot.grid_step_m = config_.region.grid_step_m;
+  slot.speed_m_s = config_.speed_mps;
+  slot.move_model = config_.move_model;
+  costs_ = slot_energy_costs(config_.rotorcraft, slot);
+
+  const bool random_users = config_.file_users_m.empty();
+  const bool random_starts = config_.start_positions_m.empty();
+  spec_.name = "uavbs";
+  spec_.num_agents = uav_count_;
+  spec_.obs_dim = obs_dim_;
+  spec_.num_actions = action_count_;
+  spec_.state_dim = uav_count_ * obs_dim_;
+  spec_.horizon = config_.max_steps;
+  spec_.seed_dependent = config_.layout == LayoutMode::per_episode && (random_users || random_starts);
+  spec_.observation_fields = {
+      {"position", 0, 3, "x, y, z normalised to [0, 1] over the agent's region"},
+      {"energy", 3, 1, "remaining energy E_m / E0"},
+      {"time", 4, 1, "t / T"},
+      {"served_by_me", 5, 1, "users this agent has served / N"},
+      {"users", 6, 3 * config_.max_users,
+       "per user slot: clip(SNR_dB / scale, -1, 1) if observed else 0, observed bit, candidate bit"}};
+  spec_.action_names = {"hover", "+x", "-x", "+y", "-y", "+z", "-z"};
+  for (int i = 0; i < config_.max_users; ++i) spec_.action_names.push_back(fmt::format("associate_{}", i));
+
+  // The fixed layout: drawn once from the run seed.
+  if (config_.layout == LayoutMode::fixed) {
+    Rng rng(derive_seed(run_seed, 0x75617662ULL));
+    fixed_layout_ = sample_layout(config_.building, config_.users, regions_, config_.region.start_offset_m, rng);
+    if (!random_users) fixed_layout_.users_m = config_.file_users_m;
+    if (!random_starts) fixed_layout_.uav_starts_m = config_.start_positions_m;
+  }
+
+  const std::size_t M = uav_count_, Nmax = config_.max_users, T = config_.max_steps;
+  users_.reserve(Nmax);
+  positions_.resize(M);
+  grid_index_.resize(M);
+  energy_.assign(M, 0.0);
+  spent_.assign(M, 0.0);
+  total_reward_.assign(M, 0.0);
+  active_slots_.assign(M, 0);
+  grounded_.assign(M, 0);
+  served_.reserve(Nmax);
+  served_by_.reserve(Nmax);
+  served_per_uav_.assign(M, 0);
+  path_loss_.reserve(M * Nmax);
+  received_mw_.reserve(M * Nmax);
+  snr_db_.reserve(M * Nmax);
+  candidate_.assign(M * Nmax, 0);
+  candidate_count_.assign(M, 0);
+  observations_.assign(spec_.observation_size(), 0.0f);
+  rewards_.assign(M, 0.0f);
+  masks_.assign(spec_.mask_size(), 0);
+  last_actions_.assign(M, 0);
+  last_served_.reserve(M);
+  last_requests_.reserve(M);
+  links_.reserve(M);
+  link_sinr_.reserve(M);
+  request_of_user_.reserve(Nmax);
+  last_terms_.assign(M, RewardTerms{});
+  moved_.assign(M, 0);
+  served_now_.assign(M, 0);
+  potential_before_.assign(M, 0.0);
+  trajectory_.reserve((T + 1) * M);
+  action_history_.reserve(T * M);
+  associations_.reserve(Nmax);
+  served_cumulative_.reserve(T);
+}
+
+bool UavbsEnv::move_in_region(int uav, int action) const {
+  const auto& index = grid_index_[uav];
+  const auto counts = regions_[uav].grid_counts();
+  for (int axis = 0; axis < 3; ++axis) {
+    const int target = index[axis] + kMoveDelta[action][axis];
+    if (target < 0 || target >= counts[axis]) return false;
+  }
+  return true;
+}
+
+void UavbsEnv::place_layout(std::uint64_t seed) {
+  if (config_.layout == LayoutMode::fixed) {
+    users_.assign(fixed_layout_.users_m.begin(), fixed_layout_.users_m.end());
+    std::copy(fixed_layout_.uav_starts_m.begin(), fixed_layout_.uav_starts_m.end(), positions_.begin());
+    return;
+  }
+  Rng rng(seed);
+  Layout layout = sample_layout(config_.building, config_.users, regions_, config_.region.start_offset_m, rng);
+  if (!config_.file_users_m.empty()) layout.users_m = config_.file_users_m;
+  if (!config_.start_positions_m.empty()) layout.uav_starts_m = config_.start_positions_m;
+  users_.assign(layout.users_m.begin(), layout.users_m.end());
+  std::copy(layout.uav_starts_m.begin(), layout.uav_starts_m.end(), positions_.begin());
+}
+
+void UavbsEnv::recompute_row(int uav) {
+  const std::size_t N = user_count_, offset = static_cast<std::size_t>(uav) * N;
+  ChannelRow row;
+  row.path_loss_db = std::span<double>(path_loss_).subspan(offset, N);
+  row.received_power_mw = std::span<double>(received_mw_).subspan(offset, N);
+  row.snr_db = std::span<double>(snr_db_).subspan(offset, N);
+  compute_channel_row(*model_, config_.channel, positions_[uav], columns_, row);
+}
+
+double UavbsEnv::feature(double snr_db) const {
+  return std::clamp(snr_db * inv_snr_scale_, -1.0, 1.0);
+}
+
+double UavbsEnv::potential(int uav) const {
+  const double* snr = snr_db_.data() + static_cast<std::size_t>(uav) * user_count_;
+  double best = -std::numeric_limits<double>::infinity();
+  bool any = false;
+  for (int n = 0; n < user_count_; ++n)
+    if (!served_[n] && snr[n] >= sensing_db_) {
+      any = true;
+      best = std::max(best, snr[n]);
+    }
+  return any ? feature(best) : 0.0;
+}
+
+void UavbsEnv::update_candidates_and_masks() {
+  const int Nmax = config_.max_users, A = action_count_;
+  for (int m = 0; m < uav_count_; ++m) {
+    std::uint8_t* cand = candidate_.data() + static_cast<std::size_t>(m) * Nmax;
+    const double* snr = snr_db_.data() + static_cast<std::size_t>(m) * user_count_;
+    // Locals: stores through uint8_t* may alias any member, which would stop vectorisation.
+    const int N = user_count_;
+    const double gamma = gamma_db_;
+    const std::uint8_t* served = served_.data();
+    int count = 0;
+    if (!grounded_[m]) {
+      for (int n = 0; n < N; ++n) {
+        const std::uint8_t c = static_cast<std::uint8_t>((served[n] == 0) & (snr[n] >= gamma));
+        cand[n] = c;
+        count += c;
+      }
+    } else {
+      std::fill(cand, cand + N, std::uint8_t{0});
+    }
+    candidate_count_[m] = count;
+
+    std::uint8_t* mask = masks_.data() + static_cast<std::size_t>(m) * A;
+    std::fill(mask, mask + A, std::uint8_t{0});
+    if (grounded_[m]) {
+      mask[kHover] = 1;
+      continue;
+    }
+    const bool association_mode = count > 0;
+    const bool dual = config_.action_space == ActionSpace::dual;
+    if (!dual || !association_mode) {
+      mask[kHover] = 1;
+      for (int a = 1; a < kMoveActionCount; ++a)
+        mask[a] = static_cast<std::uint8_t>(!config_.mask_out_of_region || move_in_region(m, a));
+    } else if (config_.allow_hover_in_association) {
+      mask[kHover] = 1;
+    }
+    if (dual) {
+      if (association_mode) std::copy(cand, cand + user_count_, mask + kMoveActionCount);
+    } else {
+      std::fill(mask + kMoveActionCount, mask + kMoveActionCount + user_count_, std::uint8_t{1});
+    }
+  }
+}
+
+void UavbsEnv::write_observations() {
+  const int Nmax = config_.max_users;
+  const float inv_T = 1.0f / static_cast<float>(config_.max_steps);
+  const float inv_N = 1.0f / static_cast<float>(user_count_);
+  for (int m = 0; m < uav_count_; ++m) {
+    float* obs = observations_.data() + static_cast<std::size_t>(m) * obs_dim_;
+    const Vec3 p = regions_[m].normalised(positions_[m]);
+    obs[0] = static_cast<float>(p.x());
+    obs[1] = static_cast<float>(p.y());
+    obs[2] = static_cast<float>(p.z());
+    obs[3] = static_cast<float>(energy_[m] / battery_j_);
+    obs[4] = static_cast<float>(step_) * inv_T;
+    obs[5] = static_cast<float>(served_per_uav_[m]) * inv_N;
+    const double* snr = snr_db_.data() + static_cast<std::size_t>(m) * user_count_;
+    const std::uint8_t* cand = candidate_.data() + static_cast<std::size_t>(m) * Nmax;
+    float* users = obs + 6;
+    const std::uint8_t* served = served_.data();
+    const double sensing = sensing_db_, scale = inv_snr_scale_;
+    const int N = user_count_;
+    for (int n = 0; n < N; ++n) {  // branch-free
+      const double s = snr[n];
+      const bool observed = (served[n] == 0) & (s >= sensing);
+      const float d = static_cast<float>(std::min(std::max(s * scale, -1.0), 1.0));
+      users[3 * n] = observed ? d : 0.0f;
+      users[3 * n + 1] = static_cast<float>(observed);
+      users[3 * n + 2] = static_cast<float>(cand[n]);
+    }
+    // Slots beyond N stay 0 (set at reset).
+  }
+}
+
+StepView UavbsEnv::view() const {
+  StepView view;
+  view.observations = observations_;
+  view.action_masks = masks_;
+  view.rewards = rewards_;
+  view.state = observations_;  // the state is the concatenation of the observations
+  view.terminated = terminated_;
+  view.truncated = truncated_;
+  view.step = step_;
+  return view;
+}
+
+StepView UavbsEnv::reset(std::uint64_t seed) {
+  place_layout(seed);
+  user_count_ = static_cast<int>(users_.size());
+  columns_.assign(config_.building, users_);
+  const std::size_t M = uav_count_, N = user_count_;
+  for (std::size_t m = 0; m < M; ++m) grid_index_[m] = grid_index_of(regions_[m], positions_[m]);
+  step_ = 0;
+  terminated_ = truncated_ = false;
+  served_count_ = 0;
+  steps_to_full_ = -1;
+  std::fill(energy_.begin(), energy_.end(), battery_j_);
+  std::fill(spent_.begin(), spent_.end(), 0.0);
+  std::fill(total_reward_.begin(), total_reward_.end(), 0.0);
+  std::fill(active_slots_.begin(), active_slots_.end(), 0);
+  std::fill(grounded_.begin(), grounded_.end(), std::uint8_t{0});
+  std::fill(served_per_uav_.begin(), served_per_uav_.end(), 0);
+  served_.assign(N, 0);
+  served_by_.assign(N, -1);
+  request_of_user_.assign(N, -1);
+  path_loss_.assign(M * N, 0.0);
+  received_mw_.assign(M * N, 0.0);
+  snr_db_.assign(M * N, 0.0);
+  std::fill(candidate_.begin(), candidate_.end(), std::uint8_t{0});
+  std::fill(observations_.begin(), observations_.end(), 0.0f);
+  std::fill(rewards_.begin(), rewards_.end(), 0.0f);
+  std::fill(last_actions_.begin(), last_actions_.end(), 0);
+  std::fill(last_terms_.begin(), last_terms_.end(), RewardTerms{});
+  last_served_.clear();
+  last_requests_.clear();
+  trajectory_.clear();
+  action_history_.clear();
+  associations_.clear();
+  served_cumulative_.clear();
+  for (int m = 0; m < uav_count_; ++m) recompute_row(m);
+  trajectory_.insert(trajectory_.end(), positions_.begin(), positions_.end());
+  update_candidates_and_masks();
+  write_observations();
+  return view();
+}
+
+StepView UavbsEnv::step(std::span<const int> actions) {
+  if (terminated_ || truncated_) throw Error("uavbs: step() after the episode ended; call reset()");
+  check_joint_action(spec_, masks_, actions, step_);
+  const int M = uav_count_;
+  const bool flat = config_.action_space == ActionSpace::flat;
+  const bool potential_shaping = config_.shaping == RewardShaping::potential;
+  std::copy(actions.begin(), actions.end(), last_actions_.begin());
+  action_history_.insert(action_history_.end(), actions.begin(), actions.end());
+  if (potential_shaping)
+    for (int m = 0; m < M; ++m) potential_before_[m] = potential(m);
+
+  // 1. Requests at the current positions; requests outside C_m (flat space) are dropped, and the
+  // wrong mode costs zeta2. Duplicates: the higher SNR keeps the request (ties: lower index).
+  last_requests_.clear();
+  for (int m = 0; m < M; ++m) {
+    RewardTerms& terms = last_terms_[m];
+    terms = RewardTerms{};
+    served_now_[m] = 0;
+    const int action = actions[m];
+    const bool association_mode = candidate_count_[m] > 0;
+    if (action >= kMoveActionCount) {
+      const int user = action - kMoveActionCount;
+      if (!is_candidate(m, user)) {  // flat space only (dual masks it)
+        terms.zeta2 = config_.zeta2;
+        continue;
+      }
+      const int other = request_of_user_[user];
+      if (other >= 0) {
+        Request& kept = last_requests_[other];
+        if (snr_db(m, user) > snr_db(kept.uav, user)) kept.uav = m;  // ties keep the lower index
+        continue;
+      }
+      request_of_user_[user] = static_cast<int>(last_requests_.size());
+      last_requests_.push_back({m, user, 0.0, false});
+    } else if (flat && association_mode) {
+      terms.zeta2 = config_.zeta2;
+    }
+  }
+  // Requests in UAV order (duplicate resolution may have moved one to a later UAV).
+  std::sort(last_requests_.begin(), last_requests_.end(),
+            [](const Request& a, const Request& b) { return a.uav < b.uav; });
+
+  // 2-3. SINR of each remaining request with the others as interferers; the association rule.
+  const std::size_t L = last_requests_.size();
+  links_.resize(L);
+  link_sinr_.resize(L);
+  for (std::size_t i = 0; i < L; ++i) links_[i] = {last_requests_[i].uav, last_requests_[i].user};
+  if (L > 0) link_sinr_db(received_power_view(), links_, noise_mw_, link_sinr_);
+  bool all_feasible = true;
+  for (std::size_t i = 0; i < L; ++i) {
+    last_requests_[i].sinr_db = link_sinr_[i];
+    all_feasible &= link_sinr_[i] >= gamma_db_;
+  }
+
+  // 4. Serve.
+  last_served_.clear();
+  for (std::size_t i = 0; i < L; ++i) {
+    Request& request = last_requests_[i];
+    request_of_user_[request.user] = -1;
+    request.success = config_.association == AssociationRule::joint ? all_feasible : request.sinr_db >= gamma_db_;
+    if (!request.success) continue;
+    served_[request.user] = 1;
+    served_by_[request.user] = request.uav;
+    ++served_per_uav_[request.uav];
+    served_now_[request.uav] = 1;
+    ++served_count_;
+    last_served_.push_back(request.user);
+    last_terms_[request.uav].individual = feature(snr_db(request.uav, request.user));
+    const McsEntry* mcs = mcs_for_sinr(request.sinr_db);
+    associations_.push_back({step_, request.uav, request.user, request.sinr_db, mcs ? mcs->index : -1,
+                             data_rate_bps(mcs, config_.channel.bandwidth_mhz * 1e6) * 1e-6});
+  }
+  std::sort(last_served_.begin(), last_served_.end());
+  const double common = static_cast<double>(last_served_.size());
+
+  // 5. Moves, then energy.
+  for (int m = 0; m < M; ++m) {
+    moved_[m] = 0;
+    const int action = actions[m];
+    if (action >= 1 && action < kMoveActionCount) {
+      if (move_in_region(m, action)) {
+        for (int axis = 0; axis < 3; ++axis) grid_index_[m][axis] += kMoveDelta[action][axis];
+        positions_[m] = regions_[m].grid_point(grid_index_[m]);
+        moved_[m] = 1;
+      } else {
+        last_terms_[m].zeta1 = config_.zeta1;  // stays where it is, charged as hovering
+      }
+    }
+    if (!grounded_[m]) {
+      ++active_slots_[m];
+      const EnergyCharge charge = charge_energy(energy_[m], moved_[m] ? costs_.move_j : costs_.hover_j);
+      energy_[m] = charge.remaining_j;
+      spent_[m] += charge.spent_j;
+      last_terms_[m].energy = charge.spent_j / costs_.hover_j;
+      if (charge.remaining_j <= 0.0) grounded_[m] = 1;
+    }
+    if (moved_[m]) recompute_row(m);
+  }
+
+  ++step_;
+  terminated_ = served_count_ == user_count_;
+  truncated_ = !terminated_ && step_ >= config_.max_steps;
+  if (terminated_ && steps_to_full_ < 0) steps_to_full_ = step_;
+
+  // Rewards (eqs. 31-33).
+  const auto& w = config_.w;
+  for (int m = 0; m < M; ++m) {
+    RewardTerms& terms = last_terms_[m];
+    if (!served_now_[m])
+      terms.individual = potential_shaping ? config_.gamma * potential(m) - potential_before_[m] : potential(m);
+    terms.common = common;
+    const double reward = w[0] * terms.individual + w[1] * terms.common - w[2] * terms.zeta1 - w[3] * terms.zeta2 -
+                          w[4] * terms.energy - config_.time_penalty;
+    rewards_[m] = static_cast<float>(reward);
+    total_reward_[m] += reward;
+  }
+
+  served_cumulative_.push_back(static_cast<double>(served_count_));
+  trajectory_.insert(trajectory_.end(), positions_.begin(), positions_.end());
+  update_candidates_and_masks();
+  write_observations();
+  return view();
+}
+
+EpisodeMetrics UavbsEnv::metrics() const {
+  EpisodeMetrics metrics;
+  auto& s = metrics.scalars;
+  const double N = std::max(user_count_, 1);
+  s["served"] = served_count_;
+  s["connection_ratio"] = served_count_ / N;
+  s["steps_to_full"] = steps_to_full_ > 0 ? steps_to_full_ : std::numeric_limits<double>::quiet_NaN();
+  s["steps"] = step_;
+  const double window_s = config_.max_steps * config_.slot_s;
+  double energy_total = 0.0, power_sum = 0.0, active_sum = 0.0, reward_sum = 0.0;
+  for (int m = 0; m < uav_count_; ++m) {
+    const double power = spent_[m] / window_s;
+    const double active = active_slots_[m] > 0 ? spent_[m] / (active_slots_[m] * config_.slot_s) : 0.0;
+    s[fmt::format("energy_j_uav{}", m)] = spent_[m];
+    s[fmt::format("avg_power_w_uav{}", m)] = power;
+    s[fmt::format("avg_power_active_w_uav{}", m)] = active;
+    s[fmt::format("reward_total_agent{}", m)] = total_reward_[m];
+    s[fmt::format("served_by_uav{}", m)] = served_per_uav_[m];
+    energy_total += spent_[m];
+    power_sum += power;
+    active_sum += active;
+    reward_sum += total_reward_[m];
+  }
+  s["energy_total_j"] = energy_total;
+  s["avg_power_w"] = power_sum / uav_count_;
+  s["avg_power_active_w"] = active_sum / uav_count_;
+  s["reward_total_mean"] = reward_sum / uav_count_;
+  metrics.series["served_cumulative"] = served_cumulative_;
+  return metrics;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Registration
+
+namespace {
+
+ScenarioInfo uavbs_info() {
+  ScenarioInfo info;
+  info.name = "uavbs";
+  info.description =
+      "UAV base stations serving indoor users: floor-aware channel, joint SINR association, dual "
+      "movement/association actions (shared/docs/uavbs-scenario.md)";
+  info.params = uavbs_schema();
+  info.make = [](const config::Params& params, std::uint64_t seed) -> std::unique_ptr<MultiAgentEnv> {
+    return std::make_unique<UavbsEnv>(UavbsConfig::from_params(params), seed);
+  };
+  return info;
+}
+
+}  // namespace
+
+MARL_REGISTER_SCENARIO(uavbs_info);
+
+}  // namespace marl::uavbs

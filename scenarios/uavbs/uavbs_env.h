@@ -1,0 +1,253 @@
+#pragma once
+// The uavbs environment (shared/docs/uavbs-scenario.md, sections 1 and 4-8): M UAV base stations
+// around a building serve N indoor users with the dual movement/association action space of the
+// seed paper. The physics (geometry, path loss, SINR, MCS, energy) lives in the files beside
+// this one; this file composes them into episodes.
+//
+// Action index per agent (A = 7 + users.max_count): 0 hover, 1 +x, 2 -x, 3 +y, 4 -y, 5 +z,
+// 6 -z (one grid step), 7 + i "associate with user slot i".
+//
+// Observation per agent (eq. 29, length 6 + 3 N_max): [x, y, z] normalised over the agent's own
+// region, E_m / E0, t / T, (users served by this agent) / N, then per user slot i:
+// clip(SNR_dB / snr_scale, -1, 1) (0 when absent, served or below the sensing threshold), the
+// "observed" bit and the "candidate" bit (i in C_m). state = the M observations concatenated.
+//
+// Full-information view for non-learning baselines (CBBA, planners): dynamic_cast the
+// MultiAgentEnv to UavbsEnv and use the const accessors below. They describe the state after the
+// latest reset()/step() and stay valid until the next call.
+
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "framework/config/params.h"
+#include "framework/core/env.h"
+#include "framework/core/rng.h"
+#include "scenarios/uavbs/energy.h"
+#include "scenarios/uavbs/geometry.h"
+#include "scenarios/uavbs/mcs.h"
+#include "scenarios/uavbs/path_loss.h"
+#include "scenarios/uavbs/sinr.h"
+
+namespace marl::uavbs {
+
+enum class LayoutMode { fixed, per_episode };
+enum class ActionSpace { dual, flat };
+enum class AssociationRule { joint, per_link };
+enum class RewardShaping { paper, potential };
+
+inline constexpr int kHover = 0;
+inline constexpr int kMoveActionCount = 7;  // hover + 6 moves; association slots follow
+
+// Every parameter of the scenario, resolved and validated (the [scenario] table).
+struct UavbsConfig {
+  Building building;
+  UserLayoutParams users;          // users.count, users.margin_m, users.height_m
+  int max_users = 40;              // users.max_count (N_max, pads the observation and actions)
+  LayoutMode layout = LayoutMode::fixed;  // users.layout
+  std::string layout_file;         // users.layout_file (resolved path, "" when none)
+  std::vector<Vec3> file_users_m;  // the users read from layout_file (empty when none)
+
+  int uav_count = 4;               // uav.count
+  RegionParams region;             // uav.grid_step_m, offsets, heights, start offset
+  std::vector<Vec3> start_positions_m;  // uav.start_positions (empty: drawn with the layout)
+  double battery_mah = 5870.0;     // uav.battery_mah
+  double battery_v = 15.2;         // uav.battery_v
+  bool mask_out_of_region = false; // uav.mask_out_of_region
+  double speed_mps = 20.0;         // uav.speed_mps
+
+  ChannelParams channel;           // channel.* (sinr_threshold_db already resolved from presets)
+  RotorcraftParams rotorcraft;     // energy.* (Table IV)
+  MoveEnergyModel move_model = MoveEnergyModel::paper;  // energy.move_model
+
+  int max_steps = 60;              // episode.max_steps (T)
+  double slot_s = 30.0;            // episode.slot_s (delta_t)
+
+  ActionSpace action_space = ActionSpace::dual;  // action_space
+  bool allow_hover_in_association = false;       // dual.allow_hover_in_association
+  AssociationRule association = AssociationRule::joint;  // association.rule
+
+  RewardShaping shaping = RewardShaping::paper;  // reward.shaping
+  std::array<double, 5> w = {1.0, 1.0, 1.0, 1.0, 0.1};  // reward.w = [w1..w5]
+  double zeta1 = 1.0;              // reward.zeta1: value of the out-of-region term
+  double zeta2 = 1.0;              // reward.zeta2: value of the wrong-mode term
+  double time_penalty = 0.0;       // reward.time_penalty (w6)
+  double gamma = 0.99;             // reward.gamma (potential shaping)
+  double snr_scale_db = 60.0;      // observation.snr_scale_db (D = clip(SNR_dB / scale, -1, 1))
+
+  double battery_j() const { return battery_energy_j(battery_mah, battery_v); }
+  int action_count() const { return kMoveActionCount + max_users; }
+  int obs_dim() const { return 6 + 3 * max_users; }
+
+  // Reads and validates the [scenario] table; cross-key errors name the key and where it was set.
+  static UavbsConfig from_params(const config::Params& params);
+};
+
+const config::Schema& uavbs_schema();
+
+// Reads a layout CSV (header "x,y,z", one user per row); errors name the file and line.
+std::vector<Vec3> read_layout_file(const std::string& path);
+
+// One association request of a slot, after duplicate removal (the trace's "requests").
+struct Request {
+  int uav = 0;
+  int user = 0;
+  double sinr_db = 0.0;
+  bool success = false;
+};
+
+// One successful association (section 8: the SINR, MCS and rate of every association).
+struct Association {
+  int slot = 0;  // 0-based slot index
+  int uav = 0;
+  int user = 0;
+  double sinr_db = 0.0;
+  int mcs = -1;  // -1: below the table
+  double rate_mbps = 0.0;
+};
+
+// The unweighted terms of eq. (33) for one agent and slot.
+struct RewardTerms {
+  double individual = 0.0;  // r_m (or the potential difference)
+  double common = 0.0;      // r_c
+  double zeta1 = 0.0;       // out-of-region term (reward.zeta1 when incurred, else 0)
+  double zeta2 = 0.0;       // wrong-mode term (reward.zeta2 when incurred, else 0)
+  double energy = 0.0;      // p_e = energy spent / (P_h * delta_t)
+};
+
+class UavbsEnv final : public MultiAgentEnv {
+ public:
+  // `run_seed` draws the fixed layout (users.layout = "fixed").
+  UavbsEnv(UavbsConfig config, std::uint64_t run_seed);
+
+  const EnvSpec& spec() const override { return spec_; }
+  StepView reset(std::uint64_t seed) override;
+  StepView step(std::span<const int> actions) override;
+  EpisodeMetrics metrics() const override;
+
+  // ---- Full-information, read-only view (baselines, traces, tests) -------------------------
+  const UavbsConfig& config() const { return config_; }
+  const Building& building() const { return config_.building; }
+  const ChannelParams& channel_params() const { return config_.channel; }
+  const PathLossModel& path_loss_model() const { return *model_; }
+  const std::vector<OperationalRegion>& regions() const { return regions_; }
+  int uav_count() const { return uav_count_; }
+  int user_count() const { return user_count_; }  // N of the current layout (<= N_max)
+  int max_users() const { return config_.max_users; }
+  int step_index() const { return step_; }         // slots taken in this episode
+  bool terminated() const { return terminated_; }
+  bool truncated() const { return truncated_; }
+
+  std::span<const Vec3> uav_positions_m() const { return positions_; }
+  std::span<const std::array<int, 3>> uav_grid_indices() const { return grid_index_; }
+  std::span<const Vec3> user_positions_m() const { return users_; }
+  const UserColumns& user_columns() const { return columns_; }
+  std::span<const std::uint8_t> served() const { return served_; }       // per user, 1 = served
+  std::span<const int> served_by() const { return served_by_; }          // UAV index or -1
+  std::span<const double> energy_j() const { return energy_; }           // remaining per UAV
+  std::span<const std::uint8_t> grounded() const { return grounded_; }   // per UAV
+  double battery_j() const { return battery_j_; }                        // E0
+  double hover_energy_j() const { return costs_.hover_j; }               // P_h * delta_t
+  double move_energy_j() const { return costs_.move_j; }
+  // Current channel matrices [M x N], row-major (row m = UAV m, stride user_count()).
+  std::span<const double> path_loss_db() const { return path_loss_; }
+  std::span<const double> received_power_mw() const { return received_mw_; }
+  std::span<const double> snr_db() const { return snr_db_; }
+  double snr_db(int uav, int user) const { return snr_db_[static_cast<std::size_t>(uav) * user_count_ + user]; }
+  ReceivedPowerView received_power_view() const {
+    return ReceivedPowerView(received_mw_.data(), uav_count_, user_count_, user_count_);
+  }
+  double noise_mw() const { return noise_mw_; }
+  // Candidate set C_m as a bit per user slot [M x N_max].
+  std::span<const std::uint8_t> candidates() const { return candidate_; }
+  bool is_candidate(int uav, int user) const {
+    return candidate_[static_cast<std::size_t>(uav) * config_.max_users + user] != 0;
+  }
+  // The masks of the current step [M x A] (as in the StepView).
+  std::span<const std::uint8_t> action_masks() const { return masks_; }
+  // Recomputes the candidate sets, masks and observations from the current state, exactly as
+  // the end of step() does (for benchmarks; the returned view is the same as the last one).
+  StepView refresh_observations() {
+    update_candidates_and_masks();
+    write_observations();
+    return view();
+  }
+  // Whether the move `action` (1..6) of `uav` stays inside its region.
+  bool move_in_region(int uav, int action) const;
+
+  // ---- Records (rollout trace, metrics) ----------------------------------------------------
+  // Of the latest step: the joint action, the requests after duplicate removal in UAV order,
+  // the users served (ascending), the reward terms and totals per agent.
+  std::span<const int> last_actions() const { return last_actions_; }
+  std::span<const Request> last_requests() const { return last_requests_; }
+  std::span<const int> last_served() const { return last_served_; }
+  std::span<const RewardTerms> last_reward_terms() const { return last_terms_; }
+  std::span<const float> last_rewards() const { return rewards_; }
+  // Of the whole episode: positions after each slot, flat [slot * M + uav] with slot 0 = after
+  // the reset (step_index() + 1 slots), the joint actions per slot [slot * M + uav], and every
+  // association in order.
+  std::span<const Vec3> trajectory() const { return trajectory_; }
+  std::span<const int> action_history() const { return action_history_; }
+  std::span<const Association> associations() const { return associations_; }
+  std::span<const double> energy_spent_j() const { return spent_; }     // per UAV, this episode
+  std::span<const double> total_rewards() const { return total_reward_; }  // per agent, this episode
+
+ private:
+  void place_layout(std::uint64_t seed);
+  void recompute_row(int uav);
+  void update_candidates_and_masks();
+  void write_observations();
+  double potential(int uav) const;  // max D over the unserved users this UAV observes
+  double feature(double snr_db) const;
+  StepView view() const;
+
+  UavbsConfig config_;
+  EnvSpec spec_;
+  std::unique_ptr<PathLossModel> model_;
+  std::vector<OperationalRegion> regions_;
+  Layout fixed_layout_;
+  int uav_count_ = 0, user_count_ = 0, action_count_ = 0, obs_dim_ = 0;
+  double battery_j_ = 0.0, noise_mw_ = 0.0, gamma_db_ = 0.0, sensing_db_ = 0.0, inv_snr_scale_ = 0.0;
+  SlotEnergyCosts costs_;
+
+  // Episode state.
+  int step_ = 0;
+  bool terminated_ = false, truncated_ = false;
+  int served_count_ = 0;
+  int steps_to_full_ = -1;
+  std::vector<Vec3> users_;
+  UserColumns columns_;
+  std::vector<Vec3> positions_;
+  std::vector<std::array<int, 3>> grid_index_;
+  std::vector<double> energy_, spent_, total_reward_;
+  std::vector<int> active_slots_;
+  std::vector<std::uint8_t> grounded_;
+  std::vector<std::uint8_t> served_;
+  std::vector<int> served_by_, served_per_uav_;
+  std::vector<double> path_loss_, received_mw_, snr_db_;
+  std::vector<std::uint8_t> candidate_;
+  std::vector<int> candidate_count_;
+
+  // Output buffers.
+  std::vector<float> observations_, rewards_;
+  std::vector<std::uint8_t> masks_;
+
+  // Step scratch and records (reserved at construction; no allocation in step()).
+  std::vector<int> last_actions_, last_served_;
+  std::vector<Request> last_requests_;
+  std::vector<Link> links_;
+  std::vector<double> link_sinr_;
+  std::vector<int> request_of_user_;
+  std::vector<RewardTerms> last_terms_;
+  std::vector<std::uint8_t> moved_, served_now_;
+  std::vector<double> potential_before_;
+  std::vector<Vec3> trajectory_;
+  std::vector<int> action_history_;
+  std::vector<Association> associations_;
+  std::vector<double> served_cumulative_;
+};
+
+}  // namespace marl::uavbs

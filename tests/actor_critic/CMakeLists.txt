@@ -1,0 +1,2 @@
+marl_add_test(marl_actor_critic_tests SOURCES test_ac_units.cc test_spread.cc test_ac_learning.cc)
+target_link_libraries(marl_actor_critic_tests PRIVATE marl_torch)

@@ -1,0 +1,251 @@
+// Unit tests of the actor-critic learners (iac, maddpg): the masked softmax policy and its
+// gradient, the straight-through Gumbel-Softmax, the critics' input assembly, the return
+// estimates, soft target updates and checkpoint round trips.
+
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include <array>
+
+#include "algorithms/iac/iac_learner.h"
+#include "algorithms/maddpg/maddpg_learner.h"
+#include "framework/core/archive.h"
+#include "framework/core/registry.h"
+#include "framework/train/experiment.h"
+#include "framework/train/trainer.h"
+
+namespace marl {
+namespace {
+
+using algorithms::critic_input;
+using algorithms::critic_inputs_with_own_actions;
+using algorithms::global_critic_input;
+using algorithms::gumbel_noise;
+using algorithms::gumbel_softmax_st;
+
+// A learner and its environment, built from a test config (plus overrides).
+struct Built {
+  Experiment experiment;
+  std::unique_ptr<MultiAgentEnv> env;
+  std::unique_ptr<Learner> learner;
+};
+
+Built build(const std::string& config, const std::vector<std::string>& sets) {
+  Built b{load_experiment(config, sets), nullptr, nullptr};
+  b.env = b.experiment.scenario->make(b.experiment.scenario_params, b.experiment.seed);
+  LearnerContext context;
+  context.seed = b.experiment.seed;
+  context.total_episodes = b.experiment.trainer.episodes;
+  b.learner = b.experiment.algorithm->make(b.env->spec(), b.experiment.algo_params, context);
+  return b;
+}
+
+TEST(ActorCritic, MaskedSoftmaxPolicyGivesIllegalActionsZeroProbabilityAndGradient) {
+  torch::manual_seed(0);
+  const torch::Tensor logits = torch::randn({2, 4, 5}).set_requires_grad(true);
+  const torch::Tensor mask = torch::tensor({1, 0, 1, 0, 1}, torch::kUInt8).expand({2, 4, 5}).contiguous();
+  const torch::Tensor p = nn::masked_softmax(logits, mask);
+  EXPECT_TRUE(torch::allclose(p.sum(-1), torch::ones({2, 4})));
+  EXPECT_EQ(p.index({"...", 1}).abs().max().item<float>(), 0.0f);
+  EXPECT_EQ(p.index({"...", 3}).abs().max().item<float>(), 0.0f);
+  // Policy-gradient and entropy terms as the IAC loss forms them.
+  const torch::Tensor actions = torch::tensor({0, 2, 4, 2}, torch::kLong).expand({2, 4});
+  const torch::Tensor log_p = nn::masked_log_softmax(logits, mask).gather(2, actions.unsqueeze(-1)).squeeze(-1);
+  const torch::Tensor loss = -(log_p * torch::randn({2, 4})).sum() - nn::masked_entropy(logits, mask).sum() +
+                             (p * torch::randn({2, 4, 5})).sum();
+  loss.backward();
+  const torch::Tensor grad = logits.grad();
+  EXPECT_TRUE(torch::isfinite(grad).all().item<bool>());
+  EXPECT_EQ(grad.index({"...", 1}).abs().max().item<float>(), 0.0f);
+  EXPECT_EQ(grad.index({"...", 3}).abs().max().item<float>(), 0.0f);
+  EXPECT_GT(grad.index({"...", 0}).abs().max().item<float>(), 0.0f);
+}
+
+TEST(ActorCritic, IacSamplesOnlyLegalActionsAndItsPolicyIsMasked) {
+  auto b = build("configs/tests/climbing_iac.toml", {});
+  auto& iac = dynamic_cast<algorithms::IacLearner&>(*b.learner);
+  std::vector<float> obs(b.env->spec().observation_size(), 0.0f);
+  std::vector<std::uint8_t> masks = {0, 1, 1, 1, 0, 1};
+  std::vector<float> rewards(2, 0.0f);
+  StepView view;
+  view.observations = obs;
+  view.action_masks = masks;
+  view.rewards = rewards;
+  Rng rng(3);
+  std::vector<int> actions(2);
+  std::array<int, 6> counts{};
+  for (int i = 0; i < 2000; ++i) {
+    iac.act(view, ActMode::Explore, rng, actions);
+    ++counts[actions[0]];
+    ++counts[3 + actions[1]];
+  }
+  EXPECT_EQ(counts[0], 0);
+  EXPECT_EQ(counts[4], 0);
+  EXPECT_GT(counts[1], 0);
+  EXPECT_GT(counts[2], 0);
+  iac.act(view, ActMode::Greedy, rng, actions);
+  EXPECT_NE(actions[0], 0);
+  EXPECT_NE(actions[1], 1);
+  torch::NoGradGuard no_grad;
+  const auto p = iac.policy(torch::zeros({2, 1, b.env->spec().obs_dim}),
+                            torch::tensor({0, 1, 1, 1, 0, 1}, torch::kUInt8).view({2, 1, 3}));
+  EXPECT_EQ(p[0][0][0].item<float>(), 0.0f);
+  EXPECT_EQ(p[1][0][1].item<float>(), 0.0f);
+}
+
+TEST(ActorCritic, StraightThroughGumbelSoftmaxIsOneHotLegalAndPassesGradients) {
+  torch::manual_seed(1);
+  const int agents = 3, batch = 64, actions = 6;
+  const torch::Tensor logits = (3 * torch::randn({agents, batch, actions})).set_requires_grad(true);
+  torch::Tensor mask = torch::rand({agents, batch, actions}) < 0.5;
+  mask.index_put_({"...", 2}, true);  // at least one legal action per row
+  mask = mask.to(torch::kUInt8);
+  Rng rng(5);
+  const torch::Tensor noise = gumbel_noise(rng, {agents, batch, actions});
+  const torch::Tensor y = gumbel_softmax_st(logits, mask, noise, 0.7);
+  // Forward: one-hot, on a legal action, the legal argmax of logits + noise.
+  const torch::Tensor hot = y.detach();
+  EXPECT_TRUE(torch::allclose(hot.sum(-1), torch::ones({agents, batch}), 0, 1e-6));
+  EXPECT_TRUE(torch::allclose(std::get<0>(hot.max(-1)), torch::ones({agents, batch}), 0, 1e-6));
+  EXPECT_EQ((hot * (1 - mask.to(torch::kFloat))).abs().max().item<float>(), 0.0f);
+  const torch::Tensor expected = nn::masked_argmax(logits.detach() + noise, mask);
+  EXPECT_TRUE(torch::equal(hot.argmax(-1), expected));
+  // Backward: the relaxed softmax's gradient reaches the legal logits, none the illegal ones.
+  (y * torch::randn({agents, batch, actions})).sum().backward();
+  const torch::Tensor grad = logits.grad();
+  EXPECT_GT(grad.abs().sum().item<float>(), 0.0f);
+  EXPECT_EQ((grad * (1 - mask.to(torch::kFloat))).abs().max().item<float>(), 0.0f);
+  // The noise draws are reproducible from the seed.
+  Rng again(5);
+  EXPECT_TRUE(torch::equal(noise, gumbel_noise(again, {agents, batch, actions})));
+}
+
+TEST(ActorCritic, CriticInputIsGlobalStateThenJointOneHotActionsInAgentOrder) {
+  const int agents = 3, batch = 2, actions = 4, obs = 2, state_dim = 5;
+  const torch::Tensor state = torch::arange(batch * state_dim, torch::kFloat).view({batch, state_dim});
+  const torch::Tensor chosen = torch::tensor({{1, 3}, {0, 2}, {3, 3}}, torch::kLong);  // [N, B]
+  const torch::Tensor joint = torch::one_hot(chosen, actions).to(torch::kFloat);
+  const torch::Tensor observations = torch::arange(agents * batch * obs, torch::kFloat).view({agents, batch, obs});
+  const torch::Tensor global = global_critic_input(observations, state);
+  EXPECT_TRUE(torch::equal(global, state));
+  const torch::Tensor x = critic_input(global, joint);
+  ASSERT_EQ(x.sizes(), (std::vector<std::int64_t>{batch, state_dim + agents * actions}));
+  for (int b = 0; b < batch; ++b) {
+    for (int s = 0; s < state_dim; ++s) EXPECT_EQ(x[b][s].item<float>(), state[b][s].item<float>());
+    for (int agent = 0; agent < agents; ++agent)
+      for (int a = 0; a < actions; ++a)
+        EXPECT_EQ(x[b][state_dim + agent * actions + a].item<float>(), chosen[agent][b].item<std::int64_t>() == a ? 1.f : 0.f)
+            << "batch " << b << " agent " << agent << " action " << a;
+  }
+  // Without a state: all observations, agent 0 first.
+  const torch::Tensor fallback = global_critic_input(observations, torch::Tensor());
+  ASSERT_EQ(fallback.sizes(), (std::vector<std::int64_t>{batch, agents * obs}));
+  for (int b = 0; b < batch; ++b)
+    for (int agent = 0; agent < agents; ++agent)
+      for (int o = 0; o < obs; ++o)
+        EXPECT_EQ(fallback[b][agent * obs + o].item<float>(), observations[agent][b][o].item<float>());
+  // The actors' inputs: member i carries its own (relaxed) action in slot i.
+  const torch::Tensor own = torch::full({agents, batch, actions}, 0.25f);
+  const torch::Tensor xs = critic_inputs_with_own_actions(global, joint, own);
+  ASSERT_EQ(xs.sizes(), (std::vector<std::int64_t>{agents, batch, state_dim + agents * actions}));
+  for (int m = 0; m < agents; ++m)
+    for (int b = 0; b < batch; ++b) {
+      for (int s = 0; s < state_dim; ++s) EXPECT_EQ(xs[m][b][s].item<float>(), state[b][s].item<float>());
+      for (int agent = 0; agent < agents; ++agent)
+        for (int a = 0; a < actions; ++a) {
+          const float want = agent == m ? 0.25f : (chosen[agent][b].item<std::int64_t>() == a ? 1.f : 0.f);
+          EXPECT_EQ(xs[m][b][state_dim + agent * actions + a].item<float>(), want);
+        }
+    }
+}
+
+TEST(ActorCritic, SegmentReturnsAreNStepOrMonteCarloAndStopAtTerminals) {
+  const std::vector<float> r = {1, 2, 3, 4};
+  const std::vector<float> v = {10, 20, 30, 40};  // V(o_{t+1})
+  const std::vector<std::uint8_t> none = {0, 0, 0, 0};
+  const double g = 0.5;
+  // Monte-Carlo to the end of the segment, bootstrapped from V at the cut.
+  auto mc = algorithms::segment_returns(r, v, none, g, 0);
+  EXPECT_FLOAT_EQ(mc[3], 4 + 0.5f * 40);
+  EXPECT_FLOAT_EQ(mc[0], 1 + 0.5f * 2 + 0.25f * 3 + 0.125f * 4 + 0.0625f * 40);
+  // Two-step returns.
+  auto two = algorithms::segment_returns(r, v, none, g, 2);
+  EXPECT_FLOAT_EQ(two[0], 1 + 0.5f * 2 + 0.25f * 20);
+  EXPECT_FLOAT_EQ(two[2], 3 + 0.5f * 4 + 0.25f * 40);
+  EXPECT_FLOAT_EQ(two[3], 4 + 0.5f * 40);
+  // A terminal transition ends the sum without a bootstrap.
+  auto terminal = algorithms::segment_returns(r, v, {0, 1, 0, 0}, g, 0);
+  EXPECT_FLOAT_EQ(terminal[0], 1 + 0.5f * 2);
+  EXPECT_FLOAT_EQ(terminal[1], 2);
+}
+
+TEST(ActorCritic, MaddpgTargetsStartEqualAndFollowBySoftUpdates) {
+  auto b = build("configs/tests/spread_maddpg.toml", {"algo.replay.warmup=50", "algo.batch_size=32", "algo.tau=0.1",
+                                                       "algo.train_every=1000000"});
+  auto& maddpg = dynamic_cast<algorithms::MaddpgLearner&>(*b.learner);
+  auto params = [](nn::BatchedMlp& net) {
+    std::vector<torch::Tensor> copies;
+    for (const auto& p : net->parameters()) copies.push_back(p.detach().clone());
+    return copies;
+  };
+  const auto actor0 = params(maddpg.actor()), target_actor0 = params(maddpg.target_actor());
+  const auto critic0 = params(maddpg.critic()), target_critic0 = params(maddpg.target_critic());
+  for (std::size_t i = 0; i < actor0.size(); ++i) EXPECT_TRUE(torch::equal(actor0[i], target_actor0[i]));
+  for (std::size_t i = 0; i < critic0.size(); ++i) EXPECT_TRUE(torch::equal(critic0[i], target_critic0[i]));
+  Rng rng(1);
+  for (int e = 0; e < 3; ++e) run_episode(*b.env, maddpg, ActMode::Explore, rng, 100 + e, true);
+  ASSERT_GE(maddpg.buffer().size(), 50u);
+  maddpg.update();
+  const auto actor1 = params(maddpg.actor()), target_actor1 = params(maddpg.target_actor());
+  const auto critic1 = params(maddpg.critic()), target_critic1 = params(maddpg.target_critic());
+  bool actor_moved = false, critic_moved = false;
+  for (std::size_t i = 0; i < actor1.size(); ++i) {
+    actor_moved |= !torch::equal(actor1[i], actor0[i]);
+    EXPECT_TRUE(torch::allclose(target_actor1[i], 0.1 * actor1[i] + 0.9 * target_actor0[i], 1e-5, 1e-6));
+  }
+  for (std::size_t i = 0; i < critic1.size(); ++i) {
+    critic_moved |= !torch::equal(critic1[i], critic0[i]);
+    EXPECT_TRUE(torch::allclose(target_critic1[i], 0.1 * critic1[i] + 0.9 * target_critic0[i], 1e-5, 1e-6));
+  }
+  EXPECT_TRUE(actor_moved);
+  EXPECT_TRUE(critic_moved);
+}
+
+// Trains a learner for a few episodes, checkpoints it into a second learner, then runs both on
+// the same episodes and exploration stream: they must act and learn identically.
+void expect_round_trip(const std::string& config, const std::vector<std::string>& sets) {
+  auto a = build(config, sets);
+  auto b = build(config, sets);
+  Rng rng(11);
+  for (int e = 0; e < 6; ++e) {
+    run_episode(*a.env, *a.learner, ActMode::Explore, rng, 200 + e, true);
+    a.learner->end_episode();
+  }
+  BinaryWriter writer;
+  a.learner->save(writer);
+  BinaryReader reader(writer.bytes(), "test checkpoint");
+  b.learner->load(reader);
+  Rng rng_b = rng;
+  for (int e = 0; e < 4; ++e) {
+    const auto ra = run_episode(*a.env, *a.learner, ActMode::Explore, rng, 300 + e, true);
+    const auto rb = run_episode(*b.env, *b.learner, ActMode::Explore, rng_b, 300 + e, true);
+    EXPECT_EQ(ra.return_mean, rb.return_mean) << "episode " << e;
+    EXPECT_EQ(ra.update_means, rb.update_means) << "episode " << e;
+    EXPECT_EQ(a.learner->end_episode(), b.learner->end_episode()) << "episode " << e;
+  }
+  const auto ea = evaluate(*a.env, *a.learner, 1000, 3), eb = evaluate(*b.env, *b.learner, 1000, 3);
+  for (std::size_t i = 0; i < ea.size(); ++i) EXPECT_EQ(ea[i].return_mean, eb[i].return_mean);
+  // (Torch's module archives are not byte-reproducible, so the comparison is behavioural.)
+}
+
+TEST(ActorCritic, IacCheckpointRoundTripContinuesIdentically) {
+  expect_round_trip("configs/tests/spread_iac.toml", {"algo.update_every=10"});
+}
+
+TEST(ActorCritic, MaddpgCheckpointRoundTripContinuesIdentically) {
+  expect_round_trip("configs/tests/spread_maddpg.toml", {"algo.replay.warmup=60", "algo.batch_size=16",
+                                                        "algo.epsilon.start=0.3"});
+}
+
+}  // namespace
+}  // namespace marl

@@ -1,0 +1,545 @@
+// The uavbs environment: slot resolution, masks, regions, energy, rewards, episodes, layouts,
+// observations, metrics and the environment contract (shared/docs/uavbs-scenario.md 1, 4-8).
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <cmath>
+#include <cstdlib>
+#include <new>
+#include <fmt/format.h>
+#include <memory>
+
+#include "framework/cli/check_env.h"
+#include "framework/config/loader.h"
+#include "framework/core/error.h"
+#include "framework/core/registry.h"
+#include "framework/train/experiment.h"
+#include "scenarios/uavbs/uavbs_env.h"
+#include "tests/framework/test_helpers.h"
+
+// Heap allocations so far (alloc_counter.cc replaces operator new).
+long heap_allocations();
+
+namespace marl::uavbs {
+namespace {
+
+using ::testing::HasSubstr;
+using marl::testing::error_of;
+using marl::testing::TempDir;
+
+config::Params scenario_params(const std::vector<std::string>& sets) {
+  const ScenarioInfo& info = registries().scenarios.get("uavbs");
+  config::Table table;
+  config::apply_overrides(table, sets);
+  return validate_scenario_table(info, table);
+}
+
+std::unique_ptr<UavbsEnv> make_env(const std::vector<std::string>& sets, std::uint64_t run_seed = 1) {
+  return std::make_unique<UavbsEnv>(UavbsConfig::from_params(scenario_params(sets)), run_seed);
+}
+
+// A scene from explicit user positions (a temporary layout file) and UAV start positions.
+struct Scene {
+  TempDir dir;
+  std::unique_ptr<UavbsEnv> env;
+  Scene(const std::string& users_csv, const std::string& starts, int uav_count, std::vector<std::string> sets = {}) {
+    const auto file = dir.write("users.csv", "x,y,z\n" + users_csv);
+    sets.push_back("users.layout_file=\"" + file.string() + "\"");
+    sets.push_back("uav.start_positions=" + starts);
+    sets.push_back("uav.count=" + std::to_string(uav_count));
+    env = make_env(sets);
+    env->reset(0);
+  }
+};
+
+std::vector<int> legal_actions(const UavbsEnv& env, int agent) {
+  std::vector<int> legal;
+  const int A = env.spec().num_actions;
+  for (int a = 0; a < A; ++a)
+    if (env.action_masks()[agent * A + a]) legal.push_back(a);
+  return legal;
+}
+
+TEST(UavbsEnv, SpecFollowsTheDefaults) {
+  auto env = make_env({});
+  const EnvSpec& spec = env->spec();
+  EXPECT_EQ(spec.num_agents, 4);
+  EXPECT_EQ(spec.obs_dim, 126);
+  EXPECT_EQ(spec.num_actions, 47);
+  EXPECT_EQ(spec.state_dim, 4 * 126);
+  EXPECT_EQ(spec.horizon, 60);
+  EXPECT_FALSE(spec.seed_dependent);  // fixed layout
+  EXPECT_NEAR(env->battery_j(), 321206.4, 1e-6);
+  EXPECT_NEAR(env->hover_energy_j(), 128.920 * 30, 0.05);
+  EXPECT_NEAR(env->move_energy_j(), 170.330 * 30, 0.05);
+  EXPECT_NEAR(env->channel_params().sinr_threshold_db, -4.4, 1e-12);
+  const StepView view = env->reset(3);
+  EXPECT_EQ(view.observations.size(), 4u * 126);
+  EXPECT_EQ(view.state.size(), 4u * 126);
+  EXPECT_EQ(env->user_count(), 40);
+}
+
+TEST(UavbsEnv, ThresholdPresetOverridesTheNumber) {
+  EXPECT_NEAR(make_env({"channel.sinr_threshold=16qam"})->channel_params().sinr_threshold_db, 4.2, 1e-12);
+  EXPECT_NEAR(make_env({"channel.sinr_threshold=64qam", "channel.sinr_threshold_db=0"})->channel_params().sinr_threshold_db,
+              10.0, 1e-12);
+  EXPECT_THAT(error_of([] { make_env({"channel.sinr_threshold_db=-10"}); }), HasSubstr("sensing_snr_db"));
+}
+
+// Two UAVs request the same user: the higher SNR keeps the request; ties go to the lower index.
+TEST(UavbsEnv, DuplicateRequestsKeepTheHigherSnr) {
+  // East UAV 20 m from the facade, north UAV 5 m: the north one is closer and keeps the user.
+  Scene scene("35,35,1\n", "[[60,35,2.5],[35,45,2.5]]", 2);
+  UavbsEnv& env = *scene.env;
+  ASSERT_TRUE(env.is_candidate(0, 0));
+  ASSERT_TRUE(env.is_candidate(1, 0));
+  ASSERT_GT(env.snr_db(1, 0), env.snr_db(0, 0));
+  env.step(std::vector<int>{7, 7});
+  ASSERT_EQ(env.last_requests().size(), 1u);
+  EXPECT_EQ(env.last_requests()[0].uav, 1);
+  EXPECT_TRUE(env.last_requests()[0].success);
+  EXPECT_EQ(env.served_by()[0], 1);
+  EXPECT_TRUE(env.terminated());
+  EXPECT_EQ(env.last_reward_terms()[1].individual, std::clamp(env.snr_db(1, 0) / 60.0, -1.0, 1.0));
+
+  // Symmetric positions: equal SNR, the lower index keeps it.
+  Scene tie("35,35,1\n", "[[45,35,2.5],[35,45,2.5]]", 2);
+  ASSERT_EQ(tie.env->snr_db(0, 0), tie.env->snr_db(1, 0));
+  tie.env->step(std::vector<int>{7, 7});
+  ASSERT_EQ(tie.env->last_requests().size(), 1u);
+  EXPECT_EQ(tie.env->last_requests()[0].uav, 0);
+}
+
+// User 0 near the east UAV but also heard well there from user 1 near the north-east corner:
+// at the 64QAM threshold the east link fails under interference, the north link succeeds.
+TEST(UavbsEnv, JointRuleIsAllOrNothingPerLinkIsNot) {
+  const std::string users = "35,20,1\n39,39,1\n";
+  const std::string starts = "[[45,20,2.5],[40,45,2.5]]";
+  for (const std::string rule : {"joint", "per_link"}) {
+    Scene scene(users, starts, 2, {"channel.sinr_threshold=64qam", "association.rule=" + rule});
+    UavbsEnv& env = *scene.env;
+    ASSERT_TRUE(env.is_candidate(0, 0));
+    ASSERT_TRUE(env.is_candidate(1, 1));
+    const std::vector<Link> links = {{0, 0}, {1, 1}};
+    std::vector<double> sinr(2);
+    link_sinr_db(env.received_power_view(), links, env.noise_mw(), sinr);
+    ASSERT_LT(sinr[0], 10.0);
+    ASSERT_GE(sinr[1], 10.0);
+    env.step(std::vector<int>{7, 8});
+    ASSERT_EQ(env.last_requests().size(), 2u);
+    EXPECT_EQ(env.last_requests()[0].uav, 0);
+    EXPECT_DOUBLE_EQ(env.last_requests()[0].sinr_db, sinr[0]);
+    EXPECT_DOUBLE_EQ(env.last_requests()[1].sinr_db, sinr[1]);
+    EXPECT_FALSE(env.last_requests()[0].success);
+    if (rule == "joint") {
+      EXPECT_FALSE(env.last_requests()[1].success);
+      EXPECT_TRUE(env.last_served().empty());
+      EXPECT_EQ(env.last_reward_terms()[0].common, 0.0);
+    } else {
+      EXPECT_TRUE(env.last_requests()[1].success);
+      ASSERT_EQ(env.last_served().size(), 1u);
+      EXPECT_EQ(env.last_served()[0], 1);
+      EXPECT_EQ(env.last_reward_terms()[0].common, 1.0);
+      EXPECT_EQ(env.last_reward_terms()[1].common, 1.0);
+      ASSERT_EQ(env.associations().size(), 1u);
+      EXPECT_EQ(env.associations()[0].mcs, mcs_for_sinr(sinr[1])->index);
+      EXPECT_GT(env.associations()[0].rate_mbps, 0.0);
+    }
+    // A single request has no interferer: its SINR is its SNR.
+    Scene alone(users, starts, 2, {"channel.sinr_threshold=64qam", "association.rule=" + rule,
+                                   "dual.allow_hover_in_association=true"});
+    alone.env->step(std::vector<int>{7, 0});
+    ASSERT_EQ(alone.env->last_requests().size(), 1u);
+    EXPECT_NEAR(alone.env->last_requests()[0].sinr_db, alone.env->snr_db(0, 0), 1e-9);
+    EXPECT_TRUE(alone.env->last_requests()[0].success);
+  }
+}
+
+TEST(UavbsEnv, DualMasksFollowTheCandidateSet) {
+  // UAV 0 hears the user (association mode); UAV 1 does not at a 60 dB threshold... use a
+  // high threshold and one near user so that only UAV 0 is in association mode.
+  Scene scene("39,20,1\n5,5,46\n", "[[45,20,2.5],[20,60,47.5]]", 2,
+              {"channel.sinr_threshold_db=55", "users.max_count=5"});
+  UavbsEnv& env = *scene.env;
+  ASSERT_TRUE(env.is_candidate(0, 0));
+  ASSERT_FALSE(env.is_candidate(1, 0));
+  ASSERT_FALSE(env.is_candidate(1, 1));
+  EXPECT_EQ(env.spec().num_actions, 12);
+  std::vector<int> expected0;
+  for (int i = 0; i < 2; ++i)
+    if (env.is_candidate(0, i)) expected0.push_back(7 + i);
+  EXPECT_EQ(legal_actions(env, 0), expected0);
+  EXPECT_EQ(legal_actions(env, 1), (std::vector<int>{0, 1, 2, 3, 4, 5, 6}));
+  // allow_hover_in_association adds hover to association mode.
+  Scene hover("39,20,1\n5,5,46\n", "[[45,20,2.5],[20,60,47.5]]", 2,
+              {"channel.sinr_threshold_db=55", "users.max_count=5", "dual.allow_hover_in_association=true"});
+  std::vector<int> with_hover = {0};
+  with_hover.insert(with_hover.end(), expected0.begin(), expected0.end());
+  EXPECT_EQ(legal_actions(*hover.env, 0), with_hover);
+  // mask_out_of_region: UAV 1 sits on the top (z max) and outer (y max) edge of its region.
+  Scene masked("39,20,1\n5,5,46\n", "[[45,20,2.5],[20,60,47.5]]", 2,
+               {"channel.sinr_threshold_db=55", "users.max_count=5", "uav.mask_out_of_region=true"});
+  EXPECT_EQ(legal_actions(*masked.env, 1), (std::vector<int>{0, 1, 2, 4, 6}));
+  // Masked actions are rejected.
+  EXPECT_THROW(env.step(std::vector<int>{0, 0}), IllegalActionError);
+}
+
+TEST(UavbsEnv, FlatMasksAllowEveryExistingUserAndChargeZeta2) {
+  Scene scene("39,20,1\n5,5,46\n", "[[45,20,2.5],[20,60,47.5]]", 2,
+              {"channel.sinr_threshold_db=55", "users.max_count=5", "action_space=flat"});
+  UavbsEnv& env = *scene.env;
+  ASSERT_TRUE(env.is_candidate(0, 0));
+  ASSERT_FALSE(env.is_candidate(0, 1));
+  const std::vector<int> all = {0, 1, 2, 3, 4, 5, 6, 7, 8};  // slots 9..11 pad the 2 users
+  EXPECT_EQ(legal_actions(env, 0), all);
+  EXPECT_EQ(legal_actions(env, 1), all);
+  // Agent 0 moves while in association mode (wrong mode); agent 1 requests a non-candidate:
+  // dropped before resolution, zeta2.
+  env.step(std::vector<int>{3, 7});
+  EXPECT_TRUE(env.last_requests().empty());
+  EXPECT_EQ(env.last_reward_terms()[0].zeta2, 1.0);
+  EXPECT_EQ(env.last_reward_terms()[1].zeta2, 1.0);
+  // A request outside C_m from agent 1 does not interfere with agent 0's request.
+  env.reset(0);
+  env.step(std::vector<int>{7, 8});
+  ASSERT_EQ(env.last_requests().size(), 1u);
+  EXPECT_TRUE(env.last_requests()[0].success);
+  EXPECT_NEAR(env.last_requests()[0].sinr_db, env.snr_db(0, 0), 1e-9);
+  EXPECT_EQ(env.last_reward_terms()[0].zeta2, 0.0);
+  EXPECT_EQ(env.last_reward_terms()[1].zeta2, 1.0);
+  // Requesting an already served user is a request outside C_m too.
+  env.step(std::vector<int>{7, 0});
+  EXPECT_EQ(env.last_reward_terms()[0].zeta2, 1.0);
+  EXPECT_EQ(env.last_reward_terms()[1].zeta2, 0.0);  // hover in positioning mode is right
+  // Dual space never charges zeta2.
+  Scene dual("39,20,1\n5,5,46\n", "[[45,20,2.5],[20,60,47.5]]", 2,
+             {"channel.sinr_threshold_db=55", "users.max_count=5", "dual.allow_hover_in_association=true"});
+  dual.env->step(std::vector<int>{0, 0});
+  EXPECT_EQ(dual.env->last_reward_terms()[0].zeta2, 0.0);
+}
+
+TEST(UavbsEnv, OutOfRegionMovesStayAndCostZeta1) {
+  // No candidates (threshold 60 dB): both agents position. UAV 0 at the facade-near corner.
+  Scene scene("20,20,1\n", "[[45,0,2.5]]", 1, {"channel.sinr_threshold_db=60", "reward.zeta1=2.5"});
+  UavbsEnv& env = *scene.env;
+  ASSERT_EQ(legal_actions(env, 0), (std::vector<int>{0, 1, 2, 3, 4, 5, 6}));
+  const StepView view = env.step(std::vector<int>{2});  // -x: towards the building, outside
+  EXPECT_EQ(env.uav_positions_m()[0], Vec3(45, 0, 2.5));
+  EXPECT_EQ(env.last_reward_terms()[0].zeta1, 2.5);
+  EXPECT_DOUBLE_EQ(env.last_reward_terms()[0].energy, 1.0);  // charged as hovering
+  EXPECT_NEAR(view.rewards[0], env.last_reward_terms()[0].individual - 2.5 - 0.1, 1e-6);
+  for (int action : {4, 6}) {  // -y, -z: outside as well
+    env.step(std::vector<int>{action});
+    EXPECT_EQ(env.last_reward_terms()[0].zeta1, 2.5);
+  }
+  env.step(std::vector<int>{1});  // +x: inside
+  EXPECT_EQ(env.uav_positions_m()[0], Vec3(50, 0, 2.5));
+  EXPECT_EQ(env.last_reward_terms()[0].zeta1, 0.0);
+  EXPECT_NEAR(env.last_reward_terms()[0].energy, 170.330 / 128.920, 1e-4);
+  env.step(std::vector<int>{5});
+  EXPECT_EQ(env.uav_positions_m()[0], Vec3(50, 0, 7.5));
+  env.step(std::vector<int>{3});
+  EXPECT_EQ(env.uav_positions_m()[0], Vec3(50, 5, 7.5));
+  // The channel row of the UAV that moved is current.
+  EXPECT_NEAR(env.path_loss_db()[0], env.path_loss_model().path_loss_db(Vec3(20, 20, 1), Vec3(50, 5, 7.5)), 1e-9);
+}
+
+TEST(UavbsEnv, ZeroEnergyGroundsTheUav) {
+  // E0 = 1 mAh * 15.2 V = 54.72 J, less than one slot of hovering.
+  Scene scene("39,20,1\n5,5,46\n", "[[45,20,2.5],[20,60,47.5]]", 2,
+              {"channel.sinr_threshold_db=55", "uav.battery_mah=1", "dual.allow_hover_in_association=true"});
+  UavbsEnv& env = *scene.env;
+  ASSERT_TRUE(env.is_candidate(0, 0));
+  env.step(std::vector<int>{0, 1});
+  EXPECT_EQ(env.energy_j()[0], 0.0);
+  EXPECT_EQ(env.energy_j()[1], 0.0);
+  EXPECT_NEAR(env.energy_spent_j()[0], 54.72, 1e-9);
+  EXPECT_NEAR(env.last_reward_terms()[0].energy, 54.72 / env.hover_energy_j(), 1e-12);
+  EXPECT_TRUE(env.grounded()[0]);
+  EXPECT_TRUE(env.grounded()[1]);
+  EXPECT_EQ(legal_actions(env, 0), std::vector<int>{0});  // even with a candidate user
+  EXPECT_FALSE(env.is_candidate(0, 0));
+  EXPECT_EQ(legal_actions(env, 1), std::vector<int>{0});
+  const Vec3 before = env.uav_positions_m()[1];
+  const StepView view = env.step(std::vector<int>{0, 0});
+  EXPECT_NEAR(env.energy_spent_j()[0], 54.72, 1e-9);  // spends nothing more
+  EXPECT_EQ(env.last_reward_terms()[0].energy, 0.0);
+  EXPECT_EQ(env.uav_positions_m()[1], before);
+  EXPECT_EQ(view.observations[3], 0.0f);
+}
+
+
+TEST(UavbsEnv, RewardCombinesEveryTerm) {
+  // One UAV, two users: it serves user 0, then observes only user 1.
+  Scene scene("39,20,1\n20,20,1\n", "[[45,20,2.5]]", 1,
+              {"reward.w=[0.5, 2.0, 1.0, 1.0, 0.3]", "reward.time_penalty=0.25"});
+  UavbsEnv& env = *scene.env;
+  ASSERT_TRUE(env.is_candidate(0, 0));
+  const double d0 = std::clamp(env.snr_db(0, 0) / 60.0, -1.0, 1.0);
+  const StepView view = env.step(std::vector<int>{7});
+  ASSERT_EQ(env.last_served().size(), 1u);
+  const RewardTerms& terms = env.last_reward_terms()[0];
+  EXPECT_DOUBLE_EQ(terms.individual, d0);
+  EXPECT_EQ(terms.common, 1.0);
+  EXPECT_DOUBLE_EQ(terms.energy, 1.0);
+  EXPECT_NEAR(view.rewards[0], 0.5 * d0 + 2.0 * 1.0 - 0.3 * 1.0 - 0.25, 1e-6);
+  // Next slot: a move; the individual term is the largest D among the observed unserved users
+  // after the move.
+  const StepView next = env.step(std::vector<int>{env.is_candidate(0, 1) ? 8 : 1});
+  if (env.last_served().empty()) {
+    EXPECT_DOUBLE_EQ(env.last_reward_terms()[0].individual, std::clamp(env.snr_db(0, 1) / 60.0, -1.0, 1.0));
+  }
+  EXPECT_NEAR(next.rewards[0],
+              0.5 * env.last_reward_terms()[0].individual + 2.0 * env.last_reward_terms()[0].common -
+                  0.3 * env.last_reward_terms()[0].energy - 0.25,
+              1e-6);
+}
+
+TEST(UavbsEnv, UnobservedUsersGiveZeroIndividualReward) {
+  Scene scene("20,20,46\n", "[[60,0,2.5]]", 1, {"channel.sinr_threshold_db=60", "channel.sensing_snr_db=50"});
+  UavbsEnv& env = *scene.env;
+  ASSERT_LT(env.snr_db(0, 0), 50.0);
+  env.step(std::vector<int>{0});
+  EXPECT_EQ(env.last_reward_terms()[0].individual, 0.0);
+  EXPECT_EQ(env.last_reward_terms()[0].common, 0.0);
+}
+
+TEST(UavbsEnv, PotentialShapingUsesTheDifferenceOfMaxima) {
+  Scene scene("20,20,1\n", "[[45,20,2.5]]", 1,
+              {"channel.sinr_threshold_db=60", "reward.shaping=potential", "reward.gamma=0.9"});
+  UavbsEnv& env = *scene.env;
+  const double before = std::clamp(env.snr_db(0, 0) / 60.0, -1.0, 1.0);
+  env.step(std::vector<int>{1});  // +x: farther away
+  const double after = std::clamp(env.snr_db(0, 0) / 60.0, -1.0, 1.0);
+  EXPECT_LT(after, before);
+  EXPECT_NEAR(env.last_reward_terms()[0].individual, 0.9 * after - before, 1e-12);
+}
+
+TEST(UavbsEnv, TerminatesWhenAllServedAndTruncatesAtTheHorizon) {
+  Scene scene("39,20,1\n39,25,1\n", "[[45,20,2.5],[35,45,2.5]]", 2, {"association.rule=per_link"});
+  UavbsEnv& env = *scene.env;
+  ASSERT_TRUE(env.is_candidate(0, 0));
+  ASSERT_TRUE(env.is_candidate(1, 1));
+  const StepView view = env.step(std::vector<int>{7, 8});
+  if (env.last_served().size() == 2) {
+    EXPECT_TRUE(view.terminated);
+    EXPECT_FALSE(view.truncated);
+    const EpisodeMetrics metrics = env.metrics();
+    EXPECT_EQ(metrics.scalars.at("steps_to_full"), 1.0);
+    EXPECT_EQ(metrics.scalars.at("connection_ratio"), 1.0);
+    EXPECT_THROW(env.step(std::vector<int>{0, 0}), Error);
+  }
+  // Truncation: nobody can be served at a 60 dB threshold.
+  Scene never("20,20,1\n", "[[45,20,2.5]]", 1, {"channel.sinr_threshold_db=60", "episode.max_steps=3"});
+  StepView last;
+  for (int t = 0; t < 3; ++t) {
+    EXPECT_FALSE(never.env->truncated());
+    last = never.env->step(std::vector<int>{0});
+  }
+  EXPECT_TRUE(last.truncated);
+  EXPECT_FALSE(last.terminated);
+  EXPECT_EQ(last.step, 3);
+  const EpisodeMetrics metrics = never.env->metrics();
+  EXPECT_TRUE(std::isnan(metrics.scalars.at("steps_to_full")));
+  EXPECT_EQ(metrics.scalars.at("served"), 0.0);
+  EXPECT_EQ(metrics.series.at("served_cumulative"), (std::vector<double>{0, 0, 0}));
+  EXPECT_NEAR(metrics.scalars.at("energy_j_uav0"), 3 * never.env->hover_energy_j(), 1e-6);
+  EXPECT_NEAR(metrics.scalars.at("avg_power_w"), 3 * never.env->hover_energy_j() / (3 * 30.0), 1e-6);
+  EXPECT_NEAR(metrics.scalars.at("avg_power_active_w"), never.env->hover_energy_j() / 30.0, 1e-6);
+}
+
+TEST(UavbsEnv, StepsToFullCountsTheSlotThatServedTheLastUser) {
+  Scene scene("39,20,1\n39,25,1\n", "[[45,20,2.5]]", 1);
+  UavbsEnv& env = *scene.env;
+  int slots = 0;
+  while (!env.terminated() && !env.truncated()) {
+    const std::vector<int> legal = legal_actions(env, 0);
+    env.step(std::vector<int>{legal.back()});
+    ++slots;
+    const EpisodeMetrics metrics = env.metrics();
+    EXPECT_EQ(metrics.series.at("served_cumulative").size(), static_cast<std::size_t>(slots));
+    EXPECT_EQ(metrics.scalars.at("connection_ratio"), metrics.scalars.at("served") / 2.0);
+  }
+  ASSERT_TRUE(env.terminated());
+  EXPECT_EQ(env.metrics().scalars.at("steps_to_full"), slots);
+  EXPECT_EQ(env.associations().size(), 2u);
+  EXPECT_EQ(env.trajectory().size(), static_cast<std::size_t>(slots + 1));
+  EXPECT_EQ(env.action_history().size(), static_cast<std::size_t>(slots));
+}
+
+TEST(UavbsEnv, FixedLayoutComesFromTheRunSeedPerEpisodeFromTheResetSeed) {
+  auto fixed = make_env({"users.count=10"}, 7);
+  fixed->reset(1);
+  const std::vector<Vec3> first(fixed->user_positions_m().begin(), fixed->user_positions_m().end());
+  const std::vector<Vec3> starts(fixed->uav_positions_m().begin(), fixed->uav_positions_m().end());
+  fixed->reset(2);
+  EXPECT_EQ(std::vector<Vec3>(fixed->user_positions_m().begin(), fixed->user_positions_m().end()), first);
+  EXPECT_EQ(std::vector<Vec3>(fixed->uav_positions_m().begin(), fixed->uav_positions_m().end()), starts);
+  auto other_run = make_env({"users.count=10"}, 8);
+  other_run->reset(1);
+  EXPECT_NE(std::vector<Vec3>(other_run->user_positions_m().begin(), other_run->user_positions_m().end()), first);
+
+  auto episodic = make_env({"users.count=10", "users.layout=per_episode"}, 7);
+  EXPECT_TRUE(episodic->spec().seed_dependent);
+  episodic->reset(1);
+  const std::vector<Vec3> a(episodic->user_positions_m().begin(), episodic->user_positions_m().end());
+  episodic->reset(2);
+  const std::vector<Vec3> b(episodic->user_positions_m().begin(), episodic->user_positions_m().end());
+  episodic->reset(1);
+  const std::vector<Vec3> c(episodic->user_positions_m().begin(), episodic->user_positions_m().end());
+  EXPECT_NE(a, b);
+  EXPECT_EQ(a, c);
+  // Users on floors, inside the margins; UAVs at the start offset on the grid.
+  for (const Vec3& u : a) {
+    EXPECT_GE(u.x(), 0.5);
+    EXPECT_LE(u.x(), 39.5);
+    EXPECT_NEAR(std::fmod(u.z(), 5.0), 1.0, 1e-9);
+  }
+  for (int m = 0; m < 4; ++m) EXPECT_TRUE(episodic->regions()[m].is_on_grid(episodic->uav_positions_m()[m]));
+  EXPECT_EQ(episodic->uav_positions_m()[0].x(), 50.0);
+  EXPECT_EQ(episodic->uav_positions_m()[2].x(), -10.0);
+}
+
+TEST(UavbsEnv, LayoutFileAndStartPositionsAreValidated) {
+  TempDir dir;
+  auto with_file = [&](const std::string& contents) {
+    const auto file = dir.write("layout.csv", contents);
+    return error_of([&] { make_env({"users.layout_file=\"" + file.string() + "\""}); });
+  };
+  EXPECT_THAT(with_file("a,b,c\n1,1,1\n"), HasSubstr("layout.csv:1: the header"));
+  EXPECT_THAT(with_file("x,y,z\n1,1,1\n2,x2,1\n"), HasSubstr("layout.csv:3: \"x2\" is not a number"));
+  EXPECT_THAT(with_file("x,y,z\n1,1\n"), HasSubstr("layout.csv:2: expected 3 values"));
+  EXPECT_THAT(with_file("x,y,z\n1,1,1\n41,1,1\n"), HasSubstr("user 1 (data row 2)"));
+  EXPECT_THAT(with_file("x,y,z\n"), HasSubstr("no users"));
+  std::string many = "x,y,z\n";
+  for (int i = 0; i < 41; ++i) many += "10,10,1\n";
+  EXPECT_THAT(with_file(many), HasSubstr("users.max_count"));
+  EXPECT_THAT(error_of([] { make_env({"users.layout_file=\"/nonexistent/u.csv\""}); }), HasSubstr("cannot open"));
+  // A good file: its rows are the users.
+  const auto good = dir.write("good.csv", "x,y,z\n10,10,1\n30,30,16\n");
+  auto env = make_env({"users.layout_file=\"" + good.string() + "\""});
+  env->reset(5);
+  ASSERT_EQ(env->user_count(), 2);
+  EXPECT_EQ(env->user_positions_m()[1], Vec3(30, 30, 16));
+
+  EXPECT_THAT(error_of([] { make_env({"users.count=41"}); }), HasSubstr("users.max_count"));
+  EXPECT_THAT(error_of([] { make_env({"uav.count=2", "uav.start_positions=[[50,20,2.5]]"}); }),
+              HasSubstr("1 positions for uav.count = 2"));
+  EXPECT_THAT(error_of([] { make_env({"uav.count=1", "uav.start_positions=[[70,20,2.5]]"}); }),
+              HasSubstr("outside its region"));
+  EXPECT_THAT(error_of([] { make_env({"uav.count=1", "uav.start_positions=[[50,21,2.5]]"}); }),
+              HasSubstr("not on the grid"));
+  EXPECT_NO_THROW(make_env({"uav.count=1", "uav.start_positions=[[50,20,2.5]]"}));
+}
+
+TEST(UavbsEnv, ObservationLayoutAndNormalisation) {
+  Scene scene("39,20,1\n20,20,46\n", "[[50,20,7.5],[20,60,47.5]]", 2,
+              {"users.max_count=4", "episode.max_steps=10", "dual.allow_hover_in_association=true"});
+  UavbsEnv& env = *scene.env;
+  StepView view = env.reset(0);
+  ASSERT_EQ(env.spec().obs_dim, 6 + 3 * 4);
+  const float* o0 = view.observations.data();
+  EXPECT_FLOAT_EQ(o0[0], (50.0f - 45.0f) / 15.0f);
+  EXPECT_FLOAT_EQ(o0[1], 0.5f);
+  EXPECT_FLOAT_EQ(o0[2], (7.5f - 2.5f) / 45.0f);
+  EXPECT_FLOAT_EQ(o0[3], 1.0f);
+  EXPECT_FLOAT_EQ(o0[4], 0.0f);
+  EXPECT_FLOAT_EQ(o0[5], 0.0f);
+  for (int n = 0; n < 2; ++n) {
+    const double snr = env.snr_db(0, n);
+    const bool observed = snr >= -6.4;
+    EXPECT_FLOAT_EQ(o0[6 + 3 * n], observed ? static_cast<float>(std::clamp(snr / 60.0, -1.0, 1.0)) : 0.0f);
+    EXPECT_EQ(o0[7 + 3 * n], observed ? 1.0f : 0.0f);
+    EXPECT_EQ(o0[8 + 3 * n], snr >= -4.4 ? 1.0f : 0.0f);
+  }
+  for (int i = 6 + 3 * 2; i < 18; ++i) EXPECT_EQ(o0[i], 0.0f);  // padding slots
+  const float* o1 = view.observations.data() + 18;
+  EXPECT_FLOAT_EQ(o1[0], 20.0f / 40.0f);
+  EXPECT_FLOAT_EQ(o1[1], 1.0f);
+  EXPECT_FLOAT_EQ(o1[2], 1.0f);
+  ASSERT_TRUE(env.is_candidate(0, 0));
+  view = env.step(std::vector<int>{7, 0});
+  ASSERT_EQ(env.served()[0], 1);
+  EXPECT_FLOAT_EQ(view.observations[4], 0.1f);
+  EXPECT_FLOAT_EQ(view.observations[5], 0.5f);  // served 1 of N = 2
+  EXPECT_EQ(view.observations[6], 0.0f);         // served users are not observed
+  EXPECT_EQ(view.observations[7], 0.0f);
+  EXPECT_EQ(view.observations[8], 0.0f);
+  EXPECT_LT(view.observations[3], 1.0f);
+  EXPECT_EQ(std::vector<float>(view.state.begin(), view.state.end()),
+            std::vector<float>(view.observations.begin(), view.observations.end()));
+}
+
+TEST(UavbsEnv, CheckEnvironmentPassesForDefaultAndWallsPresets) {
+  for (const char* preset : {"configs/uavbs/default.toml", "configs/uavbs/walls.toml",
+                             "configs/uavbs/layout_file.toml"}) {
+    const Experiment experiment = load_experiment(preset, {"scenario.users.layout=per_episode"});
+    const auto checks = check_environment(
+        [&] { return experiment.scenario->make(experiment.scenario_params, experiment.seed); }, 3, 11);
+    for (const auto& check : checks)
+      EXPECT_NE(check.outcome, EnvCheck::Outcome::Fail) << preset << ": " << check.name << ": " << check.detail;
+  }
+  const Experiment fixed = load_experiment("configs/uavbs/default.toml", {});
+  for (const auto& check : check_environment([&] { return fixed.scenario->make(fixed.scenario_params, fixed.seed); }, 2, 3))
+    EXPECT_NE(check.outcome, EnvCheck::Outcome::Fail) << check.name << ": " << check.detail;
+}
+
+TEST(UavbsEnv, PresetsLoad) {
+  const std::vector<std::pair<std::string, double>> thresholds = {
+      {"qpsk", -4.4}, {"16qam", 4.2}, {"64qam", 10.0}};
+  for (const auto& [name, value] : thresholds) {
+    const Experiment e = load_experiment("configs/uavbs/" + name + ".toml", {});
+    EXPECT_EQ(UavbsConfig::from_params(e.scenario_params).channel.sinr_threshold_db, value);
+  }
+  for (int n : {20, 24, 28, 32, 36, 40}) {
+    const Experiment e = load_experiment(fmt::format("configs/uavbs/users{}.toml", n), {});
+    EXPECT_EQ(UavbsConfig::from_params(e.scenario_params).users.count, n);
+  }
+  const Experiment walls = load_experiment("configs/uavbs/walls.toml", {});
+  EXPECT_EQ(UavbsConfig::from_params(walls.scenario_params).building.walls.size(), 3u);
+  const Experiment file = load_experiment("configs/uavbs/layout_file.toml", {});
+  EXPECT_EQ(UavbsConfig::from_params(file.scenario_params).file_users_m.size(), 8u);
+}
+
+TEST(UavbsEnv, PhysicalMoveModelChargesFlightTimeOnly) {
+  Scene scene("20,20,1\n", "[[45,20,2.5]]", 1, {"channel.sinr_threshold_db=60", "energy.move_model=physical"});
+  scene.env->step(std::vector<int>{1});
+  const double flight_s = 5.0 / 20.0;
+  const double expected = 170.330 * flight_s + 128.920 * (30.0 - flight_s);
+  EXPECT_NEAR(scene.env->energy_spent_j()[0], expected, 0.05);
+  EXPECT_NEAR(scene.env->last_reward_terms()[0].energy, expected / scene.env->hover_energy_j(), 1e-4);
+}
+
+TEST(UavbsEnv, StepDoesNotAllocate) {
+  const long at_start = heap_allocations();
+  make_env({});
+  ASSERT_GT(heap_allocations(), at_start);  // the counter sees the library's allocations
+  for (const char* space : {"dual", "flat"}) {
+    auto env = make_env({std::string("action_space=") + space, "association.rule=per_link"});
+    StepView view = env->reset(1);
+    Rng rng(5);
+    const int M = env->spec().num_agents, A = env->spec().num_actions;
+    std::vector<int> joint(M), legal;
+    legal.reserve(A);
+    long during_steps = 0;
+    int steps = 0;
+    while (!view.terminated && !view.truncated) {
+      for (int m = 0; m < M; ++m) {
+        legal.clear();
+        for (int a = 0; a < A; ++a)
+          if (view.action_masks[m * A + a]) legal.push_back(a);
+        joint[m] = legal[rng.uniform_int(legal.size())];
+      }
+      const long before = heap_allocations();
+      view = env->step(joint);
+      during_steps += heap_allocations() - before;
+      ++steps;
+    }
+    EXPECT_GT(steps, 0);
+    EXPECT_EQ(during_steps, 0) << space << ": allocations in " << steps << " steps";
+  }
+}
+
+}  // namespace
+}  // namespace marl::uavbs
