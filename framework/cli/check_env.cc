@@ -211,18 +211,29 @@ const CommandRegistrar check_env_command({"check-env", "check a scenario against
   [](CLI::App& command) -> std::function<int()> {
     struct Options {
       std::string scenario;
+      std::string config;
       std::vector<std::string> sets;
       int episodes = 5;
       std::uint64_t seed = 1;
     };
     auto o = std::make_shared<Options>();
     command.add_option("scenario", o->scenario, "registered scenario name")->required();
+    command.add_option("--config", o->config, "take the [scenario] table of this run config (e.g. a preset)");
     command.add_option("--set", o->sets, "scenario parameter override: --set users.count=20 (repeatable)");
     command.add_option("--episodes", o->episodes, "random episodes per check")->check(CLI::Range(1, 100000));
     command.add_option("--seed", o->seed, "seed of the checks");
     return [o] {
       const ScenarioInfo& info = registries().scenarios.get(o->scenario);
       config::Table table;
+      if (!o->config.empty()) {
+        const config::Table tree = config::load_config_file(o->config);
+        if (auto found = tree.find("scenario"); found != tree.end() && found->second.is_table()) {
+          table = found->second.as_table();
+          if (auto name = table.find("name"); name != table.end() && name->second.is_string() &&
+                                              name->second.as_string() != o->scenario)
+            throw Error(o->config + ": its [scenario] is '" + name->second.as_string() + "', not '" + o->scenario + "'");
+        }
+      }
       config::apply_overrides(table, scenario_overrides(o->sets));
       const config::Params params = validate_scenario_table(info, table);
       const auto checks = check_environment([&] { return info.make(params, o->seed); }, o->episodes, o->seed);

@@ -89,6 +89,14 @@ TEST(Cli, CheckEnvPassesForBuiltinAndPlugin) {
   EXPECT_THAT(builtin.output, HasSubstr("all checks passed"));
   const Result plugin = run_marl(std::string("--plugin ") + MARL_EXAMPLE_PLUGIN_PATH + " check-env corridor --set agents=3");
   EXPECT_EQ(plugin.exit_code, 0) << plugin.output;
+  for (const char* preset : {"configs/uavbs/default.toml", "configs/uavbs/walls.toml"}) {
+    const Result uavbs = run_marl(std::string("check-env uavbs --config ") + preset);
+    EXPECT_EQ(uavbs.exit_code, 0) << preset << "\n" << uavbs.output;
+    EXPECT_THAT(uavbs.output, HasSubstr("all checks passed")) << preset;
+  }
+  const Result mismatch = run_marl("check-env matrix_game --config configs/uavbs/default.toml");
+  EXPECT_EQ(mismatch.exit_code, 1);
+  EXPECT_THAT(mismatch.output, HasSubstr("its [scenario] is 'uavbs', not 'matrix_game'"));
   const Result bad = run_marl("check-env matrix_game --set steps=0");
   EXPECT_EQ(bad.exit_code, 1);
   EXPECT_THAT(bad.output, HasSubstr("scenario.steps"));
