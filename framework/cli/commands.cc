@@ -17,6 +17,7 @@
 #include "framework/core/registry.h"
 #include "framework/nn/threads.h"
 #include "framework/train/experiment.h"
+#include "framework/train/marl_eval_export.h"
 #include "framework/train/report.h"
 #include "framework/train/results_store.h"
 #include "framework/train/sweep.h"
@@ -235,6 +236,7 @@ const CommandRegistrar sweep_command({"sweep", "run a grid of runs from a sweep 
       const SweepOutcome outcome = run_sweep(sweep, options);
       const int rows = collect_sweep_results(sweep);
       write_results_store(sweep);
+      write_marl_eval_json(sweep);
       std::printf("sweep %s: %d run(s) trained, %d already finished, %d failed; %d result row(s) in %s\n",
                   sweep.name.c_str(), outcome.completed, outcome.skipped, outcome.failed, rows,
                   (sweep.folder / "results.csv").string().c_str());

@@ -125,6 +125,9 @@ TEST(Sweep, AKilledSweepLosesNoFinishedRun) {
 
 #include <sqlite3.h>
 
+#include <nlohmann/json.hpp>
+
+#include "framework/train/marl_eval_export.h"
 #include "framework/train/report.h"
 #include "framework/train/results_store.h"
 
@@ -171,6 +174,17 @@ TEST(ResultsStore, HoldsEveryFinishedRunAndFeedsTheReport) {
   const std::string markdown = render_report(results, ReportFormat::Markdown);
   EXPECT_THAT(markdown, HasSubstr("| algorithm |"));
   EXPECT_THAT(render_report(results, ReportFormat::Csv), HasSubstr("algorithm,return"));
+
+  // The marl-eval export: env -> task -> algorithm -> run -> step_k / absolute_metrics.
+  EXPECT_EQ(write_marl_eval_json(sweep), 4);
+  const auto exported = nlohmann::json::parse(read_text_file(sweep.folder / "marl_eval.json"));
+  ASSERT_TRUE(exported.contains("matrix_game")) << exported.dump().substr(0, 300);
+  ASSERT_TRUE(exported["matrix_game"].contains("scenario.noise_std=0.5")) << exported["matrix_game"].dump().substr(0, 300);
+  const auto& run = exported["matrix_game"]["scenario.noise_std=0.5"]["penalty"]["run_1"];
+  ASSERT_TRUE(run.contains("step_0"));
+  EXPECT_EQ(run["step_0"]["step_count"], 20);
+  EXPECT_EQ(run["step_0"]["return"].size(), 3u);
+  EXPECT_EQ(run["absolute_metrics"]["return"], run["step_0"]["return"]);
 }
 
 }  // namespace

@@ -1,0 +1,21 @@
+#pragma once
+// Export of a sweep's evaluations in the JSON layout of the marl-eval tools (Gorsane et al.,
+// 2022, "Towards a Standardised Performance Evaluation Protocol for Cooperative MARL"):
+//
+//   { env: { task: { algorithm: { "run_<seed>": {
+//       "step_<k>": { "step_count": episodes, "return": [per evaluation episode], <metric>: [...] },
+//       "absolute_metrics": { <metric>: [final evaluation's episodes] } } } } }
+//
+// env is the scenario, task the run's grid values other than the seed ("users.count=20"), the
+// algorithm the base config's stem, and each evaluation of a run one "step_<k>".
+
+#include <filesystem>
+
+#include "framework/train/sweep.h"
+
+namespace marl {
+
+// Writes <sweep>/marl_eval.json atomically; returns the number of runs exported.
+int write_marl_eval_json(const Sweep& sweep);
+
+}  // namespace marl
