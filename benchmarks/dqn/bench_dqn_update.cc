@@ -50,19 +50,19 @@ std::unique_ptr<Learner> filled_learner(const std::vector<std::string>& sets, co
   return learner;
 }
 
-void run_update(benchmark::State& state, const std::vector<int>& hidden, bool prioritized) {
+void run_update(benchmark::State& state, const std::vector<int>& hidden, bool prioritized, int batch = 256) {
   nn::set_torch_threads(static_cast<int>(state.range(0)));
   const EnvSpec spec = uavbs_sized_spec();
   std::string widths = "[";
   for (std::size_t i = 0; i < hidden.size(); ++i) widths += (i ? "," : "") + std::to_string(hidden[i]);
   widths += "]";
   auto learner = filled_learner({"network.hidden=" + widths, std::string("replay.kind=") + (prioritized ? "prioritized" : "uniform"),
-                                 "replay.capacity=50000", "replay.warmup=1000", "batch_size=256"},
+                                 "replay.capacity=50000", "replay.warmup=1000", "batch_size=" + std::to_string(batch)},
                                 spec);
   for (auto _ : state) benchmark::DoNotOptimize(learner->update());
   nn::MlpShape shape{spec.obs_dim, hidden, spec.num_actions};
   // Online forward + backward (~3x forward) plus two next-state forwards (Double DQN).
-  const double flops = 5.0 * static_cast<double>(nn::mlp_forward_flops(shape)) * 256 * spec.num_agents;
+  const double flops = 5.0 * static_cast<double>(nn::mlp_forward_flops(shape)) * batch * spec.num_agents;
   state.counters["GFLOP/s"] = benchmark::Counter(flops * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
 }
 
@@ -70,6 +70,10 @@ void BM_DqnUpdatePaper4x1024Uniform(benchmark::State& state) { run_update(state,
 void BM_DqnUpdatePaper4x1024Prioritized(benchmark::State& state) { run_update(state, {1024, 1024, 1024, 1024}, true); }
 void BM_DqnUpdateCpu2x256Uniform(benchmark::State& state) { run_update(state, {256, 256}, false); }
 void BM_DqnUpdateCpu2x256Prioritized(benchmark::State& state) { run_update(state, {256, 256}, true); }
+
+// The proposed_cpu preset's learner: 2 x 128 hidden units, batch 64, prioritized replay.
+void BM_DqnUpdateCpuPreset2x128Batch64Prioritized(benchmark::State& state) { run_update(state, {128, 128}, true, 64); }
+BENCHMARK(BM_DqnUpdateCpuPreset2x128Batch64Prioritized)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond);
 
 BENCHMARK(BM_DqnUpdatePaper4x1024Uniform)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(BM_DqnUpdatePaper4x1024Prioritized)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->MinTime(2.0);
