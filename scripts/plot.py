@@ -58,11 +58,41 @@ def group_key(config):
     return json.dumps(config, sort_keys=True)
 
 
-def group_label(configs):
-    names = sorted({c.get("run", {}).get("name", "") for c in configs})
-    algo = configs[0].get("algo", {}).get("name", "?")
-    common = os.path.commonprefix(names).rstrip("_-") or algo
-    return f"{common} ({algo}, {len(configs)} seed{'s' if len(configs) > 1 else ''})"
+def flatten(table, prefix=""):
+    items = {}
+    for key, value in table.items():
+        full = f"{prefix}.{key}" if prefix else key
+        if isinstance(value, dict):
+            items.update(flatten(value, full))
+        else:
+            items[full] = json.dumps(value)
+    return items
+
+
+IGNORED_KEYS = {"run.name", "run.seed", "run.description", "trainer.progress", "trainer.threads"}
+
+
+def make_labeller(groups):
+    """Labels that name each group by its preset and the keys in which the groups differ."""
+    flat = {key: flatten(members[0][1]) for key, members in groups.items()}
+    differing = set()
+    for a in flat.values():
+        for b in flat.values():
+            differing |= {k for k in set(a) | set(b) if a.get(k) != b.get(k)}
+    differing -= IGNORED_KEYS
+    # Keys that only say which algorithm it is are covered by the preset name.
+    differing = {k for k in differing if not k.startswith("algo.") and not k.startswith("trainer.")}
+
+    def label(key):
+        members = groups[key]
+        names = sorted({c.get("run", {}).get("name", "") for _, c in members})
+        common = os.path.commonprefix(names).rstrip("_-") or members[0][1].get("algo", {}).get("name", "?")
+        common = common.split("__")[0]
+        extras = [f"{k.split('.')[-1]}={json.loads(flat[key][k]) if k in flat[key] else '-'}" for k in sorted(differing)]
+        seeds = len(members)
+        return f"{common} {' '.join(extras)} ({seeds} seed{'s' if seeds > 1 else ''})".replace("  ", " ")
+
+    return label
 
 
 def smooth(values, window):
@@ -100,10 +130,11 @@ def main():
             config = tomllib.load(handle)
         groups.setdefault(group_key(config), []).append((run, config))
 
+    group_label = make_labeller(groups)
     written = []
     # Training return per episode (Fig. 8 style), smoothed, with a band over seeds.
     fig, ax = plt.subplots(figsize=(7, 4.2))
-    for members in groups.values():
+    for key, members in groups.items():
         curves, length = [], None
         for run, _config in members:
             rows = read_csv(os.path.join(run, "train.csv"))
@@ -114,15 +145,16 @@ def main():
             curves.append(smooth(values, window))
             length = len(values) if length is None else min(length, len(values))
         if curves:
-            band(ax, np.arange(1, length + 1), [c[:length] for c in curves], group_label([c for _, c in members]))
+            if length > 1:
+                band(ax, np.arange(1, length + 1), [c[:length] for c in curves], group_label(key))
     ax.set_xlabel("training episode")
     ax.set_ylabel("return per agent (smoothed)")
     ax.set_title("Training return")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
     fig.tight_layout()
+    fig.legend(*ax.get_legend_handles_labels(), loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=1, fontsize=8)
     path = os.path.join(out, "training_return.png")
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
     plt.close(fig)
     written.append(path)
 
@@ -149,14 +181,22 @@ def main():
                 length = min(len(h) for h in runs_of)
                 x = [runs_of[0][i]["train_episode"] for i in range(length)]
                 curves = [[(h[i].get(metric) if h[i].get(metric) is not None else math.nan) for i in range(length)] for h in runs_of]
-                band(ax, x, curves, group_label([c for _, c in groups[key]]))
+                if length == 1:
+                    # A baseline evaluated once (it does not learn): a dashed reference level.
+                    values = [c[0] for c in curves if not math.isnan(c[0])]
+                    if values:
+                        ax.axhline(float(np.mean(values)), linestyle="--", linewidth=1.2, label=group_label(key),
+                                   color=next(ax._get_lines.prop_cycler)["color"])
+                    continue
+                band(ax, x, curves, group_label(key))
             ax.set_xlabel("training episode")
             ax.set_title(f"greedy {metric}")
             ax.grid(alpha=0.3)
-        axes[0][0].legend(fontsize=7)
+        handles, labels = axes[0][0].get_legend_handles_labels()
         fig.tight_layout()
+        fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=2, fontsize=8)
         path = os.path.join(out, "eval_metrics.png")
-        fig.savefig(path, dpi=120)
+        fig.savefig(path, dpi=120, bbox_inches="tight")
         plt.close(fig)
         written.append(path)
     for path in written:
