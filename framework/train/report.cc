@@ -15,6 +15,17 @@ struct TableSpec {
   int decimals = 2;
 };
 
+// A row is a base config plus the run's grid values other than the seed and the threshold
+// (user counts, learning rates, ...), so runs that differ only by seed share a row.
+std::string row_key(const StoredResult& result) {
+  std::string key = result.config;
+  for (const auto& [axis, value] : result.grid) {
+    if (axis == "run.seed" || axis.find("sinr_threshold") != std::string::npos) continue;
+    key += " " + axis.substr(axis.rfind('.') + 1) + "=" + value;
+  }
+  return key;
+}
+
 std::string column_key(const StoredResult& result) {
   for (const auto& [key, value] : result.grid)
     if (key.find("sinr_threshold") != std::string::npos) return value;
@@ -48,7 +59,7 @@ std::string render_report(const std::vector<StoredResult>& results, ReportFormat
       if (r.metric != metric) continue;
       const std::string column = column_key(r);
       columns.insert(column);
-      auto& cell = cells[r.config][column];
+      auto& cell = cells[row_key(r)][column];
       if (!std::isnan(r.mean)) {
         cell.first += r.mean * table.scale;
         cell.second += 1;

@@ -1,7 +1,7 @@
 #pragma once
 // `marl report DIR`: the paper-style tables of a sweep from its results store. Rows are the
-// base configs (algorithm presets), columns the values of the SINR-threshold axis when the
-// sweep has one; a cell is the mean over the runs in it (seeds, user counts) of each run's final
+// base configs (algorithm presets) with any grid values other than the seed and the threshold
+// (e.g. "count=20"), columns the values of the SINR-threshold axis when the sweep has one; a cell is the mean over the runs in it (seeds, user counts) of each run's final
 // greedy-evaluation mean, with the number of runs.
 //   Table VI   converged average total reward   (metric "total_reward", else "return")
 //   Table VII  connection percentage            (100 x "connection_ratio")

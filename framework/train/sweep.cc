@@ -35,9 +35,20 @@ const Schema& sweep_schema() {
   return schema;
 }
 
+// A grid value as an override: reals in their shortest exact form (-4.4, not
+// -4.4000000000000004), strings quoted, anything else as TOML.
+std::string override_text(const Value& value) {
+  if (value.is_real()) {
+    std::string text = fmt::format("{}", value.as_real());
+    if (text.find_first_of(".eEn") == std::string::npos) text += ".0";  // stays a TOML float
+    return text;
+  }
+  return value.is_string() ? "\"" + value.as_string() + "\"" : value.to_toml();
+}
+
 // A value as it appears in a run name: 4.2, -4.4, 20, proposed.
 std::string short_text(const Value& value) {
-  std::string text = value.is_string() ? value.as_string() : value.to_toml();
+  std::string text = value.is_string() ? value.as_string() : override_text(value);
   std::string out;
   for (char c : text)
     out += (std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '-' || c == '_') ? c : '_';
@@ -114,8 +125,7 @@ Sweep load_sweep(const std::string& path) {
       run.name = fs::path(config).stem().string();
       for (std::size_t a = 0; a < axes.size(); ++a) {
         const Value& value = axes[a].second->as_array()[index[a]];
-        const std::string text = value.is_string() ? "\"" + value.as_string() + "\"" : value.to_toml();
-        run.overrides.push_back(axes[a].first + "=" + text);
+        run.overrides.push_back(axes[a].first + "=" + override_text(value));
         run.name += "__" + labels[a] + "=" + short_text(value);
       }
       run.run_dir = sweep.folder / "runs" / run.name;

@@ -169,10 +169,12 @@ TEST(ResultsStore, HoldsEveryFinishedRunAndFeedsTheReport) {
   const auto results = read_results_store(sweep.folder / "results.sqlite");
   const std::string text = render_report(results, ReportFormat::Text);
   EXPECT_THAT(text, HasSubstr("Converged average total reward (Table VI)"));
-  EXPECT_THAT(text, HasSubstr("climbing"));
-  EXPECT_THAT(text, HasSubstr("(n=2)"));
+  // Rows are the base config with the grid values other than the seed; one run per cell here.
+  EXPECT_THAT(text, HasSubstr("climbing noise_std=0.5"));
+  EXPECT_THAT(text, HasSubstr("(n=1)"));
   const std::string markdown = render_report(results, ReportFormat::Markdown);
-  EXPECT_THAT(markdown, HasSubstr("| algorithm |"));
+  EXPECT_THAT(markdown, HasSubstr("| algorithm "));
+  EXPECT_THAT(markdown, HasSubstr("| penalty noise_std=0.0 "));
   EXPECT_THAT(render_report(results, ReportFormat::Csv), HasSubstr("algorithm,return"));
 
   // The marl-eval export: env -> task -> algorithm -> run -> step_k / absolute_metrics.
