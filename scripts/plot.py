@@ -15,6 +15,7 @@ import math
 import os
 import sys
 import tomllib
+import warnings
 
 import matplotlib
 
@@ -105,10 +106,15 @@ def smooth(values, window):
 
 def band(ax, x, curves, label):
     curves = np.array(curves, dtype=float)
-    mean = np.nanmean(curves, axis=0)
+    with warnings.catch_warnings():
+        # Columns where every run is undefined (steps_to_full before any success) stay NaN.
+        warnings.simplefilter("ignore", category=RuntimeWarning)
+        mean = np.nanmean(curves, axis=0)
     line, = ax.plot(x, mean, label=label)
     if curves.shape[0] > 1:
-        error = np.nanstd(curves, axis=0, ddof=1) / math.sqrt(curves.shape[0])
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", category=RuntimeWarning)
+            error = np.nanstd(curves, axis=0, ddof=1) / math.sqrt(curves.shape[0])
         ax.fill_between(x, mean - error, mean + error, alpha=0.25, color=line.get_color())
 
 
