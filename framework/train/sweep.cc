@@ -18,6 +18,7 @@
 #include "framework/core/io.h"
 #include "framework/train/experiment.h"
 #include "framework/train/table_file.h"
+#include "framework/train/trainer.h"
 
 namespace marl {
 namespace fs = std::filesystem;
@@ -217,10 +218,25 @@ SweepOutcome run_sweep(const Sweep& sweep, const SweepOptions& options) {
   for (std::size_t i = 0; i < sweep.runs.size(); ++i) {
     if (static_cast<int>(i % static_cast<std::size_t>(options.shard_count)) != options.shard_index) continue;
     const SweepRun& run = sweep.runs[i];
-    const RunStatus status = run_status(run.run_dir);
+    RunStatus status = run_status(run.run_dir);
     if (status == RunStatus::Finished) {
-      ++outcome.skipped;
-      continue;
+      // A finished run counts only if it is still the experiment the sweep describes; a run
+      // whose preset changed since is kept aside (not deleted) and trained again.
+      const auto difference = experiment_difference(load_config_file((run.run_dir / "config.toml").string()),
+                                                    load_experiment(run.config, run.overrides).resolved,
+                                                    /*ignore_episodes=*/false);
+      if (!difference) {
+        ++outcome.skipped;
+        continue;
+      }
+      fs::path aside = run.run_dir;
+      aside += ".stale";
+      for (int k = 1; fs::exists(aside); ++k) aside = run.run_dir.string() + ".stale" + std::to_string(k);
+      fs::rename(run.run_dir, aside);
+      std::fprintf(stderr, "sweep %s: %s is out of date (%s); kept as %s and trained again\n", sweep.name.c_str(),
+                   run.name.c_str(), difference->c_str(), aside.filename().string().c_str());
+      ++outcome.retrained;
+      status = RunStatus::Pending;
     }
     while (static_cast<int>(running.size()) >= jobs) wait_one();
     std::fprintf(stderr, "sweep %s: %s %s\n", sweep.name.c_str(), status == RunStatus::Started ? "resuming" : "starting",

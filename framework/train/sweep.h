@@ -13,7 +13,9 @@
 //
 // Every run is validated before any starts. Each run is an ordinary run folder under
 // <sweep>/runs/, trained by a child `marl train` process: finished runs are skipped, started
-// ones resumed, so a killed sweep loses no finished run and continues where it stopped.
+// ones resumed, so a killed sweep loses no finished run and continues where it stopped. A
+// finished run whose config no longer matches (its preset was edited) is moved to
+// <run>.stale and trained again.
 
 #include <filesystem>
 #include <string>
@@ -52,6 +54,7 @@ struct SweepOptions {
 
 struct SweepOutcome {
   int skipped = 0, completed = 0, failed = 0;
+  int retrained = 0;  // finished runs whose config no longer matched the sweep (kept as <run>.stale)
   std::vector<std::string> failures;  // "run: exit code" lines
 };
 

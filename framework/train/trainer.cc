@@ -182,28 +182,10 @@ TrainerCheckpoint read_checkpoint(const fs::path& path, Learner& learner) {
   return checkpoint;
 }
 
-// A resumed run must continue the same experiment; only the episode budget and the display
-// may change.
 void check_same_experiment(const config::Table& stored, const config::Table& current, const fs::path& stored_path) {
-  auto strip = [](config::Table table) {
-    if (auto trainer = table.find("trainer"); trainer != table.end() && trainer->second.is_table())
-      for (const char* key : {"episodes", "progress", "progress_interval_s", "threads"}) trainer->second.as_table().erase(key);
-    return table;
-  };
-  const std::string a = config::format_toml_document(strip(stored));
-  const std::string b = config::format_toml_document(strip(current));
-  if (a == b) return;
-  // Name the first line that differs.
-  std::istringstream sa(a), sb(b);
-  std::string la, lb;
-  while (true) {
-    const bool ga = static_cast<bool>(std::getline(sa, la));
-    const bool gb = static_cast<bool>(std::getline(sb, lb));
-    if (!ga && !gb) break;
-    if (la != lb || ga != gb)
-      throw Error("--resume: the config differs from the run's " + stored_path.string() + " (stored: '" + la +
-                  "', now: '" + lb + "'); only trainer.episodes and the progress display may change on resume");
-  }
+  if (auto difference = experiment_difference(stored, current, /*ignore_episodes=*/true))
+    throw Error("--resume: the config differs from the run's " + stored_path.string() + " (" + *difference +
+                "); only trainer.episodes, trainer.threads and the progress display may change on resume");
 }
 
 }  // namespace
@@ -418,6 +400,32 @@ TrainOutcome Trainer::run() {
   s.write_summary(finished);
   if (finished) display.finish(s.progress.last_eval);
   return {s.run_dir, s.progress.episodes_done, finished};
+}
+
+std::optional<std::string> experiment_difference(const config::Table& stored, const config::Table& current,
+                                                 bool ignore_episodes) {
+  auto strip = [&](config::Table table) {
+    if (auto trainer = table.find("trainer"); trainer != table.end() && trainer->second.is_table()) {
+      for (const char* key : {"progress", "progress_interval_s", "threads"}) trainer->second.as_table().erase(key);
+      if (ignore_episodes) trainer->second.as_table().erase("episodes");
+    }
+    return table;
+  };
+  const std::string a = config::format_toml_document(strip(stored));
+  const std::string b = config::format_toml_document(strip(current));
+  if (a == b) return std::nullopt;
+  // Name the first line that differs.
+  std::istringstream sa(a), sb(b);
+  std::string la, lb;
+  while (true) {
+    const bool ga = static_cast<bool>(std::getline(sa, la));
+    const bool gb = static_cast<bool>(std::getline(sb, lb));
+    if (!ga) la.clear();
+    if (!gb) lb.clear();
+    if (la != lb || ga != gb) return "stored: '" + la + "', now: '" + lb + "'";
+    if (!ga && !gb) break;
+  }
+  return "the documents differ";
 }
 
 std::int64_t load_latest_checkpoint(const fs::path& run_dir, Learner& learner) {

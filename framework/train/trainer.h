@@ -10,6 +10,8 @@
 #include <cstdint>
 #include <filesystem>
 #include <memory>
+#include <optional>
+#include <string>
 #include <vector>
 
 #include "framework/core/env.h"
@@ -67,6 +69,12 @@ class Trainer {
 // Builds the experiment's learner and loads the newest valid checkpoint of a run folder
 // (for `marl eval`). Returns the episode count of that checkpoint.
 std::int64_t load_latest_checkpoint(const std::filesystem::path& run_dir, Learner& learner);
+
+// Where two resolved configs differ ("stored: 'x = 1', now: 'x = 2'"), ignoring the keys that
+// do not change results (progress display, threads) and, if asked, trainer.episodes; nothing
+// when they describe the same experiment.
+std::optional<std::string> experiment_difference(const config::Table& stored, const config::Table& current,
+                                                 bool ignore_episodes);
 
 // The resolved config of a run folder.
 Experiment load_run_experiment(const std::filesystem::path& run_dir);

@@ -191,3 +191,32 @@ TEST(ResultsStore, HoldsEveryFinishedRunAndFeedsTheReport) {
 
 }  // namespace
 }  // namespace marl
+
+namespace marl {
+namespace {
+
+TEST(Sweep, AFinishedRunWhosePresetChangedIsKeptAsideAndRetrained) {
+  TempDir dir;
+  const std::string climbing = std::filesystem::absolute("configs/matrix_game/climbing.toml").string();
+  const auto preset = dir.write("preset.toml", "extends = \"" + climbing + "\"\n[trainer]\nepisodes = 20\n");
+  const auto file = dir.write("s.toml", "[sweep]\nname = \"st\"\nout_dir = \"" + (dir.path() / "out").string() +
+                                            "\"\nconfigs = [\"" + preset.string() + "\"]\n[grid]\n\"run.seed\" = [1, 2]\n");
+  SweepOptions options;
+  options.marl_binary = MARL_BINARY_PATH;
+  ASSERT_EQ(run_sweep(load_sweep(file.string()), options).completed, 2);
+  // Unchanged: both are skipped.
+  EXPECT_EQ(run_sweep(load_sweep(file.string()), options).skipped, 2);
+  // The preset changes: both are out of date, kept aside, and trained again.
+  dir.write("preset.toml", "extends = \"" + climbing + "\"\n[trainer]\nepisodes = 20\n[scenario]\nnoise_std = 0.5\n");
+  const Sweep changed = load_sweep(file.string());
+  const SweepOutcome outcome = run_sweep(changed, options);
+  EXPECT_EQ(outcome.retrained, 2);
+  EXPECT_EQ(outcome.completed, 2);
+  for (const auto& run : changed.runs) {
+    EXPECT_EQ(run_status(run.run_dir), RunStatus::Finished);
+    EXPECT_TRUE(std::filesystem::exists(run.run_dir.string() + ".stale")) << run.name;
+  }
+}
+
+}  // namespace
+}  // namespace marl
