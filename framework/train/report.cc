@@ -1,6 +1,7 @@
 #include "framework/train/report.h"
 
 #include <cmath>
+#include <cstdlib>
 #include <fmt/format.h>
 #include <map>
 #include <set>
@@ -54,7 +55,15 @@ std::string render_report(const std::vector<StoredResult>& results, ReportFormat
     if (metric.empty()) continue;
     // config -> column -> (sum, count)
     std::map<std::string, std::map<std::string, std::pair<double, int>>> cells;
-    std::set<std::string> columns;
+    // Threshold columns in numeric order (-4.4, 4.2, 10), anything else alphabetically.
+    auto numeric_order = [](const std::string& a, const std::string& b) {
+      char* end_a = nullptr;
+      char* end_b = nullptr;
+      const double x = std::strtod(a.c_str(), &end_a), y = std::strtod(b.c_str(), &end_b);
+      const bool numbers = end_a && *end_a == '\0' && end_b && *end_b == '\0' && !a.empty() && !b.empty();
+      return numbers ? x < y : a < b;
+    };
+    std::set<std::string, decltype(numeric_order)> columns(numeric_order);
     for (const auto& r : results) {
       if (r.metric != metric) continue;
       const std::string column = column_key(r);
