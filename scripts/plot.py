@@ -30,7 +30,9 @@ def find_runs(paths):
         if os.path.isfile(os.path.join(path, "config.toml")):
             runs.append(path)
             continue
-        for root, _dirs, files in os.walk(path):
+        for root, dirs, files in os.walk(path):
+            # Folders a sweep kept aside after their preset changed are not results.
+            dirs[:] = [d for d in dirs if ".stale" not in d]
             if "config.toml" in files and "train.csv" in files:
                 runs.append(root)
     return sorted(set(runs))
@@ -123,6 +125,9 @@ def main():
     parser.add_argument("paths", nargs="+")
     parser.add_argument("--out", default=None)
     parser.add_argument("--smooth", type=int, default=0, help="moving-average window (default: episodes / 50)")
+    parser.add_argument("--where", action="append", default=[], metavar="KEY=VALUE",
+                        help="only runs whose resolved config has this value, e.g. "
+                             "scenario.channel.sinr_threshold_db=-4.4 (repeatable)")
     args = parser.parse_args()
     runs = find_runs(args.paths)
     if not runs:
@@ -130,11 +135,29 @@ def main():
     out = args.out or os.path.join(args.paths[0], "plots")
     os.makedirs(out, exist_ok=True)
 
+    def matches(config):
+        flat = flatten(config)
+        for condition in args.where:
+            key, _, wanted = condition.partition("=")
+            if key not in flat:
+                return False
+            have = json.loads(flat[key])
+            try:
+                if float(have) != float(wanted):
+                    return False
+            except (TypeError, ValueError):
+                if str(have) != wanted:
+                    return False
+        return True
+
     groups = {}
     for run in runs:
         with open(os.path.join(run, "config.toml"), "rb") as handle:
             config = tomllib.load(handle)
-        groups.setdefault(group_key(config), []).append((run, config))
+        if matches(config):
+            groups.setdefault(group_key(config), []).append((run, config))
+    if not groups:
+        sys.exit("plot.py: no run matches " + " ".join(args.where))
 
     group_label = make_labeller(groups)
     written = []
