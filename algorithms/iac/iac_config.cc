@@ -1,44 +1,37 @@
 #include "algorithms/iac/iac_config.h"
 
-namespace marl::algorithms {
-namespace {
-std::vector<int> ints(const std::vector<std::int64_t>& values) { return {values.begin(), values.end()}; }
-}  // namespace
+#include "algorithms/iac/actor_critic_params.h"
 
+namespace marl::algorithms {
 const config::Schema& iac_schema() {
   using namespace config;
-  static const Schema schema = {
-      param_int_list("actor.hidden", {1024, 1024, 1024, 1024},
-                     "actor hidden widths (Section V-A: shaped like the Q-network, 4 x 1024)")
-          .at_least(1),
-      param_int_list("critic.hidden", {512, 512},
-                     "critic hidden widths (Section V-A: 512-unit layers, four layers in all = input, 2 x 512, output)")
-          .at_least(1),
-      param_string("network.activation", "relu", "hidden activation").one_of({"relu", "tanh", "elu", "leaky_relu"}),
-      param_real("actor.learning_rate", 1e-4, "actor Adam learning rate (Section V-A: 1e-4)").above(0).at_most(1),
-      param_real("critic.learning_rate", 1e-3, "critic Adam learning rate (Section V-A: 1e-3)").above(0).at_most(1),
-      param_real("gamma", 0.99, "discount factor").range(0, 1),
-      param_string("returns", "episode",
-                   "return estimate: \"episode\" (Monte-Carlo to the end of the collected segment, bootstrapped "
-                   "from V when the horizon or update_every cut it) or \"nstep\"")
-          .one_of({"episode", "nstep"}),
-      param_int("n_steps", 5, "n of the n-step returns").range(1, 100000),
-      param_int("update_every", 0, "environment steps between on-policy updates (0: once per episode)").at_least(0),
-      param_real("entropy_coef", 0.01, "entropy bonus weight (entropy of the masked policy)").at_least(0),
-      param_real("value_coef", 0.5, "critic loss weight (the critic has its own optimiser; this scales its loss)")
-          .above(0),
-      param_bool("normalize_advantage", false, "standardise each agent's advantages within an update"),
-      param_real("grad_clip_norm", 10.0, "clip each agent's actor and critic gradient to this L2 norm (0: off)")
-          .at_least(0),
-      param_string("device", "cpu", "where tensors live: cpu, cuda, auto").one_of({"cpu", "cuda", "auto"}),
-  };
+  static const Schema schema = [] {
+    Schema specs = actor_critic_network_params();
+    const Schema own = {
+        param_string("returns", "episode",
+                     "return estimate: \"episode\" (Monte-Carlo to the end of the collected segment, bootstrapped "
+                     "from V when the horizon or update_every cut it) or \"nstep\"")
+            .one_of({"episode", "nstep"}),
+        param_int("n_steps", 5, "n of the n-step returns").range(1, 100000),
+        param_int("update_every", 0, "environment steps between on-policy updates (0: once per episode)").at_least(0),
+        param_real("entropy_coef", 0.01, "entropy bonus weight (entropy of the masked policy)").at_least(0),
+        param_real("value_coef", 0.5, "critic loss weight (the critic has its own optimiser; this scales its loss)")
+            .above(0),
+        param_bool("normalize_advantage", false, "standardise each agent's advantages within an update"),
+        param_real("grad_clip_norm", 10.0, "clip each agent's actor and critic gradient to this L2 norm (0: off)")
+            .at_least(0),
+        param_string("device", "cpu", "where tensors live: cpu, cuda, auto").one_of({"cpu", "cuda", "auto"}),
+    };
+    specs.insert(specs.end(), own.begin(), own.end());
+    return specs;
+  }();
   return schema;
 }
 
 IacConfig IacConfig::from_params(const config::Params& p) {
   IacConfig c;
-  c.actor_hidden = ints(p.get_int_list("actor.hidden"));
-  c.critic_hidden = ints(p.get_int_list("critic.hidden"));
+  c.actor_hidden = layer_widths(p.get_int_list("actor.hidden"));
+  c.critic_hidden = layer_widths(p.get_int_list("critic.hidden"));
   c.activation = nn::parse_activation(p.get_string("network.activation"));
   c.actor_learning_rate = p.get_real("actor.learning_rate");
   c.critic_learning_rate = p.get_real("critic.learning_rate");

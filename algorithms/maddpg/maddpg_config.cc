@@ -1,49 +1,42 @@
 #include "algorithms/maddpg/maddpg_config.h"
 
-namespace marl::algorithms {
-namespace {
-std::vector<int> ints(const std::vector<std::int64_t>& values) { return {values.begin(), values.end()}; }
-}  // namespace
+#include "algorithms/iac/actor_critic_params.h"
 
+namespace marl::algorithms {
 const config::Schema& maddpg_schema() {
   using namespace config;
-  static const Schema schema = {
-      param_int_list("actor.hidden", {1024, 1024, 1024, 1024},
-                     "actor hidden widths (Section V-A: shaped like the Q-network, 4 x 1024)")
-          .at_least(1),
-      param_int_list("critic.hidden", {512, 512},
-                     "critic hidden widths (Section V-A: 512-unit layers, four layers in all = input, 2 x 512, output)")
-          .at_least(1),
-      param_string("network.activation", "relu", "hidden activation").one_of({"relu", "tanh", "elu", "leaky_relu"}),
-      param_real("actor.learning_rate", 1e-4, "actor Adam learning rate (Section V-A: 1e-4)").above(0).at_most(1),
-      param_real("critic.learning_rate", 1e-3, "critic Adam learning rate (Section V-A: 1e-3)").above(0).at_most(1),
-      param_real("gamma", 0.99, "discount factor").range(0, 1),
-      param_real("tau", 0.01, "soft target update factor for actors and critics (Section V-A: 0.01)").above(0).at_most(1),
-      param_real("temperature", 1.0, "Gumbel-Softmax temperature of the straight-through relaxed actions").above(0),
-      param_real("logit_regularization", 1e-3, "weight of mean(logits^2) in the actor loss").at_least(0),
-      param_int("batch_size", 256, "minibatch (Table V: 256)").range(1, 1 << 20),
-      param_int("replay.capacity", 50000, "transitions kept").at_least(1),
-      param_int("replay.warmup", 1000, "transitions stored before the first update").at_least(1),
-      param_int("train_every", 1, "environment steps between update rounds").at_least(1),
-      param_int("updates_per_step", 1, "gradient steps per update round").range(1, 1000),
-      param_real("grad_clip_norm", 0.5, "clip each agent's actor and critic gradient to this L2 norm (0: off)")
-          .at_least(0),
-      param_string("target_actions", "sample",
-                   "next actions of the target actors: \"sample\" (straight-through Gumbel samples, as MADDPG) or "
-                   "\"greedy\" (masked argmax)")
-          .one_of({"sample", "greedy"}),
-      param_real("epsilon.start", 0.0, "extra uniform exploration over legal actions at the start").range(0, 1),
-      param_real("epsilon.end", 0.0, "extra exploration at the end").range(0, 1),
-      param_real("epsilon.duration", 1000, "episodes from start to end (linear)").above(0),
-      param_string("device", "cpu", "where tensors live: cpu, cuda, auto").one_of({"cpu", "cuda", "auto"}),
-  };
+  static const Schema schema = [] {
+    Schema specs = actor_critic_network_params();
+    const Schema own = {
+        param_real("tau", 0.01, "soft target update factor for actors and critics (Section V-A: 0.01)").above(0).at_most(1),
+        param_real("temperature", 1.0, "Gumbel-Softmax temperature of the straight-through relaxed actions").above(0),
+        param_real("logit_regularization", 1e-3, "weight of mean(logits^2) in the actor loss").at_least(0),
+        param_int("batch_size", 256, "minibatch (Table V: 256)").range(1, 1 << 20),
+        param_int("replay.capacity", 50000, "transitions kept").at_least(1),
+        param_int("replay.warmup", 1000, "transitions stored before the first update").at_least(1),
+        param_int("train_every", 1, "environment steps between update rounds").at_least(1),
+        param_int("updates_per_step", 1, "gradient steps per update round").range(1, 1000),
+        param_real("grad_clip_norm", 0.5, "clip each agent's actor and critic gradient to this L2 norm (0: off)")
+            .at_least(0),
+        param_string("target_actions", "sample",
+                     "next actions of the target actors: \"sample\" (straight-through Gumbel samples, as MADDPG) or "
+                     "\"greedy\" (masked argmax)")
+            .one_of({"sample", "greedy"}),
+        param_real("epsilon.start", 0.0, "extra uniform exploration over legal actions at the start").range(0, 1),
+        param_real("epsilon.end", 0.0, "extra exploration at the end").range(0, 1),
+        param_real("epsilon.duration", 1000, "episodes from start to end (linear)").above(0),
+        param_string("device", "cpu", "where tensors live: cpu, cuda, auto").one_of({"cpu", "cuda", "auto"}),
+    };
+    specs.insert(specs.end(), own.begin(), own.end());
+    return specs;
+  }();
   return schema;
 }
 
 MaddpgConfig MaddpgConfig::from_params(const config::Params& p) {
   MaddpgConfig c;
-  c.actor_hidden = ints(p.get_int_list("actor.hidden"));
-  c.critic_hidden = ints(p.get_int_list("critic.hidden"));
+  c.actor_hidden = layer_widths(p.get_int_list("actor.hidden"));
+  c.critic_hidden = layer_widths(p.get_int_list("critic.hidden"));
   c.activation = nn::parse_activation(p.get_string("network.activation"));
   c.actor_learning_rate = p.get_real("actor.learning_rate");
   c.critic_learning_rate = p.get_real("critic.learning_rate");
