@@ -29,7 +29,10 @@ endif()
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 if(MARL_SANITIZE)
-  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  # Every undefined-behaviour report is fatal; -g1 (line tables only) lets reports name file:line.
+  # libtorch and the other Debian libraries are not instrumented: scripts/sanitize.sh sets the
+  # runtime options and the third-party suppressions (tests/sanitizer/) this needs.
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined -g1)
   add_link_options(-fsanitize=address,undefined)
 endif()
 

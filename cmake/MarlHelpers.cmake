@@ -37,6 +37,13 @@ function(marl_add_test name)
   if(ARG_LABELS)
     set(labels ${ARG_LABELS})
   endif()
+  # marl_unit_tests builds every test executable labelled "unit" (what scripts/sanitize.sh runs).
+  if("unit" IN_LIST labels)
+    if(NOT TARGET marl_unit_tests)
+      add_custom_target(marl_unit_tests)
+    endif()
+    add_dependencies(marl_unit_tests ${name})
+  endif()
   include(GoogleTest)
   gtest_discover_tests(${name}
     WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}

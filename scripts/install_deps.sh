@@ -9,6 +9,7 @@ packages=(
   libeigen3-dev libboost-dev libboost-filesystem-dev
   libtomlplusplus-dev nlohmann-json3-dev libcli11-dev libfmt-dev libsqlite3-dev
   libgtest-dev libgmock-dev libbenchmark-dev
+  openmpi-bin libopenmpi-dev
   python3 python3-matplotlib python3-numpy
 )
 

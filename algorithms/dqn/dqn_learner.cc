@@ -2,6 +2,8 @@
 
 #include <fmt/format.h>
 
+#include <cmath>
+
 #include "framework/core/archive.h"
 #include "framework/core/error.h"
 #include "framework/core/registry.h"
@@ -112,8 +114,20 @@ void DqnLearner<TargetRule, Sampler>::act(const StepView& view, ActMode mode, Rn
     }
     const float* values = q.data_ptr<float>() + static_cast<std::size_t>(agent) * num_actions;
     int best = -1;
-    for (int a = 0; a < num_actions; ++a)
+    for (int a = 0; a < num_actions; ++a) {
+      if (!std::isfinite(values[a])) {
+        // Numerical guard: a NaN would make the comparison below pick an arbitrary action.
+        NumericalFault fault;
+        fault.quantity = "q_value";
+        fault.where = mode == ActMode::Greedy ? "greedy act" : "act";
+        fault.agent = agent;
+        if (mode == ActMode::Explore) fault.total_step = steps_ + 1;
+        fault.episode_step = view.step + 1;
+        fault.values[fmt::format("q[{}]", a)] = values[a];
+        throw NumericalError(fault);
+      }
       if (mask[a] && (best < 0 || values[a] > values[best])) best = a;
+    }
     if (best < 0) throw Error(fmt::format("{}: agent {} has no legal action at step {}", spec_.name, agent, view.step));
     actions[agent] = best;
   }
@@ -121,6 +135,7 @@ void DqnLearner<TargetRule, Sampler>::act(const StepView& view, ActMode mode, Rn
 
 template <typename TargetRule, typename Sampler>
 void DqnLearner<TargetRule, Sampler>::observe(const TransitionView& transition) {
+  check_transition_finite(transition, steps_ + 1);
   buffer_.add(transition);
   ++steps_;
 }
@@ -180,11 +195,19 @@ Stats DqnLearner<TargetRule, Sampler>::update() {
                                         : td.pow(2);
   // Each agent's loss is its weighted batch mean; summing over agents keeps every agent's
   // gradient what its own network alone would get.
-  const torch::Tensor loss = (weights * elementwise).mean(1).sum();
+  const torch::Tensor agent_losses = (weights * elementwise).mean(1);  // [agents]
+  const torch::Tensor loss = agent_losses.sum();
 
   optimizer_->zero_grad();
   loss.backward();
   const torch::Tensor grad_norms = member_gradient_norms();
+  // Numerical guard, before the step so that nothing non-finite reaches the weights: the loss
+  // carries every Q-value and bootstrap target of the batch, and the gradient norms are the
+  // ones clipping uses. Both scalars are read for the statistics anyway.
+  const double loss_value = loss.item<double>();
+  const double grad_norm_mean = grad_norms.mean().item<double>();
+  if (!std::isfinite(loss_value) || !std::isfinite(grad_norm_mean))
+    report_update_fault(q_taken, targets, agent_losses, grad_norms, loss_value);
   if (config_.grad_clip_norm > 0) clip_gradients_per_member(grad_norms);
   optimizer_->step();
   ++updates_;
@@ -204,10 +227,61 @@ Stats DqnLearner<TargetRule, Sampler>::update() {
                                 std::span<const float>(td_values, static_cast<std::size_t>(agents) * batch));
     }
   }
-  return {{"loss", loss.item<double>()},
+  return {{"loss", loss_value},
           {"q_mean", q_taken.detach().mean().item<double>()},
           {"td_abs_mean", td_host.abs().mean().item<double>()},
-          {"grad_norm", grad_norms.mean().item<double>()}};
+          {"grad_norm", grad_norm_mean}};
+}
+
+template <typename TargetRule, typename Sampler>
+void DqnLearner<TargetRule, Sampler>::report_update_fault(const torch::Tensor& q_taken, const torch::Tensor& targets,
+                                                          const torch::Tensor& agent_losses,
+                                                          const torch::Tensor& grad_norms, double loss_value) const {
+  NumericalFault fault;
+  fault.where = "update";
+  fault.update = updates_ + 1;
+  fault.total_step = steps_;
+  fault.values["loss"] = loss_value;
+  // The most specific cause first: a target (reward or next-state Q), a Q-value of the batch,
+  // the loss itself (an overflowing squared TD error), then the gradient.
+  const std::int64_t target_agent = nn::first_non_finite_row(targets);
+  const std::int64_t q_agent = nn::first_non_finite_row(q_taken);
+  const std::int64_t loss_agent = nn::first_non_finite_row(agent_losses);
+  const std::int64_t grad_member = nn::first_non_finite_row(grad_norms);
+  if (target_agent >= 0) {
+    fault.quantity = "bootstrap_target";
+    fault.agent = static_cast<int>(target_agent);
+  } else if (q_agent >= 0) {
+    fault.quantity = "q_value";
+    fault.agent = static_cast<int>(q_agent);
+  } else if (loss_agent >= 0) {
+    fault.quantity = "loss";
+    fault.agent = static_cast<int>(loss_agent);
+  } else {
+    fault.quantity = "gradient_norm";
+    // With one shared network the gradient belongs to no single agent.
+    fault.agent = config_.share_parameters ? -1 : static_cast<int>(grad_member);
+  }
+  if (fault.agent >= 0) {
+    fault.values["agent_loss"] = agent_losses[fault.agent].item<double>();
+    fault.values["q_abs_max"] = nn::row_abs_max(q_taken, fault.agent);
+    fault.values["target_abs_max"] = nn::row_abs_max(targets, fault.agent);
+  }
+  const std::int64_t member = config_.share_parameters ? 0 : std::max(fault.agent, 0);
+  fault.values["grad_norm"] = grad_norms[member].item<double>();
+  throw NumericalError(fault);
+}
+
+template <typename TargetRule, typename Sampler>
+InferenceCost DqnLearner<TargetRule, Sampler>::inference_cost() const {
+  // Every agent runs one sample through its Q-network (or through the shared one, with the
+  // one-hot agent id appended: the same count of samples, each with the wider input).
+  const nn::MlpShape& shape = online_->options().shape;
+  InferenceCost cost;
+  cost.flops_per_step = static_cast<std::int64_t>(spec_.num_agents) * nn::mlp_inference_flops(shape);
+  cost.parameters = nn::parameter_count(*online_);
+  cost.networks = fmt::format("q_network {} x {}", members_, nn::mlp_shape_text(shape));
+  return cost;
 }
 
 template <typename TargetRule, typename Sampler>

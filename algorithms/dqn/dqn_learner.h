@@ -66,6 +66,8 @@ class DqnLearner final : public Learner {
   Stats diagnostics() const override;
   void save(BinaryWriter& out) const override;
   void load(BinaryReader& in) override;
+  // The online Q-networks (one forward per agent, batch 1); the target network never acts.
+  InferenceCost inference_cost() const override;
 
   // Q-values [M, B, A] of observations [M, B, obs_dim] under the online or the target network.
   torch::Tensor q_values(const torch::Tensor& observations, bool target = false);
@@ -79,6 +81,10 @@ class DqnLearner final : public Learner {
   Sampler make_sampler() const;
   torch::Tensor member_gradient_norms() const;               // [members], L2 over each network
   void clip_gradients_per_member(const torch::Tensor& norms);
+  // Throws the NumericalError that says which quantity of the failed update was not finite.
+  [[noreturn]] void report_update_fault(const torch::Tensor& q_taken, const torch::Tensor& targets,
+                                        const torch::Tensor& agent_losses, const torch::Tensor& grad_norms,
+                                        double loss_value) const;
 
   EnvSpec spec_;
   DqnConfig config_;

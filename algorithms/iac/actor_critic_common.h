@@ -1,16 +1,21 @@
 #pragma once
 // Torch helpers shared by the actor-critic learners (iac, maddpg): device selection, host
 // buffers as tensors, per-member gradient norms and clipping of a BatchedMlp (each agent's
-// network clipped by its own norm, as M separate networks would be), and sampling an action
-// from a host probability row. A torch header: torch translation units only.
+// network clipped by its own norm, as M separate networks would be), sampling an action from a
+// host probability row, and the numerical guards' helpers. A torch header: torch translation
+// units only.
 
 #include <torch/torch.h>
 
+#include <cmath>
 #include <cstdint>
+#include <initializer_list>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "framework/core/error.h"
+#include "framework/core/learner.h"
 #include "framework/core/rng.h"
 #include "framework/nn/torch_modules.h"
 
@@ -50,6 +55,50 @@ inline void clip_member_gradients(nn::BatchedMlp& net, const torch::Tensor& norm
   const torch::Tensor scale = (max_norm / (norms + 1e-6)).clamp_max(1.0).view({net->members(), 1, 1});
   for (auto& parameter : net->parameters())
     if (parameter.grad().defined()) parameter.mutable_grad().mul_(scale);
+}
+
+// Numerical guard of act(): throws NumericalError naming the agent when a policy logit on the
+// host is not finite (a NaN would silently pick an arbitrary action). A host loop over
+// agents * actions values, no tensor operation.
+inline void check_finite_logits(const float* logits, int agents, int num_actions, const StepView& view, ActMode mode,
+                                std::int64_t steps_done) {
+  for (int agent = 0; agent < agents; ++agent)
+    for (int a = 0; a < num_actions; ++a) {
+      const float value = logits[static_cast<std::size_t>(agent) * num_actions + a];
+      if (std::isfinite(value)) continue;
+      NumericalFault fault;
+      fault.quantity = "policy_logit";
+      fault.where = mode == ActMode::Greedy ? "greedy act" : "act";
+      fault.agent = agent;
+      if (mode == ActMode::Explore) fault.total_step = steps_done + 1;
+      fault.episode_step = view.step + 1;
+      fault.values[std::string("logit[").append(std::to_string(a)).append("]")] = value;
+      throw NumericalError(fault);
+    }
+}
+
+// A numerical fault of an update: which quantity, whose (agent), and the scalars seen.
+inline NumericalFault update_fault(std::int64_t update, std::int64_t total_step) {
+  NumericalFault fault;
+  fault.where = "update";
+  fault.update = update;
+  fault.total_step = total_step;
+  return fault;
+}
+
+// Sets fault.quantity and fault.agent to the first of `candidates` (name, [agents, ...] tensor)
+// holding a non-finite value; returns whether one did.
+inline bool attribute_fault(NumericalFault& fault,
+                            std::initializer_list<std::pair<const char*, const torch::Tensor*>> candidates) {
+  for (const auto& [name, values] : candidates) {
+    const std::int64_t agent = nn::first_non_finite_row(*values);
+    if (agent < 0) continue;
+    fault.quantity = name;
+    fault.agent = static_cast<int>(agent);
+    fault.values[std::string(name) + "_abs_max"] = nn::row_abs_max(*values, agent);
+    return true;
+  }
+  return false;
 }
 
 // Draws an index from `probabilities[0..n)` (illegal entries are 0) with one uniform draw; the

@@ -2,6 +2,8 @@
 
 #include <fmt/format.h>
 
+#include <cmath>
+
 #include "algorithms/iac/actor_critic_common.h"
 #include "framework/core/archive.h"
 #include "framework/core/error.h"
@@ -64,6 +66,10 @@ void IacLearner::act(const StepView& view, ActMode mode, Rng& rng, std::span<int
       torch::from_blob(const_cast<std::uint8_t*>(view.action_masks.data()), {agents, 1, num_actions}, torch::kUInt8)
           .to(device_);
   const torch::Tensor logits = actor_->forward(observations);
+  {
+    const torch::Tensor host_logits = logits.to(torch::kCPU).contiguous();
+    ac::check_finite_logits(host_logits.data_ptr<float>(), agents, num_actions, view, mode, steps_);
+  }
   if (mode == ActMode::Greedy) {
     const torch::Tensor best = nn::masked_argmax(logits, masks).to(torch::kCPU).contiguous();
     for (int agent = 0; agent < agents; ++agent) actions[agent] = static_cast<int>(best.data_ptr<std::int64_t>()[agent]);
@@ -77,6 +83,7 @@ void IacLearner::act(const StepView& view, ActMode mode, Rng& rng, std::span<int
 }
 
 void IacLearner::observe(const TransitionView& t) {
+  check_transition_finite(t, steps_ + 1);
   observations_.insert(observations_.end(), t.observations.begin(), t.observations.end());
   next_observations_.insert(next_observations_.end(), t.next_observations.begin(), t.next_observations.end());
   masks_.insert(masks_.end(), t.masks.begin(), t.masks.end());
@@ -144,6 +151,31 @@ Stats IacLearner::update_segment() {
   critic_loss.backward();
   const torch::Tensor actor_norms = ac::member_gradient_norms(actor_);
   const torch::Tensor critic_norms = ac::member_gradient_norms(critic_);
+  // Numerical guard, before the steps: the losses carry the values, logits and returns of the
+  // segment, the norms are the ones clipping uses; these scalars are read for the statistics.
+  const double actor_loss_value = actor_loss.item<double>(), critic_loss_value = critic_loss.item<double>();
+  const double actor_norm_mean = actor_norms.mean().item<double>(), critic_norm_mean = critic_norms.mean().item<double>();
+  if (!std::isfinite(actor_loss_value) || !std::isfinite(critic_loss_value) || !std::isfinite(actor_norm_mean) ||
+      !std::isfinite(critic_norm_mean)) {
+    NumericalFault fault = ac::update_fault(updates_ + 1, steps_);
+    fault.values = {{"actor_loss", actor_loss_value / agents}, {"critic_loss", critic_loss_value / agents},
+                    {"actor_grad_norm", actor_norm_mean}, {"critic_grad_norm", critic_norm_mean}};
+    // Per-agent losses, computed only now, to say whose they are.
+    const torch::Tensor agent_actor_losses =
+        -(advantages * log_probabilities).mean(1) - config_.entropy_coef * entropy.mean(1);
+    const torch::Tensor agent_critic_losses = config_.value_coef * (returns - values).pow(2).mean(1);
+    // The most specific cause first: the return (a reward or the bootstrap value), the
+    // critic's value, the actor's logits, the losses, then the gradients.
+    if (!ac::attribute_fault(fault, {{"return", &returns},
+                                     {"value", &values},
+                                     {"policy_logit", &logits},
+                                     {"actor_loss", &agent_actor_losses},
+                                     {"critic_loss", &agent_critic_losses},
+                                     {"actor_gradient_norm", &actor_norms},
+                                     {"critic_gradient_norm", &critic_norms}}))
+      fault.quantity = "loss";
+    throw NumericalError(fault);
+  }
   if (config_.grad_clip_norm > 0) {
     ac::clip_member_gradients(actor_, actor_norms, config_.grad_clip_norm);
     ac::clip_member_gradients(critic_, critic_norms, config_.grad_clip_norm);
@@ -159,13 +191,22 @@ Stats IacLearner::update_segment() {
   actions_.clear();
   rewards_.clear();
   terminated_.clear();
-  return {{"actor_loss", actor_loss.item<double>() / agents},
-          {"critic_loss", critic_loss.item<double>() / agents},
+  return {{"actor_loss", actor_loss_value / agents},
+          {"critic_loss", critic_loss_value / agents},
           {"entropy", last_entropy_},
           {"value_mean", values.detach().mean().item<double>()},
           {"return_estimate_mean", returns.mean().item<double>()},
-          {"actor_grad_norm", actor_norms.mean().item<double>()},
-          {"critic_grad_norm", critic_norms.mean().item<double>()}};
+          {"actor_grad_norm", actor_norm_mean},
+          {"critic_grad_norm", critic_norm_mean}};
+}
+
+InferenceCost IacLearner::inference_cost() const {
+  const nn::MlpShape& shape = actor_->options().shape;
+  InferenceCost cost;
+  cost.flops_per_step = static_cast<std::int64_t>(spec_.num_agents) * nn::mlp_inference_flops(shape);
+  cost.parameters = nn::parameter_count(*actor_);
+  cost.networks = fmt::format("actor {} x {}", actor_->members(), nn::mlp_shape_text(shape));
+  return cost;
 }
 
 Stats IacLearner::end_episode() {

@@ -41,6 +41,8 @@ class IacLearner final : public Learner {
   Stats diagnostics() const override;
   void save(BinaryWriter& out) const override;
   void load(BinaryReader& in) override;
+  // The actors (one forward per agent, batch 1); the critics are training-only.
+  InferenceCost inference_cost() const override;
 
   // Action probabilities [M, B, A] of observations [M, B, obs] under masks [M, B, A].
   torch::Tensor policy(const torch::Tensor& observations, const torch::Tensor& masks);

@@ -109,6 +109,7 @@ void MaddpgLearner::act(const StepView& view, ActMode mode, Rng& rng, std::span<
       torch::from_blob(const_cast<float*>(view.observations.data()), {agents, 1, spec_.obs_dim}).to(device_);
   const torch::Tensor logits = actor_->forward(observations).to(torch::kCPU).contiguous();
   const float* values = logits.data_ptr<float>();
+  ac::check_finite_logits(values, agents, num_actions, view, mode, steps_);
   const double eps = mode == ActMode::Explore ? epsilon() : 0.0;
   std::vector<int> legal;
   for (int agent = 0; agent < agents; ++agent) {
@@ -140,6 +141,7 @@ void MaddpgLearner::act(const StepView& view, ActMode mode, Rng& rng, std::span<
 }
 
 void MaddpgLearner::observe(const TransitionView& transition) {
+  check_transition_finite(transition, steps_ + 1);
   buffer_.add(transition);
   ++steps_;
 }
@@ -188,6 +190,21 @@ Stats MaddpgLearner::update() {
   critic_optimizer_->zero_grad();
   critic_loss.backward();
   const torch::Tensor critic_norms = ac::member_gradient_norms(critic_);
+  // Numerical guard, before the critics' step: the loss carries every Q-value and target of
+  // the batch, the norms are the ones clipping uses; both scalars are read for the statistics.
+  const double critic_loss_value = critic_loss.item<double>();
+  const double critic_norm_mean = critic_norms.mean().item<double>();
+  if (!std::isfinite(critic_loss_value) || !std::isfinite(critic_norm_mean)) {
+    NumericalFault fault = ac::update_fault(updates_ + 1, steps_);
+    fault.values = {{"critic_loss", critic_loss_value / agents}, {"critic_grad_norm", critic_norm_mean}};
+    const torch::Tensor agent_losses = (targets - q).pow(2).mean(1);
+    if (!ac::attribute_fault(fault, {{"bootstrap_target", &targets},
+                                     {"q_value", &q},
+                                     {"critic_loss", &agent_losses},
+                                     {"critic_gradient_norm", &critic_norms}}))
+      fault.quantity = "critic_loss";
+    throw NumericalError(fault);
+  }
   if (config_.grad_clip_norm > 0) ac::clip_member_gradients(critic_, critic_norms, config_.grad_clip_norm);
   critic_optimizer_->step();
 
@@ -203,19 +220,42 @@ Stats MaddpgLearner::update() {
       -q_policy.mean(1).sum() + config_.logit_regularization * logits.pow(2).mean({1, 2}).sum();
   actor_optimizer_->zero_grad();
   actor_loss.backward();
+  for (auto& parameter : critic_->parameters()) parameter.set_requires_grad(true);
   const torch::Tensor actor_norms = ac::member_gradient_norms(actor_);
+  const double actor_loss_value = actor_loss.item<double>();
+  const double actor_norm_mean = actor_norms.mean().item<double>();
+  if (!std::isfinite(actor_loss_value) || !std::isfinite(actor_norm_mean)) {
+    NumericalFault fault = ac::update_fault(updates_ + 1, steps_);
+    fault.values = {{"actor_loss", actor_loss_value / agents}, {"actor_grad_norm", actor_norm_mean}};
+    const torch::Tensor agent_losses =
+        -q_policy.mean(1) + config_.logit_regularization * logits.pow(2).mean({1, 2});
+    if (!ac::attribute_fault(fault, {{"policy_logit", &logits},
+                                     {"policy_q_value", &q_policy},
+                                     {"actor_loss", &agent_losses},
+                                     {"actor_gradient_norm", &actor_norms}}))
+      fault.quantity = "actor_loss";
+    throw NumericalError(fault);
+  }
   if (config_.grad_clip_norm > 0) ac::clip_member_gradients(actor_, actor_norms, config_.grad_clip_norm);
   actor_optimizer_->step();
-  for (auto& parameter : critic_->parameters()) parameter.set_requires_grad(true);
 
   nn::soft_update(*target_actor_, *actor_, config_.tau);
   nn::soft_update(*target_critic_, *critic_, config_.tau);
   ++updates_;
-  return {{"critic_loss", critic_loss.item<double>() / agents},
-          {"actor_loss", actor_loss.item<double>() / agents},
+  return {{"critic_loss", critic_loss_value / agents},
+          {"actor_loss", actor_loss_value / agents},
           {"q_mean", q.detach().mean().item<double>()},
-          {"actor_grad_norm", actor_norms.mean().item<double>()},
-          {"critic_grad_norm", critic_norms.mean().item<double>()}};
+          {"actor_grad_norm", actor_norm_mean},
+          {"critic_grad_norm", critic_norm_mean}};
+}
+
+InferenceCost MaddpgLearner::inference_cost() const {
+  const nn::MlpShape& shape = actor_->options().shape;
+  InferenceCost cost;
+  cost.flops_per_step = static_cast<std::int64_t>(spec_.num_agents) * nn::mlp_inference_flops(shape);
+  cost.parameters = nn::parameter_count(*actor_);
+  cost.networks = fmt::format("actor {} x {}", actor_->members(), nn::mlp_shape_text(shape));
+  return cost;
 }
 
 Stats MaddpgLearner::end_episode() {

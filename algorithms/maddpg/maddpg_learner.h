@@ -63,6 +63,9 @@ class MaddpgLearner final : public Learner {
   Stats diagnostics() const override;
   void save(BinaryWriter& out) const override;
   void load(BinaryReader& in) override;
+  // The decentralised actors (one forward per agent, batch 1); the centralised critics and
+  // the target networks are training-only.
+  InferenceCost inference_cost() const override;
 
   double epsilon() const;
   int global_dim() const;

@@ -20,7 +20,9 @@
 #include "framework/train/marl_eval_export.h"
 #include "framework/train/report.h"
 #include "framework/train/results_store.h"
+#include "framework/train/statistics.h"
 #include "framework/train/sweep.h"
+#include "framework/train/sweep_mpi.h"  // declarations only; defined when built with MPI
 #include "framework/train/trainer.h"
 
 namespace marl::cli {
@@ -209,7 +211,26 @@ const CommandRegistrar eval_command({"eval", "evaluate a trained run greedily on
     };
   }});
 
-const CommandRegistrar sweep_command({"sweep", "run a grid of runs from a sweep file (skips finished runs, resumes started ones)",
+// Rank 0's (or the local pool's) end of a sweep: the results files and the summary.
+int finish_sweep(const Sweep& sweep, const SweepOutcome& outcome) {
+  const int rows = collect_sweep_results(sweep);
+  write_results_store(sweep);
+  write_marl_eval_json(sweep);
+  std::printf("sweep %s: %d run(s) trained, %d already finished, %d failed; %d result row(s) in %s\n",
+              sweep.name.c_str(), outcome.completed, outcome.skipped, outcome.failed, rows,
+              (sweep.folder / "results.csv").string().c_str());
+  if (outcome.completed_per_rank.size() > 1) {
+    std::string counts;
+    for (int count : outcome.completed_per_rank) counts += (counts.empty() ? "" : ", ") + std::to_string(count);
+    std::printf("sweep %s: %zu MPI ranks; runs trained per rank: %s\n", sweep.name.c_str(),
+                outcome.completed_per_rank.size(), counts.c_str());
+  }
+  for (const auto& failure : outcome.failures) std::printf("  failed: %s\n", failure.c_str());
+  return outcome.failed ? 1 : 0;
+}
+
+const CommandRegistrar sweep_command({"sweep", "run a grid of runs from a sweep file (skips finished runs, resumes started ones; "
+                                               "spreads them across ranks under mpirun)",
   [](CLI::App& command) -> std::function<int()> {
     struct Options {
       std::string file;
@@ -218,11 +239,13 @@ const CommandRegistrar sweep_command({"sweep", "run a grid of runs from a sweep 
     };
     auto o = std::make_shared<Options>();
     command.add_option("sweep", o->file, "sweep file (TOML with [sweep] and [grid])")->required();
-    command.add_option("--jobs,-j", o->jobs, "runs trained at the same time")->check(CLI::Range(1, 1024));
+    command.add_option("--jobs,-j", o->jobs, "runs trained at the same time (by each rank under mpirun)")->check(CLI::Range(1, 1024));
     command.add_flag("--dry-run", o->dry_run, "list the runs and their status, train nothing");
     return [o] {
-      const Sweep sweep = load_sweep(o->file);
+      const int ranks = mpi_ranks_from_environment();
       if (o->dry_run) {
+        if (mpi_rank_from_environment() != 0) return 0;  // under mpirun, rank 0 lists
+        const Sweep sweep = load_sweep(o->file);
         for (const auto& run : sweep.runs) {
           const RunStatus status = run_status(run.run_dir);
           std::printf("%-9s %s\n", status == RunStatus::Finished ? "finished" : status == RunStatus::Started ? "started" : "pending",
@@ -233,15 +256,21 @@ const CommandRegistrar sweep_command({"sweep", "run a grid of runs from a sweep 
       }
       SweepOptions options;
       options.jobs = o->jobs;
-      const SweepOutcome outcome = run_sweep(sweep, options);
-      const int rows = collect_sweep_results(sweep);
-      write_results_store(sweep);
-      write_marl_eval_json(sweep);
-      std::printf("sweep %s: %d run(s) trained, %d already finished, %d failed; %d result row(s) in %s\n",
-                  sweep.name.c_str(), outcome.completed, outcome.skipped, outcome.failed, rows,
-                  (sweep.folder / "results.csv").string().c_str());
-      for (const auto& failure : outcome.failures) std::printf("  failed: %s\n", failure.c_str());
-      return outcome.failed ? 1 : 0;
+      if (ranks > 1) {
+#ifdef MARL_HAVE_MPI
+        return run_sweep_across_ranks(o->file, options, finish_sweep);
+#else
+        // Without MPI every one of the processes would train every run, into the same folders.
+        throw Error(fmt::format(
+            "marl sweep: this process is one of {} started by an MPI launcher (OMPI_COMM_WORLD_SIZE or PMI_SIZE is "
+            "set), but this marl was built without MPI support. Install OpenMPI (apt-get install openmpi-bin "
+            "libopenmpi-dev, or scripts/install_deps.sh) and rebuild, or run marl sweep without mpirun (--jobs J "
+            "trains J runs at a time)",
+            ranks));
+#endif
+      }
+      const Sweep sweep = load_sweep(o->file);
+      return finish_sweep(sweep, run_sweep(sweep, options));
     };
   }});
 
@@ -265,11 +294,16 @@ const CommandRegistrar compare_command({"compare", "compare the final greedy eva
           for (const auto& [metric, stats] : summaries.back()["final_eval"].items())
             if (std::find(metrics.begin(), metrics.end(), metric) == metrics.end()) metrics.push_back(metric);
       }
+      // With several runs (training seeds: with users.layout = "fixed" each has its own layout),
+      // a last column aggregates over them: the mean of the runs' means and its 95% bootstrap CI.
+      const bool aggregate = summaries.size() > 1;
       std::printf("%-26s", "metric (greedy mean)");
       for (const auto& summary : summaries) std::printf(" %22s", summary.value("run", std::string("?")).c_str());
+      if (aggregate) std::printf(" %30s", "over runs: mean [95% CI] (n)");
       std::printf("\n");
       for (const auto& metric : metrics) {
         std::printf("%-26s", metric.c_str());
+        std::vector<double> run_means;
         for (const auto& summary : summaries) {
           const auto& stats = summary["final_eval"];
           if (!stats.contains(metric) || stats[metric]["mean"].is_null()) {
@@ -277,8 +311,15 @@ const CommandRegistrar compare_command({"compare", "compare the final greedy eva
             continue;
           }
           const double defined = stats[metric].value("defined", 1.0);
+          run_means.push_back(stats[metric]["mean"].get<double>());
           std::printf(" %22s", (fmt::format("{:.3f}", stats[metric]["mean"].get<double>()) +
                                 (defined < 1.0 ? fmt::format(" ({:.0f}%)", 100 * defined) : "")).c_str());
+        }
+        if (aggregate) {
+          const ConfidenceInterval ci = bootstrap_mean_ci(run_means, 0.95, 10000);
+          std::printf(" %30s", run_means.empty() ? "-"
+                                                 : fmt::format("{:.3f} [{:.3f}, {:.3f}] ({})", ci.mean, ci.low, ci.high,
+                                                               ci.count).c_str());
         }
         std::printf("\n");
       }
@@ -296,11 +337,12 @@ const CommandRegistrar report_command({"report", "paper-style tables of a sweep 
     command.add_option("folder", o->folder, "sweep folder (holding results.sqlite)")->required();
     command.add_option("--format", o->format, "text, markdown or csv")->check(CLI::IsMember({"text", "markdown", "csv"}));
     return [o] {
-      const auto results = read_results_store(fs::path(o->folder) / "results.sqlite");
+      const fs::path store = fs::path(o->folder) / "results.sqlite";
+      const auto results = read_results_store(store);
       const ReportFormat format = o->format == "markdown" ? ReportFormat::Markdown
                                   : o->format == "csv"    ? ReportFormat::Csv
                                                           : ReportFormat::Text;
-      std::fputs(render_report(results, format).c_str(), stdout);
+      std::fputs(render_report(results, format, read_inference_costs(store)).c_str(), stdout);
       return 0;
     };
   }});

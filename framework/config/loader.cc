@@ -16,6 +16,11 @@ Table load_recursive(const std::filesystem::path& path, std::vector<std::filesys
     if (included_from.empty()) throw Error(path.string() + ": config file not found");
     throw Error(included_from + ": extends \"" + path.string() + "\": file not found");
   }
+  // A folder would read as an empty config and a device (/dev/zero) might never end.
+  if (!std::filesystem::is_regular_file(path, ec)) {
+    if (included_from.empty()) throw Error(path.string() + ": not a regular file (a config is a TOML file)");
+    throw Error(included_from + ": extends \"" + path.string() + "\": not a regular file (expected a TOML file)");
+  }
   const auto canonical = std::filesystem::weakly_canonical(path);
   if (std::find(chain.begin(), chain.end(), canonical) != chain.end()) {
     std::string cycle;

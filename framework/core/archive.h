@@ -74,7 +74,8 @@ class BinaryReader {
       fail("a vector of " + std::to_string(count) + " elements does not fit in the remaining " +
            std::to_string(bytes_.size() - offset_) + " bytes");
     std::vector<T> values(count);
-    std::memcpy(values.data(), bytes_.data() + offset_, count * sizeof(T));
+    // An empty vector's data() may be null, which memcpy must not get even for 0 bytes.
+    if (count > 0) std::memcpy(values.data(), bytes_.data() + offset_, count * sizeof(T));
     offset_ += count * sizeof(T);
     return values;
   }
@@ -126,7 +127,8 @@ void write_archive_file(const std::filesystem::path& path, std::span<const std::
 // Reads a file written by write_archive_file, checking magic, version, size and checksum.
 std::vector<std::uint8_t> read_archive_file(const std::filesystem::path& path);
 
-inline constexpr std::uint32_t kArchiveFormatVersion = 1;
+// 2: the trainer section also holds the latest evaluation summary.
+inline constexpr std::uint32_t kArchiveFormatVersion = 2;
 
 // A generator's full state, for checkpoints.
 inline void write_rng_state(BinaryWriter& out, const Rng::State& state) {

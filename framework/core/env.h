@@ -68,6 +68,11 @@ class MultiAgentEnv {
   virtual StepView step(std::span<const int> actions) = 0;
   // Metrics of the current episode so far.
   virtual EpisodeMetrics metrics() const = 0;
+  // Optional trace for figures and debugging: one JSON object (as text) describing the state
+  // after the latest reset() or step(), such as positions and the decoded joint action. The
+  // trainer writes the records of one evaluation episode to <run>/eval_trace.json. "" (the
+  // default): the scenario writes no trace.
+  virtual std::string trace_record_json() const { return {}; }
 };
 
 // One joint transition, as the trainer hands it to a learner: the step from `observations` to

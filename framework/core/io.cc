@@ -1,10 +1,14 @@
 #include "framework/core/io.h"
 
 #include <fcntl.h>
+#include <signal.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <array>
+#include <atomic>
 #include <cerrno>
+#include <cstdlib>
 #include <cstring>
 #include <fstream>
 #include <sstream>
@@ -27,15 +31,72 @@ void write_all(int fd, const std::uint8_t* data, std::size_t size, const std::fi
   }
 }
 
+// Testing hook for fault-injection tests (docs/reliability.md), off unless the environment sets
+// MARL_FAULT_KILL_ON_WRITE=N: the N-th atomic write of this process (counting only paths that
+// contain MARL_FAULT_KILL_MATCHING, when set) writes the first MARL_FAULT_KILL_AFTER_BYTES
+// bytes (default: half; clipped to the file's size) of its temporary file, then the process
+// raises SIGKILL, as if killed in the middle of writing that file. The variables are read once;
+// when the hook is off a write costs one test of a constant flag.
+struct FaultKillPlan {
+  bool enabled = false;
+  long write_number = 0;         // 1-based, among the matching writes
+  std::string matching;          // "" = every path
+  long long after_bytes = -1;    // -1 = half the file
+};
+
+long long parse_fault_variable(const char* name, long long minimum) {
+  const char* text = std::getenv(name);
+  char* end = nullptr;
+  errno = 0;
+  const long long value = std::strtoll(text, &end, 10);
+  if (errno != 0 || end == text || *end != '\0' || value < minimum)
+    throw Error(std::string(name) + " (fault-injection testing hook): expected an integer >= " +
+                std::to_string(minimum) + ", got '" + text + "'");
+  return value;
+}
+
+FaultKillPlan read_fault_kill_plan() {
+  FaultKillPlan plan;
+  if (std::getenv("MARL_FAULT_KILL_ON_WRITE") == nullptr) return plan;
+  plan.enabled = true;
+  plan.write_number = static_cast<long>(parse_fault_variable("MARL_FAULT_KILL_ON_WRITE", 1));
+  if (const char* matching = std::getenv("MARL_FAULT_KILL_MATCHING")) plan.matching = matching;
+  if (std::getenv("MARL_FAULT_KILL_AFTER_BYTES") != nullptr)
+    plan.after_bytes = parse_fault_variable("MARL_FAULT_KILL_AFTER_BYTES", 0);
+  return plan;
+}
+
+const FaultKillPlan& fault_kill_plan() {
+  static const FaultKillPlan plan = read_fault_kill_plan();
+  return plan;
+}
+
+// The number of bytes after which this write is to be killed, or -1 (not this write).
+long long fault_kill_point(const std::filesystem::path& path, std::size_t size) {
+  const FaultKillPlan& plan = fault_kill_plan();
+  if (!plan.enabled) return -1;
+  if (!plan.matching.empty() && path.string().find(plan.matching) == std::string::npos) return -1;
+  static std::atomic<long> matching_writes{0};
+  if (matching_writes.fetch_add(1) + 1 != plan.write_number) return -1;
+  const long long whole = static_cast<long long>(size);
+  return plan.after_bytes < 0 ? whole / 2 : std::min(plan.after_bytes, whole);
+}
+
 }  // namespace
 
 void write_file_atomically(const std::filesystem::path& path, std::span<const std::uint8_t> contents) {
   if (path.has_parent_path()) std::filesystem::create_directories(path.parent_path());
+  const long long kill_after_bytes = fault_kill_point(path, contents.size());
   const std::filesystem::path temporary =
       path.string() + ".tmp." + std::to_string(static_cast<long>(::getpid()));
   const int fd = ::open(temporary.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   if (fd < 0) throw Error("cannot create " + temporary.string() + ": " + std::strerror(errno));
   try {
+    if (kill_after_bytes >= 0) {
+      write_all(fd, contents.data(), static_cast<std::size_t>(kill_after_bytes), temporary);
+      ::fsync(fd);  // the partial file reaches the disk, as a real crash could leave it
+      ::raise(SIGKILL);
+    }
     write_all(fd, contents.data(), contents.size(), temporary);
     if (::fsync(fd) != 0) throw Error("cannot flush " + temporary.string() + ": " + std::strerror(errno));
   } catch (...) {

@@ -10,6 +10,9 @@
 namespace marl {
 
 // Writes to "<path>.tmp.<pid>", flushes it to disk, then renames it over `path`.
+// Testing hook: MARL_FAULT_KILL_ON_WRITE=N (with optional MARL_FAULT_KILL_MATCHING and
+// MARL_FAULT_KILL_AFTER_BYTES) SIGKILLs the process in the middle of its N-th write (io.cc,
+// docs/reliability.md).
 void write_file_atomically(const std::filesystem::path& path, std::string_view contents);
 void write_file_atomically(const std::filesystem::path& path, std::span<const std::uint8_t> contents);
 

@@ -7,12 +7,15 @@
 // Non-learning baselines (random, CBBA, planners) implement the same interface and do nothing
 // in update().
 
+#include <cmath>
 #include <cstdint>
 #include <map>
 #include <span>
 #include <string>
+#include <vector>
 
 #include "framework/core/env.h"
+#include "framework/core/error.h"
 #include "framework/core/rng.h"
 
 namespace marl {
@@ -31,6 +34,18 @@ struct LearnerContext {
 
 // Named scalar statistics of one update or one episode (loss, mean Q, epsilon, ...).
 using Stats = std::map<std::string, double>;
+
+// The cost of one joint greedy act (every agent, batch 1), counted from the networks the
+// learner built (paper Table VIII). Only the networks that run at execution time count: the
+// Q-networks of DQN, the actors of IAC and MADDPG (critics and target networks are
+// training-only). FLOPs follow nn::mlp_inference_flops (framework/nn/mlp_shape.h): 2*in*out per
+// linear layer (a multiply and an add per weight), plus one per bias and one per hidden
+// activation; masking and the argmax are not counted.
+struct InferenceCost {
+  std::int64_t flops_per_step = 0;  // all agents together, one joint action
+  std::int64_t parameters = 0;      // scalar parameters of the acting networks
+  std::string networks;             // e.g. "q_network 3 x 126-128-128-47"; empty: none (a baseline)
+};
 
 class Learner {
  public:
@@ -60,6 +75,39 @@ class Learner {
   // Full state for checkpoints: everything needed to continue exactly as if never stopped.
   virtual void save(BinaryWriter& out) const = 0;
   virtual void load(BinaryReader& in) = 0;
+
+  // What one greedy act costs in network arithmetic. The default (no network) fits the
+  // baselines (random, CBBA, planners): their cost is their measured latency alone.
+  virtual InferenceCost inference_cost() const { return {}; }
 };
+
+// Numerical guard for observe(): throws NumericalError (quantity "reward", "observation",
+// "next_observation", "state" or "next_state", with the agent) when the environment handed over
+// a non-finite value, before it can reach a replay buffer or a checkpoint. `total_step` is the
+// 1-based training step of the transition. A few hundred comparisons per step.
+inline void check_transition_finite(const TransitionView& transition, std::int64_t total_step) {
+  const std::size_t agents = transition.rewards.size();
+  const auto check = [&](std::span<const float> values, const char* quantity, bool per_agent) {
+    for (std::size_t i = 0; i < values.size(); ++i) {
+      if (std::isfinite(values[i])) continue;
+      NumericalFault fault;
+      fault.quantity = quantity;
+      fault.where = "observe";
+      fault.total_step = total_step;
+      // "reward" (one per agent), "observation[k]" (entry k of the agent's), "state[k]".
+      const std::size_t width = per_agent && agents > 0 ? values.size() / agents : 0;
+      if (width > 0) fault.agent = static_cast<int>(i / width);
+      std::string name = quantity;
+      if (width != 1) name.append(1, '[').append(std::to_string(width > 0 ? i % width : i)).append(1, ']');
+      fault.values[name] = values[i];
+      throw NumericalError(fault);
+    }
+  };
+  check(transition.rewards, "reward", true);
+  check(transition.observations, "observation", true);
+  check(transition.next_observations, "next_observation", true);
+  check(transition.state, "state", false);
+  check(transition.next_state, "next_state", false);
+}
 
 }  // namespace marl

@@ -13,8 +13,9 @@
 
 namespace marl {
 
-// Bumped whenever the interfaces a plugin sees change incompatibly.
-inline constexpr int kPluginApiVersion = 1;
+// Bumped whenever the interfaces a plugin sees change incompatibly (2: MultiAgentEnv gained
+// the virtual trace_record_json(), which changes its vtable).
+inline constexpr int kPluginApiVersion = 2;
 
 // Loads a plugin (kept loaded for the rest of the process) and runs its entry point; components
 // it registers carry the path as their origin. Errors name the path and what went wrong.

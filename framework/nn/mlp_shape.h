@@ -68,4 +68,29 @@ inline std::int64_t mlp_forward_flops(const MlpShape& shape) {
   return flops;
 }
 
+// Hidden activations of one forward pass on one sample (one per hidden unit).
+inline std::int64_t mlp_activation_count(const MlpShape& shape) {
+  std::int64_t count = 0;
+  for (const int width : shape.hidden) count += width;
+  return count;
+}
+
+// The inference cost convention of Table VIII (Learner::inference_cost): one forward pass of
+// one MLP on one sample, counted from the layer shapes as 2*in*out (a multiply and an add per
+// weight) + out (the bias) per layer, plus one operation per hidden activation whatever the
+// activation function. For 4 -> [8] -> 2: 2*(4*8 + 8*2) + (8 + 2) + 8 = 114.
+inline std::int64_t mlp_inference_flops(const MlpShape& shape) {
+  return mlp_forward_flops(shape) + mlp_activation_count(shape);
+}
+
+// "126-128-128-47": the layer widths.
+inline std::string mlp_shape_text(const MlpShape& shape) {
+  std::string text;
+  for (const int width : shape.widths()) {
+    if (!text.empty()) text += '-';
+    text += std::to_string(width);
+  }
+  return text;
+}
+
 }  // namespace marl::nn

@@ -245,6 +245,21 @@ std::int64_t parameter_count(const torch::nn::Module& module) {
   return count;
 }
 
+std::int64_t first_non_finite_row(const torch::Tensor& values) {
+  if (!values.defined() || values.numel() == 0) return -1;
+  torch::NoGradGuard no_grad;
+  if (values.dim() == 0) return std::isfinite(values.item<double>()) ? -1 : 0;
+  const torch::Tensor bad = torch::isfinite(values.detach()).logical_not().reshape({values.size(0), -1}).any(1);
+  const torch::Tensor rows = bad.nonzero();
+  return rows.size(0) == 0 ? -1 : rows[0][0].item<std::int64_t>();
+}
+
+double row_abs_max(const torch::Tensor& values, std::int64_t row) {
+  torch::NoGradGuard no_grad;
+  const torch::Tensor slice = values.dim() == 0 ? values.detach() : values.detach().select(0, row);
+  return slice.numel() == 0 ? 0.0 : slice.abs().max().item<double>();
+}
+
 // ---------------------------------------------------------------------------------------------
 // Serialisation
 

@@ -87,6 +87,12 @@ torch::Tensor masked_entropy(const torch::Tensor& logits, const torch::Tensor& m
 // Number of scalar parameters (all parameters, recursively).
 std::int64_t parameter_count(const torch::nn::Module& module);
 
+// For the numerical guards' report, once a check has failed (not on the healthy path): the
+// first index along dim 0 (the member / agent) whose slice holds a NaN or an infinity, or -1;
+// and the largest |value| of one such slice (NaN when it holds a NaN).
+std::int64_t first_non_finite_row(const torch::Tensor& values);
+double row_abs_max(const torch::Tensor& values, std::int64_t row);
+
 // A module's parameters and buffers as bytes (torch's archive format), and back. Loading
 // checks that every parameter and buffer is present with the same shape and dtype before it
 // changes anything, and throws marl::Error otherwise; values are copied into the existing

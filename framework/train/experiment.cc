@@ -25,7 +25,9 @@ const Schema& trainer_schema() {
       param_int("episodes", 1000, "training episodes").at_least(1),
       param_int("eval_every", 100, "episodes between greedy evaluations (0: only at the end)").at_least(0),
       param_int("eval_episodes", 10, "greedy episodes per evaluation").at_least(1),
-      param_int("eval_seed", 1000000, "evaluation episode i uses seed eval_seed + i").at_least(0),
+      param_int("eval_seed", 1000000,
+                "evaluation episode i uses seed eval_seed + i (no training episode uses these seeds)").at_least(0),
+      param_bool("eval_at_start", false, "also evaluate the untrained policy before the first episode (train_episode 0)"),
       param_int("checkpoint_every", 100, "episodes between checkpoints (0: only at the end)").at_least(0),
       param_int("keep_checkpoints", 3, "checkpoints kept on disk (the newest)").at_least(1),
       param_int_or_auto("threads", "compute threads for the learner's tensors (\"auto\": every core)").at_least(1),
@@ -134,6 +136,7 @@ Experiment experiment_from_tree(const Table& tree, const std::string& source, co
   settings.eval_every = trainer.get_int("eval_every");
   settings.eval_episodes = trainer.get_int("eval_episodes");
   settings.eval_seed = static_cast<std::uint64_t>(trainer.get_int("eval_seed"));
+  settings.eval_at_start = trainer.get_bool("eval_at_start");
   settings.checkpoint_every = trainer.get_int("checkpoint_every");
   settings.keep_checkpoints = trainer.get_int("keep_checkpoints");
   const auto cores = static_cast<std::int64_t>(std::max(1u, std::thread::hardware_concurrency()));

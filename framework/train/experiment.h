@@ -17,6 +17,7 @@ struct TrainerSettings {
   std::int64_t eval_every = 0;        // episodes between evaluations (0: only at the end)
   std::int64_t eval_episodes = 0;
   std::uint64_t eval_seed = 0;        // evaluation episode i uses seed eval_seed + i
+  bool eval_at_start = false;         // also evaluate the untrained policy (train_episode 0)
   std::int64_t checkpoint_every = 0;  // episodes between checkpoints (0: only at the end)
   std::int64_t keep_checkpoints = 0;
   int threads = 1;

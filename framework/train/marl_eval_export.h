@@ -7,7 +7,10 @@
 //       "absolute_metrics": { <metric>: [final evaluation's episodes] } } } } }
 //
 // env is the scenario, task the run's grid values other than the seed ("users.count=20"), the
-// algorithm the base config's stem, and each evaluation of a run one "step_<k>".
+// algorithm the base config's stem, and each evaluation of a run one "step_<k>". A per-step
+// series of the scenario (uavbs: served_cumulative) becomes one metric per slot,
+// "<series>_slot_<k>" (k = 1 .. horizon; an episode that ended keeps its final value), in every
+// step and in absolute_metrics, so each metric stays a list over evaluation episodes.
 
 #include <filesystem>
 

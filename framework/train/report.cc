@@ -18,11 +18,15 @@ struct TableSpec {
 
 // A row is a base config plus the run's grid values other than the seed and the threshold
 // (user counts, learning rates, ...), so runs that differ only by seed share a row.
-std::string row_key(const StoredResult& result) {
-  std::string key = result.config;
-  for (const auto& [axis, value] : result.grid) {
+std::string row_key(const std::string& config, const std::vector<std::pair<std::string, std::string>>& grid) {
+  std::string key = config;
+  for (const auto& [axis, value] : grid) {
     if (axis == "run.seed" || axis.find("sinr_threshold") != std::string::npos) continue;
-    key += " " + axis.substr(axis.rfind('.') + 1) + "=" + value;
+    // Appended piece by piece: `" " + std::string&&` trips g++ 12's -Wrestrict false positive.
+    key += ' ';
+    key += axis.substr(axis.rfind('.') + 1);
+    key += '=';
+    key += value;
   }
   return key;
 }
@@ -33,9 +37,87 @@ std::string column_key(const StoredResult& result) {
   return "all";
 }
 
+// One table as CSV ("# title" then rows), Markdown or aligned text.
+std::string render_table(const std::string& title, const std::vector<std::string>& header,
+                         const std::vector<std::vector<std::string>>& rows, ReportFormat format) {
+  std::string out;
+  if (format == ReportFormat::Csv) {
+    out += "# " + title + "\n";
+    for (std::size_t i = 0; i < header.size(); ++i) out += (i ? "," : "") + header[i];
+    out += "\n";
+    for (const auto& row : rows) {
+      for (std::size_t i = 0; i < row.size(); ++i) out += (i ? "," : "") + row[i];
+      out += "\n";
+    }
+    return out + "\n";
+  }
+  std::vector<std::size_t> widths(header.size());
+  for (std::size_t i = 0; i < header.size(); ++i) widths[i] = header[i].size();
+  for (const auto& row : rows)
+    for (std::size_t i = 0; i < row.size(); ++i) widths[i] = std::max(widths[i], row[i].size());
+  auto line = [&](const std::vector<std::string>& cells_of_row) {
+    std::string text = format == ReportFormat::Markdown ? "|" : "";
+    for (std::size_t i = 0; i < cells_of_row.size(); ++i)
+      text += format == ReportFormat::Markdown ? fmt::format(" {:<{}} |", cells_of_row[i], widths[i])
+                                               : fmt::format("{:<{}}  ", cells_of_row[i], widths[i]);
+    return text + "\n";
+  };
+  out += (format == ReportFormat::Markdown ? "### " : "") + title + "\n\n";
+  out += line(header);
+  if (format == ReportFormat::Markdown) {
+    std::string rule = "|";
+    for (auto w : widths) rule += std::string(w + 2, '-') + "|";
+    out += rule + "\n";
+  }
+  for (const auto& row : rows) out += line(row);
+  return out + "\n";
+}
+
+// Table VIII: per row (as row_key), the means over its runs of FLOPs, parameters and each
+// run's median and 90th-percentile act() latency.
+std::string render_inference_table(const std::vector<StoredInference>& costs, ReportFormat format) {
+  struct Cell {
+    std::string networks;
+    double flops = 0, parameters = 0, median = 0, p90 = 0;
+    int runs = 0, timed = 0;
+    std::set<int> threads;
+  };
+  std::map<std::string, Cell> cells;
+  for (const auto& cost : costs) {
+    Cell& cell = cells[row_key(cost.config, cost.grid)];
+    if (cell.networks.empty()) cell.networks = cost.networks;
+    cell.flops += cost.flops_per_step;
+    cell.parameters += cost.parameters;
+    cell.runs += 1;
+    if (!std::isnan(cost.latency_us_median) && !std::isnan(cost.latency_us_p90)) {
+      cell.median += cost.latency_us_median;
+      cell.p90 += cost.latency_us_p90;
+      cell.timed += 1;
+    }
+    cell.threads.insert(cost.threads);
+  }
+  const std::vector<std::string> header = {"algorithm", "acting networks", "FLOPs/step", "parameters",
+                                           "latency median (us)", "latency p90 (us)", "threads", "runs"};
+  std::vector<std::vector<std::string>> rows;
+  for (const auto& [config, cell] : cells) {
+    std::string threads;
+    for (int t : cell.threads) {
+      if (!threads.empty()) threads += '/';
+      threads += std::to_string(t);
+    }
+    rows.push_back({config, cell.networks.empty() ? "none" : cell.networks, fmt::format("{:.0f}", cell.flops / cell.runs),
+                    fmt::format("{:.0f}", cell.parameters / cell.runs),
+                    cell.timed ? fmt::format("{:.1f}", cell.median / cell.timed) : "-",
+                    cell.timed ? fmt::format("{:.1f}", cell.p90 / cell.timed) : "-", threads,
+                    std::to_string(cell.runs)});
+  }
+  return render_table("Inference cost per joint greedy act (Table VIII)", header, rows, format);
+}
+
 }  // namespace
 
-std::string render_report(const std::vector<StoredResult>& results, ReportFormat format) {
+std::string render_report(const std::vector<StoredResult>& results, ReportFormat format,
+                          const std::vector<StoredInference>& inference) {
   const std::vector<TableSpec> tables = {
       {"Converged average total reward (Table VI)", {"total_reward", "return"}, 1.0, 2},
       {"Connection percentage (Table VII)", {"connection_ratio"}, 100.0, 1},
@@ -68,7 +150,7 @@ std::string render_report(const std::vector<StoredResult>& results, ReportFormat
       if (r.metric != metric) continue;
       const std::string column = column_key(r);
       columns.insert(column);
-      auto& cell = cells[row_key(r)][column];
+      auto& cell = cells[row_key(r.config, r.grid)][column];
       if (!std::isnan(r.mean)) {
         cell.first += r.mean * table.scale;
         cell.second += 1;
@@ -87,38 +169,9 @@ std::string render_report(const std::vector<StoredResult>& results, ReportFormat
       }
       rows.push_back(row);
     }
-    if (format == ReportFormat::Csv) {
-      out += "# " + table.title + "\n";
-      for (std::size_t i = 0; i < header.size(); ++i) out += (i ? "," : "") + header[i];
-      out += "\n";
-      for (const auto& row : rows) {
-        for (std::size_t i = 0; i < row.size(); ++i) out += (i ? "," : "") + row[i];
-        out += "\n";
-      }
-      out += "\n";
-      continue;
-    }
-    std::vector<std::size_t> widths(header.size());
-    for (std::size_t i = 0; i < header.size(); ++i) widths[i] = header[i].size();
-    for (const auto& row : rows)
-      for (std::size_t i = 0; i < row.size(); ++i) widths[i] = std::max(widths[i], row[i].size());
-    auto line = [&](const std::vector<std::string>& cells_of_row) {
-      std::string text = format == ReportFormat::Markdown ? "|" : "";
-      for (std::size_t i = 0; i < cells_of_row.size(); ++i)
-        text += format == ReportFormat::Markdown ? fmt::format(" {:<{}} |", cells_of_row[i], widths[i])
-                                                 : fmt::format("{:<{}}  ", cells_of_row[i], widths[i]);
-      return text + "\n";
-    };
-    out += (format == ReportFormat::Markdown ? "### " : "") + table.title + "\n\n";
-    out += line(header);
-    if (format == ReportFormat::Markdown) {
-      std::string rule = "|";
-      for (auto w : widths) rule += std::string(w + 2, '-') + "|";
-      out += rule + "\n";
-    }
-    for (const auto& row : rows) out += line(row);
-    out += "\n";
+    out += render_table(table.title, header, rows, format);
   }
+  if (!inference.empty()) out += render_inference_table(inference, format);
   if (out.empty()) out = "no finished runs with reportable metrics\n";
   return out;
 }

@@ -7,6 +7,9 @@
 //   Table VII  connection percentage            (100 x "connection_ratio")
 //   Fig. 11    steps to full association        ("steps_to_full", over the runs that reached it)
 //   Fig. 12    average power                    ("avg_power_w")
+//   Table VIII inference cost per joint greedy act, from `inference` (read_inference_costs):
+//              FLOPs and parameters of the acting networks, median and p90 act() latency
+//              (means over the row's runs), rows as above; left out when `inference` is empty
 
 #include <string>
 #include <vector>
@@ -17,6 +20,7 @@ namespace marl {
 
 enum class ReportFormat { Text, Markdown, Csv };
 
-std::string render_report(const std::vector<StoredResult>& results, ReportFormat format);
+std::string render_report(const std::vector<StoredResult>& results, ReportFormat format,
+                          const std::vector<StoredInference>& inference = {});
 
 }  // namespace marl

@@ -74,11 +74,14 @@ int write_results_store(const Sweep& sweep) {
         " count INTEGER);"
         "CREATE TABLE eval_episodes(run TEXT, train_episode INTEGER, eval_episode INTEGER, seed INTEGER,"
         " metric TEXT, value REAL);"
+        "CREATE TABLE inference(run TEXT PRIMARY KEY, flops_per_step INTEGER, parameters INTEGER, networks TEXT,"
+        " latency_us_median REAL, latency_us_p90 REAL, acts_timed INTEGER, threads INTEGER);"
         "BEGIN;");
     sqlite3_stmt* run_row = db.prepare("INSERT INTO runs VALUES(?,?,?,?,?,?,?,?)");
     sqlite3_stmt* grid_row = db.prepare("INSERT INTO grid VALUES(?,?,?)");
     sqlite3_stmt* metric_row = db.prepare("INSERT INTO final_metrics VALUES(?,?,?,?,?,?,?)");
     sqlite3_stmt* episode_row = db.prepare("INSERT INTO eval_episodes VALUES(?,?,?,?,?,?)");
+    sqlite3_stmt* inference_row = db.prepare("INSERT INTO inference VALUES(?,?,?,?,?,?,?,?)");
     for (const auto& run : sweep.runs) {
       if (run_status(run.run_dir) != RunStatus::Finished) continue;
       const auto summary = nlohmann::json::parse(read_text_file(run.run_dir / "summary.json"));
@@ -110,6 +113,24 @@ int write_results_store(const Sweep& sweep) {
         bind_value(metric_row, 7, static_cast<std::int64_t>(json_number(stats.value("count", nlohmann::json()))));
         db.step_and_reset(metric_row);
       }
+      // Runs from before summary.json had an "inference" block have no row here.
+      if (const auto inference = summary.find("inference"); inference != summary.end() && inference->is_object()) {
+        // Integers as integers, other numbers as reals, anything else (null) as NULL.
+        const auto bind_number = [&](int i, const char* key) {
+          const nlohmann::json value = inference->value(key, nlohmann::json());
+          if (value.is_number_integer()) bind_value(inference_row, i, value.get<std::int64_t>());
+          else bind_value(inference_row, i, json_number(value));
+        };
+        bind_value(inference_row, 1, run.name);
+        bind_number(2, "flops_per_step");
+        bind_number(3, "parameters");
+        bind_value(inference_row, 4, inference->value("networks", std::string()));
+        bind_number(5, "latency_us_median");
+        bind_number(6, "latency_us_p90");
+        bind_number(7, "acts_timed");
+        bind_number(8, "threads");
+        db.step_and_reset(inference_row);
+      }
       const TableFile all = TableFile::read_all(run.run_dir / "eval.csv");
       for (const auto& row : all.rows()) {
         for (const auto& [column, value] : row) {
@@ -125,24 +146,38 @@ int write_results_store(const Sweep& sweep) {
       }
       ++stored;
     }
-    for (auto* statement : {run_row, grid_row, metric_row, episode_row}) sqlite3_finalize(statement);
+    for (auto* statement : {run_row, grid_row, metric_row, episode_row, inference_row}) sqlite3_finalize(statement);
     db.exec("COMMIT;");
   }
   fs::rename(temporary, final_path);
   return stored;
 }
 
+namespace {
+
+using Grids = std::map<std::string, std::vector<std::pair<std::string, std::string>>>;
+
+Grids read_grids(Database& db) {
+  Grids grids;
+  sqlite3_stmt* s = db.prepare("SELECT run, key, value FROM grid ORDER BY run, key");
+  while (sqlite3_step(s) == SQLITE_ROW)
+    grids[reinterpret_cast<const char*>(sqlite3_column_text(s, 0))].emplace_back(
+        reinterpret_cast<const char*>(sqlite3_column_text(s, 1)), reinterpret_cast<const char*>(sqlite3_column_text(s, 2)));
+  sqlite3_finalize(s);
+  return grids;
+}
+
+std::string text_column(sqlite3_stmt* s, int i) {
+  const unsigned char* text = sqlite3_column_text(s, i);
+  return text ? reinterpret_cast<const char*>(text) : "";
+}
+
+}  // namespace
+
 std::vector<StoredResult> read_results_store(const fs::path& path) {
   if (!fs::exists(path)) throw Error(path.string() + ": no results store (run marl sweep first)");
   Database db(path, SQLITE_OPEN_READONLY);
-  std::map<std::string, std::vector<std::pair<std::string, std::string>>> grids;
-  {
-    sqlite3_stmt* s = db.prepare("SELECT run, key, value FROM grid ORDER BY run, key");
-    while (sqlite3_step(s) == SQLITE_ROW)
-      grids[reinterpret_cast<const char*>(sqlite3_column_text(s, 0))].emplace_back(
-          reinterpret_cast<const char*>(sqlite3_column_text(s, 1)), reinterpret_cast<const char*>(sqlite3_column_text(s, 2)));
-    sqlite3_finalize(s);
-  }
+  Grids grids = read_grids(db);
   std::vector<StoredResult> results;
   sqlite3_stmt* s = db.prepare(
       "SELECT r.run, r.config, r.algorithm, m.metric, m.mean, m.ci95_low, m.ci95_high FROM final_metrics m "
@@ -162,6 +197,39 @@ std::vector<StoredResult> read_results_store(const fs::path& path) {
   }
   sqlite3_finalize(s);
   return results;
+}
+
+std::vector<StoredInference> read_inference_costs(const fs::path& path) {
+  if (!fs::exists(path)) throw Error(path.string() + ": no results store (run marl sweep first)");
+  Database db(path, SQLITE_OPEN_READONLY);
+  std::vector<StoredInference> costs;
+  {
+    sqlite3_stmt* s = db.prepare("SELECT COUNT(*) FROM sqlite_master WHERE type = 'table' AND name = 'inference'");
+    const bool present = sqlite3_step(s) == SQLITE_ROW && sqlite3_column_int64(s, 0) > 0;
+    sqlite3_finalize(s);
+    if (!present) return costs;  // a store from before Table VIII
+  }
+  Grids grids = read_grids(db);
+  sqlite3_stmt* s = db.prepare(
+      "SELECT r.run, r.config, r.algorithm, i.networks, i.flops_per_step, i.parameters, i.latency_us_median,"
+      " i.latency_us_p90, i.threads FROM inference i JOIN runs r ON r.run = i.run ORDER BY r.run");
+  while (sqlite3_step(s) == SQLITE_ROW) {
+    auto column = [&](int i) { return sqlite3_column_type(s, i) == SQLITE_NULL ? NAN : sqlite3_column_double(s, i); };
+    StoredInference cost;
+    cost.run = text_column(s, 0);
+    cost.config = text_column(s, 1);
+    cost.algorithm = text_column(s, 2);
+    cost.networks = text_column(s, 3);
+    cost.flops_per_step = column(4);
+    cost.parameters = column(5);
+    cost.latency_us_median = column(6);
+    cost.latency_us_p90 = column(7);
+    cost.threads = sqlite3_column_int(s, 8);
+    cost.grid = grids[cost.run];
+    costs.push_back(std::move(cost));
+  }
+  sqlite3_finalize(s);
+  return costs;
 }
 
 }  // namespace marl

@@ -5,6 +5,9 @@
 //   grid(run, key, value)                         the sweep's grid point of each run
 //   final_metrics(run, metric, mean, std, ci95_low, ci95_high, count)
 //   eval_episodes(run, train_episode, eval_episode, seed, metric, value)
+//   inference(run, flops_per_step, parameters, networks, latency_us_median, latency_us_p90,
+//             acts_timed, threads)     summary.json "inference" (Table VIII); stores written
+//                                      before it existed have no such table and still open
 //
 // Rebuilt from the run folders (the source of truth) into a temporary file that replaces the
 // old one atomically, so a reader never sees a half-written store.
@@ -28,5 +31,18 @@ struct StoredResult {
   double mean = 0, ci95_low = 0, ci95_high = 0;
 };
 std::vector<StoredResult> read_results_store(const std::filesystem::path& path);
+
+// One row of the inference table joined with its run's algorithm and grid values. NaN where
+// the run measured no latency.
+struct StoredInference {
+  std::string run, config, algorithm;
+  std::vector<std::pair<std::string, std::string>> grid;
+  std::string networks;  // the acting networks ("" for the baselines)
+  double flops_per_step = 0, parameters = 0;
+  double latency_us_median = 0, latency_us_p90 = 0;
+  int threads = 0;
+};
+// Empty for a store written before the inference table existed.
+std::vector<StoredInference> read_inference_costs(const std::filesystem::path& path);
 
 }  // namespace marl

@@ -1,15 +1,21 @@
 #include "framework/train/sweep.h"
 
+#include <fcntl.h>
+#include <sched.h>
 #include <signal.h>
+#include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
-#include <fcntl.h>
+#include <cerrno>
+#include <cstdlib>
+#include <cstring>
 #include <fmt/format.h>
+#include <fstream>
 #include <map>
-#include <set>
 #include <nlohmann/json.hpp>
+#include <set>
 #include <thread>
 
 #include "framework/config/loader.h"
@@ -155,6 +161,43 @@ RunStatus run_status(const fs::path& run_dir) {
   return fs::exists(run_dir / "config.toml") ? RunStatus::Started : RunStatus::Pending;
 }
 
+SweepPlan plan_sweep(const Sweep& sweep) {
+  SweepPlan plan;
+  fs::create_directories(sweep.folder / "runs");
+  for (std::size_t i = 0; i < sweep.runs.size(); ++i) {
+    const SweepRun& run = sweep.runs[i];
+    RunStatus status = run_status(run.run_dir);
+    if (status == RunStatus::Finished) {
+      // A finished run counts only if it is still the experiment the sweep describes; a run
+      // whose preset changed since is kept aside (not deleted) and trained again.
+      const auto difference = experiment_difference(load_config_file((run.run_dir / "config.toml").string()),
+                                                    load_experiment(run.config, run.overrides).resolved,
+                                                    /*ignore_episodes=*/false);
+      if (!difference) {
+        ++plan.skipped;
+        continue;
+      }
+      fs::path aside = run.run_dir;
+      aside += ".stale";
+      for (int k = 1; fs::exists(aside); ++k) aside = run.run_dir.string() + ".stale" + std::to_string(k);
+      fs::rename(run.run_dir, aside);
+      std::fprintf(stderr, "sweep %s: %s is out of date (%s); kept as %s and trained again\n", sweep.name.c_str(),
+                   run.name.c_str(), difference->c_str(), aside.filename().string().c_str());
+      ++plan.retrained;
+      status = RunStatus::Pending;
+    }
+    plan.tasks.push_back({i, status == RunStatus::Started});
+  }
+  return plan;
+}
+
+int usable_cores() {
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  if (::sched_getaffinity(0, sizeof(set), &set) == 0 && CPU_COUNT(&set) > 0) return CPU_COUNT(&set);
+  return static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+}
+
 namespace {
 
 fs::path log_path(const Sweep& sweep, const SweepRun& run) { return sweep.folder / "logs" / (run.name + ".log"); }
@@ -172,79 +215,152 @@ pid_t start_child(const SweepRun& run, const fs::path& log_file, const SweepOpti
   if (resume) arguments.push_back("--resume");
   fs::create_directories(log_file.parent_path());
   const std::string log = log_file.string();
+  std::vector<char*> argv;
+  for (auto& argument : arguments) argv.push_back(argument.data());
+  argv.push_back(nullptr);
+  const pid_t parent = ::getpid();
   const pid_t pid = ::fork();
-  if (pid < 0) throw Error("sweep: cannot start a child process for " + run.name);
+  if (pid < 0) throw Error("sweep: cannot start a child process for " + run.name + ": " + std::strerror(errno));
   if (pid == 0) {
+    // Die with the sweep (or MPI rank): an orphan would go on writing a run folder that the
+    // next sweep resumes at the same time. The parent may have died before prctl took effect.
+    ::prctl(PR_SET_PDEATHSIG, SIGKILL);
+    if (::getppid() != parent) ::_exit(128 + SIGKILL);
     const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
     if (fd >= 0) {
       ::dup2(fd, STDOUT_FILENO);
       ::dup2(fd, STDERR_FILENO);
       ::close(fd);
     }
-    std::vector<char*> argv;
-    for (auto& argument : arguments) argv.push_back(argument.data());
-    argv.push_back(nullptr);
+    const int null = ::open("/dev/null", O_RDONLY);
+    if (null >= 0) {
+      ::dup2(null, STDIN_FILENO);
+      ::close(null);
+    }
+    // Leave the parent's other descriptors (an MPI rank's sockets to its launcher) behind.
+    ::close_range(3, ~0U, 0);
     ::execv(argv[0], argv.data());
     ::_exit(127);
   }
   return pid;
 }
 
+// The line of a failed run's log that says why: its last "error" line, else its last line.
+std::string last_error_line(const fs::path& log) {
+  std::ifstream in(log);
+  std::string line, last, last_error;
+  while (std::getline(in, line)) {
+    if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
+    last = line;
+    if (line.find("error") != std::string::npos || line.find("Error") != std::string::npos) last_error = line;
+  }
+  std::string chosen = last_error.empty() ? last : last_error;
+  if (chosen.size() > 400) chosen = chosen.substr(0, 400) + "...";
+  return chosen;
+}
+
+int non_negative_environment_number(const char* name) {
+  const char* text = std::getenv(name);
+  if (text == nullptr || *text == '\0') return -1;
+  char* end = nullptr;
+  const long value = std::strtol(text, &end, 10);
+  return (*end == '\0' && value >= 0 && value < (1L << 30)) ? static_cast<int>(value) : -1;
+}
+
 }  // namespace
+
+SweepRunPool::SweepRunPool(const Sweep& sweep, const SweepOptions& options) : sweep_(sweep), options_(options) {
+  jobs_ = std::max(1, options.jobs);
+  const int cores = options.cores > 0 ? options.cores : usable_cores();
+  threads_ = std::max(1, cores / jobs_);
+}
+
+void SweepRunPool::start(const SweepTask& task) {
+  const SweepRun& run = sweep_.runs.at(task.run);
+  running_[start_child(run, log_path(sweep_, run), options_, threads_, task.resume)] = task.run;
+}
+
+std::optional<SweepTaskResult> SweepRunPool::wait(bool block) {
+  while (!running_.empty()) {
+    int status = 0;
+    const pid_t pid = ::waitpid(-1, &status, block ? 0 : WNOHANG);
+    if (pid == 0) return std::nullopt;  // none has ended yet
+    if (pid < 0) {
+      if (errno == EINTR) continue;
+      throw Error(std::string("sweep: waiting for the training processes failed: ") + std::strerror(errno));
+    }
+    const auto found = running_.find(pid);
+    if (found == running_.end()) continue;  // not one of ours
+    SweepTaskResult result;
+    result.run = found->second;
+    running_.erase(found);
+    const SweepRun& run = sweep_.runs[result.run];
+    result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+    result.finished = result.exit_code == 0 && run_status(run.run_dir) == RunStatus::Finished;
+    if (!result.finished) {
+      result.error = WIFSIGNALED(status) ? fmt::format("killed by signal {} ({})", WTERMSIG(status), ::strsignal(WTERMSIG(status)))
+                                         : last_error_line(log_path(sweep_, run));
+      if (result.exit_code == 0 && result.error.empty()) result.error = "exited without finishing the run";
+    }
+    return result;
+  }
+  return std::nullopt;
+}
+
+void note_task_result(SweepOutcome& outcome, const Sweep& sweep, const SweepTaskResult& result, int rank) {
+  const SweepRun& run = sweep.runs.at(result.run);
+  const std::string where = rank >= 0 ? fmt::format("rank {}: ", rank) : "";
+  if (result.finished) {
+    ++outcome.completed;
+    const std::size_t slot = static_cast<std::size_t>(std::max(rank, 0));
+    if (outcome.completed_per_rank.size() <= slot) outcome.completed_per_rank.resize(slot + 1, 0);
+    ++outcome.completed_per_rank[slot];
+    std::fprintf(stderr, "sweep %s: %sfinished %s\n", sweep.name.c_str(), where.c_str(), run.name.c_str());
+    return;
+  }
+  ++outcome.failed;
+  outcome.failures.push_back(fmt::format("{}{}: exit code {}{}{} (see {})", run.name,
+                                         rank >= 0 ? fmt::format(" (rank {})", rank) : "", result.exit_code,
+                                         result.error.empty() ? "" : ": ", result.error, log_path(sweep, run).string()));
+  std::fprintf(stderr, "sweep %s: %sFAILED %s (exit code %d)\n", sweep.name.c_str(), where.c_str(), run.name.c_str(),
+               result.exit_code);
+}
 
 SweepOutcome run_sweep(const Sweep& sweep, const SweepOptions& options) {
   SweepOutcome outcome;
-  fs::create_directories(sweep.folder / "runs");
-  const int cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  const int jobs = std::max(1, options.jobs);
-  const int threads = std::max(1, cores / jobs);
-  std::map<pid_t, const SweepRun*> running;
-  auto wait_one = [&] {
-    int status = 0;
-    const pid_t pid = ::waitpid(-1, &status, 0);
-    if (pid < 0) return;
-    const SweepRun* run = running.at(pid);
-    running.erase(pid);
-    const int code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-    if (code == 0 && run_status(run->run_dir) == RunStatus::Finished) {
-      ++outcome.completed;
-      std::fprintf(stderr, "sweep %s: finished %s\n", sweep.name.c_str(), run->name.c_str());
-    } else {
-      ++outcome.failed;
-      outcome.failures.push_back(fmt::format("{}: exit code {} (see {})", run->name, code, log_path(sweep, *run).string()));
-      std::fprintf(stderr, "sweep %s: FAILED %s (exit code %d)\n", sweep.name.c_str(), run->name.c_str(), code);
-    }
-  };
-  for (std::size_t i = 0; i < sweep.runs.size(); ++i) {
-    if (static_cast<int>(i % static_cast<std::size_t>(options.shard_count)) != options.shard_index) continue;
-    const SweepRun& run = sweep.runs[i];
-    RunStatus status = run_status(run.run_dir);
-    if (status == RunStatus::Finished) {
-      // A finished run counts only if it is still the experiment the sweep describes; a run
-      // whose preset changed since is kept aside (not deleted) and trained again.
-      const auto difference = experiment_difference(load_config_file((run.run_dir / "config.toml").string()),
-                                                    load_experiment(run.config, run.overrides).resolved,
-                                                    /*ignore_episodes=*/false);
-      if (!difference) {
-        ++outcome.skipped;
-        continue;
-      }
-      fs::path aside = run.run_dir;
-      aside += ".stale";
-      for (int k = 1; fs::exists(aside); ++k) aside = run.run_dir.string() + ".stale" + std::to_string(k);
-      fs::rename(run.run_dir, aside);
-      std::fprintf(stderr, "sweep %s: %s is out of date (%s); kept as %s and trained again\n", sweep.name.c_str(),
-                   run.name.c_str(), difference->c_str(), aside.filename().string().c_str());
-      ++outcome.retrained;
-      status = RunStatus::Pending;
-    }
-    while (static_cast<int>(running.size()) >= jobs) wait_one();
-    std::fprintf(stderr, "sweep %s: %s %s\n", sweep.name.c_str(), status == RunStatus::Started ? "resuming" : "starting",
-                 run.name.c_str());
-    running[start_child(run, log_path(sweep, run), options, threads, status == RunStatus::Started)] = &run;
+  const SweepPlan plan = plan_sweep(sweep);
+  outcome.skipped = plan.skipped;
+  outcome.retrained = plan.retrained;
+  SweepRunPool pool(sweep, options);
+  for (const SweepTask& task : plan.tasks) {
+    while (pool.full()) note_task_result(outcome, sweep, *pool.wait(/*block=*/true));
+    std::fprintf(stderr, "sweep %s: %s %s\n", sweep.name.c_str(), task.resume ? "resuming" : "starting",
+                 sweep.runs[task.run].name.c_str());
+    pool.start(task);
   }
-  while (!running.empty()) wait_one();
+  while (!pool.idle())
+    if (auto result = pool.wait(/*block=*/true)) note_task_result(outcome, sweep, *result);
   return outcome;
+}
+
+int mpi_ranks_from_environment() {
+  for (const char* name : {"OMPI_COMM_WORLD_SIZE", "PMI_SIZE"})
+    if (const int ranks = non_negative_environment_number(name); ranks >= 1) return ranks;
+  return 1;
+}
+
+int mpi_rank_from_environment() {
+  for (const char* name : {"OMPI_COMM_WORLD_RANK", "PMI_RANK"})
+    if (const int rank = non_negative_environment_number(name); rank >= 0) return rank;
+  return 0;
+}
+
+bool sweep_mpi_available() {
+#ifdef MARL_HAVE_MPI
+  return true;
+#else
+  return false;
+#endif
 }
 
 int collect_sweep_results(const Sweep& sweep) {

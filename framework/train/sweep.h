@@ -16,8 +16,17 @@
 // ones resumed, so a killed sweep loses no finished run and continues where it stopped. A
 // finished run whose config no longer matches (its preset was edited) is moved to
 // <run>.stale and trained again.
+//
+// Under `mpirun -np K marl sweep ...` the runs are spread across the ranks (sweep_mpi.h): rank
+// 0 plans the sweep as below and hands the runs out one at a time; every rank trains its runs
+// through the same SweepRunPool.
 
+#include <sys/types.h>
+
+#include <cstddef>
 #include <filesystem>
+#include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -44,23 +53,82 @@ enum class RunStatus { Pending, Started, Finished };
 RunStatus run_status(const std::filesystem::path& run_dir);
 
 struct SweepOptions {
-  int jobs = 1;
+  int jobs = 1;  // runs trained at the same time (by this process; per rank under MPI)
   std::string marl_binary = "/proc/self/exe";
-  // Part of the runs this process executes: runs i with i % shard_count == shard_index (MPI
-  // ranks); the others are left to other processes.
-  int shard_index = 0;
-  int shard_count = 1;
+  // Cores the concurrent runs of this process share; each run gets cores / jobs compute
+  // threads. 0: every core this process may run on (its CPU affinity).
+  int cores = 0;
 };
 
 struct SweepOutcome {
   int skipped = 0, completed = 0, failed = 0;
   int retrained = 0;  // finished runs whose config no longer matched the sweep (kept as <run>.stale)
-  std::vector<std::string> failures;  // "run: exit code" lines
+  std::vector<std::string> failures;  // "run: exit code N: error (see log)" lines
+  std::vector<int> completed_per_rank = {0};  // runs trained to the end by each MPI rank (one entry locally)
 };
 
-// Runs the sweep's pending and started runs (in this process's shard) with up to `jobs`
-// concurrent child processes; each child's output goes to <sweep>/logs/<run>.log.
+// Runs the sweep's pending and started runs with up to `jobs` concurrent child processes; each
+// child's output goes to <sweep>/logs/<run>.log.
 SweepOutcome run_sweep(const Sweep& sweep, const SweepOptions& options);
+
+// The building blocks of run_sweep, shared with the MPI sweep.
+
+// One run to train: its index in Sweep::runs, and whether it continues from its checkpoint.
+struct SweepTask {
+  std::size_t run = 0;
+  bool resume = false;
+};
+
+// What this invocation does with each run: a finished run whose config still matches is
+// skipped; a finished one that is out of date is moved to <run>.stale (so call this once per
+// invocation, in one process) and trained again; a started one is resumed; the rest start.
+struct SweepPlan {
+  std::vector<SweepTask> tasks;  // in the sweep's order
+  int skipped = 0, retrained = 0;
+};
+SweepPlan plan_sweep(const Sweep& sweep);
+
+// How a task ended: the child's exit status (128 + signal when killed), whether the run
+// folder now holds a finished run, and on failure the last error line of its log.
+struct SweepTaskResult {
+  std::size_t run = 0;
+  int exit_code = 0;
+  bool finished = false;
+  std::string error;
+};
+
+// Up to `jobs` child `marl train` processes at a time, each writing <sweep>/logs/<run>.log.
+// The children die with the process that started them (PR_SET_PDEATHSIG), so a killed sweep
+// or MPI rank leaves no orphan still writing a run folder that a rerun would train again.
+class SweepRunPool {
+ public:
+  SweepRunPool(const Sweep& sweep, const SweepOptions& options);
+  bool full() const { return static_cast<int>(running_.size()) >= jobs_; }
+  bool idle() const { return running_.empty(); }
+  int threads_per_run() const { return threads_; }
+  void start(const SweepTask& task);
+  // The next task to end: waits for one when `block`, else returns nullopt when none has ended.
+  std::optional<SweepTaskResult> wait(bool block);
+
+ private:
+  const Sweep& sweep_;
+  SweepOptions options_;
+  int jobs_ = 1, threads_ = 1;
+  std::map<pid_t, std::size_t> running_;  // child process -> run index
+};
+
+// Records a task's end in `outcome` and prints it ("rank R: " in front when `rank` >= 0).
+void note_task_result(SweepOutcome& outcome, const Sweep& sweep, const SweepTaskResult& result, int rank = -1);
+
+// The cores this process may run on (its CPU affinity mask).
+int usable_cores();
+
+// The number of processes the MPI launcher started (OMPI_COMM_WORLD_SIZE from OpenMPI's
+// mpirun, PMI_SIZE from MPICH's and Slurm's), 1 outside one; and this process's rank among them.
+int mpi_ranks_from_environment();
+int mpi_rank_from_environment();
+// Whether this marl was built with MPI support (the marl_sweep_mpi component).
+bool sweep_mpi_available();
 
 // One CSV row per finished run (run name, grid values, final greedy evaluation means) written
 // atomically to <sweep>/results.csv. Returns the number of rows.

@@ -31,7 +31,7 @@ void add_stats(Stats& sums, const Stats& stats) {
 }  // namespace
 
 EpisodeResult run_episode(MultiAgentEnv& env, Learner& learner, ActMode mode, Rng& rng, std::uint64_t seed,
-                          bool learning) {
+                          bool learning, std::vector<std::string>* trace) {
   const EnvSpec& spec = env.spec();
   EpisodeResult result;
   result.seed = seed;
@@ -43,6 +43,11 @@ EpisodeResult run_episode(MultiAgentEnv& env, Learner& learner, ActMode mode, Rn
 
   learner.attach(env);
   StepView view = env.reset(seed);
+  auto record_trace = [&] {
+    if (!trace) return;
+    if (std::string record = env.trace_record_json(); !record.empty()) trace->push_back(std::move(record));
+  };
+  record_trace();
   while (true) {
     learner.act(view, mode, rng, actions);
     // The step overwrites the environment's buffers: keep what the transition needs.
@@ -53,6 +58,7 @@ EpisodeResult run_episode(MultiAgentEnv& env, Learner& learner, ActMode mode, Rn
     }
     const StepView next = env.step(actions);
     ++result.steps;
+    record_trace();
     for (int agent = 0; agent < spec.num_agents; ++agent) result.agent_returns[agent] += next.rewards[agent];
     if (learning) {
       TransitionView transition{observations, masks, state, actions, next.rewards, next.observations,
@@ -78,14 +84,73 @@ EpisodeResult run_episode(MultiAgentEnv& env, Learner& learner, ActMode mode, Rn
   return result;
 }
 
-std::vector<EpisodeResult> evaluate(MultiAgentEnv& env, Learner& learner, std::uint64_t first_seed, int episodes) {
+std::vector<EpisodeResult> evaluate(MultiAgentEnv& env, Learner& learner, std::uint64_t first_seed, int episodes,
+                                    std::vector<std::string>* first_episode_trace) {
   std::vector<EpisodeResult> results;
   for (int i = 0; i < episodes; ++i) {
     const std::uint64_t seed = first_seed + static_cast<std::uint64_t>(i);
     Rng rng(derive_seed(seed, kEvalStream));
-    results.push_back(run_episode(env, learner, ActMode::Greedy, rng, seed, false));
+    results.push_back(run_episode(env, learner, ActMode::Greedy, rng, seed, false, i == 0 ? first_episode_trace : nullptr));
   }
   return results;
+}
+
+bool is_evaluation_seed(std::uint64_t seed, const TrainerSettings& trainer) {
+  // eval_seed and eval_episodes are at most 2^63 - 1 each (validated), so the range never wraps.
+  return seed >= trainer.eval_seed && seed - trainer.eval_seed < static_cast<std::uint64_t>(trainer.eval_episodes);
+}
+
+std::uint64_t training_episode_seed(std::uint64_t run_seed, std::int64_t episode, const TrainerSettings& trainer) {
+  std::uint64_t seed = derive_seed(run_seed, static_cast<std::uint64_t>(episode));
+  for (std::uint64_t again = 1; is_evaluation_seed(seed, trainer); ++again) seed = derive_seed(seed, again);
+  return seed;
+}
+
+std::vector<double> aligned_series(const std::vector<double>& series, std::size_t length) {
+  if (series.empty()) return {};
+  std::vector<double> aligned(length, series.back());
+  std::copy_n(series.begin(), std::min(series.size(), length), aligned.begin());
+  return aligned;
+}
+
+std::map<std::string, SeriesSummary> summarize_series(const std::vector<EpisodeResult>& results, std::size_t length) {
+  std::map<std::string, std::vector<std::vector<double>>> aligned;  // name -> episode -> slot
+  for (const auto& result : results)
+    for (const auto& [name, series] : result.metrics.series) {
+      auto& episodes = aligned[name];
+      if (!series.empty()) episodes.push_back(aligned_series(series, length));
+    }
+  std::map<std::string, SeriesSummary> summary;
+  for (const auto& [name, episodes] : aligned) {
+    SeriesSummary& out = summary[name];
+    out.episodes = static_cast<int>(episodes.size());
+    for (std::size_t slot = 0; slot < (episodes.empty() ? 0 : length); ++slot) {
+      std::vector<double> values;
+      for (const auto& episode : episodes)
+        if (!std::isnan(episode[slot])) values.push_back(episode[slot]);
+      double mean = NAN, deviation = NAN, low = NAN, high = NAN;
+      if (!values.empty()) {
+        const auto [smallest, largest] = std::minmax_element(values.begin(), values.end());
+        double sum = 0.0, squares = 0.0;
+        for (double v : values) sum += v;
+        mean = sum / values.size();
+        for (double v : values) squares += (v - mean) * (v - mean);
+        deviation = values.size() > 1 ? std::sqrt(squares / (values.size() - 1)) : 0.0;
+        if (*smallest == *largest) {
+          low = high = *smallest;  // every resample has this mean
+        } else {
+          const ConfidenceInterval ci = bootstrap_mean_ci(values, 0.95, 2000);
+          low = ci.low;
+          high = ci.high;
+        }
+      }
+      out.mean.push_back(mean);
+      out.std.push_back(deviation);
+      out.ci95_low.push_back(low);
+      out.ci95_high.push_back(high);
+    }
+  }
+  return summary;
 }
 
 std::map<std::string, std::map<std::string, double>> summarize(const std::vector<EpisodeResult>& results) {
@@ -162,6 +227,9 @@ struct TrainerCheckpoint {
   std::uint64_t eval_rows = 0;
   double wall_s = 0.0;
   std::string last_eval;
+  // The latest evaluation's summary (JSON), so that a run resumed from its final checkpoint
+  // writes the same summary.json as one that was never stopped.
+  std::string last_eval_summary = "null";
 };
 
 TrainerCheckpoint read_checkpoint(const fs::path& path, Learner& learner) {
@@ -176,6 +244,16 @@ TrainerCheckpoint read_checkpoint(const fs::path& path, Learner& learner) {
   checkpoint.eval_rows = in.read<std::uint64_t>();
   checkpoint.wall_s = in.read<double>();
   checkpoint.last_eval = in.read_string();
+  checkpoint.last_eval_summary = in.read_string();
+  if (!nlohmann::json::accept(checkpoint.last_eval_summary)) in.fail("the latest evaluation summary is not JSON");
+  // A correct checksum does not make the counts right (a file renamed or copied over another):
+  // resuming from them would repeat or skip episodes.
+  if (checkpoint.episodes_done < 0 || path.filename() != checkpoint_path("", checkpoint.episodes_done).filename())
+    in.fail("it holds " + std::to_string(checkpoint.episodes_done) + " episodes, but its name is " +
+            path.filename().string());
+  if (checkpoint.total_steps < checkpoint.episodes_done || !std::isfinite(checkpoint.wall_s) || checkpoint.wall_s < 0)
+    in.fail("inconsistent progress (" + std::to_string(checkpoint.total_steps) + " steps in " +
+            std::to_string(checkpoint.episodes_done) + " episodes, " + std::to_string(checkpoint.wall_s) + " s)");
   in.expect_tag("learner");
   learner.load(in);
   in.expect_end();
@@ -187,6 +265,66 @@ void check_same_experiment(const config::Table& stored, const config::Table& cur
     throw Error("--resume: the config differs from the run's " + stored_path.string() + " (" + *difference +
                 "); only trainer.episodes, trainer.threads and the progress display may change on resume");
 }
+
+// What a run killed before its config.toml was in place leaves: an empty checkpoints/ folder
+// and a partly written temporary config file. Such a folder starts over, with or without
+// --resume (a missing or empty folder is not one: --resume still refuses a wrong path).
+bool holds_only_an_interrupted_start(const fs::path& run_dir) {
+  if (!fs::is_directory(run_dir) || fs::is_empty(run_dir)) return false;
+  for (const auto& entry : fs::directory_iterator(run_dir)) {
+    const std::string name = entry.path().filename().string();
+    if (name == "checkpoints" && entry.is_directory() && fs::is_empty(entry.path())) continue;
+    if (name.rfind("config.toml.tmp.", 0) == 0 && entry.is_regular_file()) continue;
+    return false;
+  }
+  return true;
+}
+
+void remove_interrupted_start(const fs::path& run_dir) {
+  for (const auto& entry : fs::directory_iterator(run_dir))
+    if (entry.path().filename().string().rfind("config.toml.tmp.", 0) == 0) fs::remove(entry.path());
+}
+
+// Forwards every call to the learner it wraps and records the wall time of each act() in
+// microseconds: the batch-1 inference latency of Table VIII. The clock reads enclose act()
+// alone. (A virtual added to Learner must be forwarded here too.)
+class ActTimer final : public Learner {
+ public:
+  explicit ActTimer(std::unique_ptr<Learner> inner) : inner_(std::move(inner)) {}
+  void act(const StepView& view, ActMode mode, Rng& rng, std::span<int> actions) override {
+    const auto start = std::chrono::steady_clock::now();
+    inner_->act(view, mode, rng, actions);
+    latencies_us_.push_back(std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - start).count());
+  }
+  void attach(const MultiAgentEnv& env) override { inner_->attach(env); }
+  void observe(const TransitionView& transition) override { inner_->observe(transition); }
+  int updates_due() override { return inner_->updates_due(); }
+  Stats update() override { return inner_->update(); }
+  Stats end_episode() override { return inner_->end_episode(); }
+  Stats diagnostics() const override { return inner_->diagnostics(); }
+  void save(BinaryWriter& out) const override { inner_->save(out); }
+  void load(BinaryReader& in) override { inner_->load(in); }
+  InferenceCost inference_cost() const override { return inner_->inference_cost(); }
+
+  std::unique_ptr<Learner> release() { return std::move(inner_); }
+  const std::vector<double>& latencies_us() const { return latencies_us_; }
+
+ private:
+  std::unique_ptr<Learner> inner_;
+  std::vector<double> latencies_us_;
+};
+
+// The q-quantile of `values` (linear interpolation between the order statistics); NaN if empty.
+double quantile(std::vector<double> values, double q) {
+  if (values.empty()) return NAN;
+  std::sort(values.begin(), values.end());
+  const double position = q * static_cast<double>(values.size() - 1);
+  const auto below = static_cast<std::size_t>(std::floor(position));
+  const std::size_t above = std::min(below + 1, values.size() - 1);
+  return values[below] + (position - static_cast<double>(below)) * (values[above] - values[below]);
+}
+
+nlohmann::json finite_or_null(double value) { return std::isfinite(value) ? nlohmann::json(value) : nlohmann::json(nullptr); }
 
 }  // namespace
 
@@ -202,12 +340,188 @@ struct Trainer::State {
   Rng explore_rng;
   nlohmann::json eval_history = nlohmann::json::array();
   nlohmann::json last_eval_summary;
+  // Per-step series of every evaluation episode, aligned to the horizon (eval_series.csv), and
+  // the latest evaluation's per-slot summary of them (summary.json "final_eval_series").
+  TableFile eval_series_table;
+  nlohmann::json last_eval_series = nlohmann::json::object();
   std::unique_ptr<TensorBoardWriter> tensorboard;
+  // summary.json "inference": the acting networks' cost and, once the final evaluation of this
+  // invocation ran, its act() latencies (null otherwise).
+  nlohmann::json inference_latency;
+
+  // Runs `evaluation` (the final one) with every act() timed.
+  template <typename Evaluation>
+  void measure_inference(Evaluation&& evaluation) {
+    auto timer_owner = std::make_unique<ActTimer>(std::move(learner));
+    ActTimer& timer = *timer_owner;
+    learner = std::move(timer_owner);
+    try {
+      evaluation();
+    } catch (...) {
+      learner = timer.release();
+      throw;
+    }
+    inference_latency = nlohmann::json::object();
+    inference_latency["latency_us_median"] = finite_or_null(quantile(timer.latencies_us(), 0.5));
+    inference_latency["latency_us_p90"] = finite_or_null(quantile(timer.latencies_us(), 0.9));
+    inference_latency["acts_timed"] = timer.latencies_us().size();
+    inference_latency["threads"] = nn::torch_threads();
+    learner = timer.release();  // destroys the timer
+  }
+
+  nlohmann::json inference_block() const {
+    const InferenceCost cost = learner->inference_cost();
+    nlohmann::json block;
+    block["flops_per_step"] = cost.flops_per_step;
+    block["parameters"] = cost.parameters;
+    block["networks"] = cost.networks;
+    const bool measured = inference_latency.is_object();
+    for (const char* key : {"latency_us_median", "latency_us_p90", "acts_timed"})
+      block[key] = measured ? inference_latency.at(key) : nlohmann::json(nullptr);
+    block["threads"] = measured ? inference_latency.at("threads") : nlohmann::json(nn::torch_threads());
+    return block;
+  }
+
+  // A numerical guard fired in training episode `episode` (1-based), which began after
+  // `steps_before` steps: completes the fault, writes <run>/failure.json (atomically) and
+  // returns the error to throw. Nothing else is written, so the newest checkpoint stays the
+  // last one from before the fault.
+  NumericalError numerical_failure(const NumericalError& error, std::int64_t episode, std::int64_t steps_before) {
+    NumericalFault fault = error.fault();
+    fault.episode = episode;
+    if (fault.total_step > steps_before && fault.episode_step < 0) fault.episode_step = fault.total_step - steps_before;
+    const auto checkpoints = list_checkpoints(run_dir);
+    const std::string kept = checkpoints.empty() ? "" : checkpoints.front().second.string();
+    nlohmann::json record;
+    record["message"] = describe_numerical_fault(fault);
+    record["quantity"] = fault.quantity;
+    record["where"] = fault.where;
+    record["agent"] = fault.agent >= 0 ? nlohmann::json(fault.agent) : nlohmann::json(nullptr);
+    record["total_step"] = fault.total_step >= 0 ? nlohmann::json(fault.total_step) : nlohmann::json(nullptr);
+    record["update"] = fault.update >= 0 ? nlohmann::json(fault.update) : nlohmann::json(nullptr);
+    record["episode"] = fault.episode;
+    record["episode_step"] = fault.episode_step >= 0 ? nlohmann::json(fault.episode_step) : nlohmann::json(nullptr);
+    record["values"] = nlohmann::json::object();
+    // JSON has no NaN or infinity: such values are written as the strings "nan", "inf", "-inf".
+    for (const auto& [name, value] : fault.values)
+      record["values"][name] = std::isfinite(value) ? nlohmann::json(value)
+                               : std::isnan(value)  ? nlohmann::json("nan")
+                                                    : nlohmann::json(value > 0 ? "inf" : "-inf");
+    record["last_checkpoint"] = kept.empty() ? nlohmann::json(nullptr) : nlohmann::json(kept);
+    const fs::path failure_path = run_dir / "failure.json";
+    write_file_atomically(failure_path, record.dump(2) + "\n");
+    std::string outcome = "; training stopped, ";
+    if (kept.empty()) outcome.append("no checkpoint was written before the fault");
+    else outcome.append("newest checkpoint kept: ").append(kept);
+    outcome.append(" (what was seen: ").append(failure_path.string()).append(")");
+    return NumericalError(fault, outcome);
+  }
+
+  std::size_t series_length() const { return static_cast<std::size_t>(eval_env->spec().horizon); }
+
+  static TableFile make_series_table(std::size_t length) {
+    std::vector<std::string> columns = {"train_episode", "eval_episode", "seed", "series"};
+    for (std::size_t slot = 1; slot <= length; ++slot) columns.push_back(fmt::format("slot_{}", slot));
+    return TableFile(columns);
+  }
+
+  // eval_series.csv as it was at the checkpoint: the rows of evaluations up to episodes_done.
+  void restore_series_table() {
+    eval_series_table = make_series_table(series_length());
+    const fs::path path = run_dir / "eval_series.csv";
+    if (!fs::exists(path)) return;
+    const TableFile stored = TableFile::read_all(path);
+    for (const auto& row : stored.rows()) {
+      if (std::stoll(row.at("train_episode")) > progress.episodes_done) continue;
+      std::map<std::string, double> numbers;
+      for (const auto& [column, value] : row)
+        if (column != "series" && !value.empty()) numbers[column] = std::stod(value);
+      eval_series_table.add_row(numbers, {{"series", row.at("series")}});
+    }
+  }
+
+  static nlohmann::json number_or_null(double value) {
+    return std::isnan(value) ? nlohmann::json(nullptr) : nlohmann::json(value);
+  }
+
+  static nlohmann::json series_json(const std::map<std::string, SeriesSummary>& summary) {
+    nlohmann::json out = nlohmann::json::object();
+    for (const auto& [name, series] : summary) {
+      nlohmann::json& entry = out[name];
+      entry["episodes"] = series.episodes;
+      entry["slot"] = nlohmann::json::array();
+      for (std::size_t slot = 1; slot <= series.mean.size(); ++slot) entry["slot"].push_back(slot);
+      const std::pair<const char*, const std::vector<double>*> columns[] = {
+          {"mean", &series.mean}, {"std", &series.std}, {"ci95_low", &series.ci95_low}, {"ci95_high", &series.ci95_high}};
+      for (const auto& [key, values] : columns) {
+        entry[key] = nlohmann::json::array();
+        for (double v : *values) entry[key].push_back(number_or_null(v));
+      }
+    }
+    return out;
+  }
+
+  // <run>/eval_trace.json: the scenario's trace records (MultiAgentEnv::trace_record_json) of one
+  // evaluation episode: the reset, then one record per step.
+  void write_trace(const EpisodeResult& episode, const std::vector<std::string>& records) const {
+    nlohmann::ordered_json trace;
+    trace["scenario"] = experiment.scenario->name;
+    trace["run"] = experiment.run_name;
+    trace["train_episode"] = progress.episodes_done;
+    trace["eval_episode"] = 0;
+    trace["seed"] = episode.seed;
+    trace["steps"] = episode.steps;
+    trace["records"] = nlohmann::ordered_json::array();
+    for (std::size_t i = 0; i < records.size(); ++i) {
+      try {
+        trace["records"].push_back(nlohmann::ordered_json::parse(records[i]));
+      } catch (const nlohmann::json::parse_error& error) {
+        throw Error(fmt::format("{}: trace record {} (trace_record_json) is not JSON: {}", experiment.scenario->name, i,
+                                error.what()));
+      }
+    }
+    write_file_atomically(run_dir / "eval_trace.json", trace.dump(1) + "\n");
+  }
+
+  // summary.json "evaluation": how the final evaluation was made.
+  nlohmann::json evaluation_block() const {
+    const TrainerSettings& t = experiment.trainer;
+    const bool held_out = eval_env->spec().seed_dependent;
+    nlohmann::json block;
+    block["protocol"] = held_out ? "held_out_seeds" : "fixed";
+    block["description"] =
+        held_out ? "greedy episodes on evaluation seeds that no training episode uses: generalisation to unseen "
+                   "episodes (uavbs with users.layout = \"per_episode\": unseen layouts)"
+                 : "the episodes do not depend on the seed (uavbs with users.layout = \"fixed\": the run's own "
+                   "layout, drawn from run.seed): greedy episodes on the training environment; confidence across "
+                   "layouts comes from the training seeds";
+    block["mode"] = "greedy";
+    block["episodes"] = t.eval_episodes;
+    block["first_seed"] = t.eval_seed;
+    nlohmann::json seeds = nlohmann::json::array();
+    for (std::int64_t i = 0; i < t.eval_episodes; ++i) seeds.push_back(t.eval_seed + static_cast<std::uint64_t>(i));
+    block["seeds"] = seeds;
+    block["episodes_depend_on_seed"] = held_out;
+    block["seeds_disjoint_from_training"] = true;  // by construction: training_episode_seed()
+    block["training_seeds"] =
+        "training episode e uses derive_seed(run.seed, e), derived again while it falls in [first_seed, first_seed + "
+        "episodes)";
+    block["every"] = t.eval_every;
+    block["at_start"] = t.eval_at_start;
+    block["train_episode"] =
+        eval_history.empty() ? nlohmann::json(nullptr) : eval_history.back().at("train_episode");
+    block["confidence"] = "95% percentile bootstrap of the mean over the evaluation episodes (2000 resamples)";
+    block["series_alignment"] =
+        "slot k holds the value after step k; an episode that ended earlier keeps its final value up to the horizon";
+    block["horizon"] = eval_env->spec().horizon;
+    return block;
+  }
 
   void save_checkpoint() {
     if (tensorboard) tensorboard->flush();
     train_table.write(run_dir / "train.csv");
     eval_table.write(run_dir / "eval.csv");
+    if (eval_series_table.size() > 0) eval_series_table.write(run_dir / "eval_series.csv");
     write_file_atomically(run_dir / "eval_history.json", eval_history.dump(1) + "\n");
     BinaryWriter out;
     out.write_tag("trainer");
@@ -218,6 +532,7 @@ struct Trainer::State {
     out.write<std::uint64_t>(eval_table.size());
     out.write(progress.wall_s);
     out.write_string(progress.last_eval);
+    out.write_string(last_eval_summary.dump());
     out.write_tag("learner");
     learner->save(out);
     write_archive_file(checkpoint_path(run_dir, progress.episodes_done), out.bytes());
@@ -227,15 +542,25 @@ struct Trainer::State {
       fs::remove(checkpoints[i].second);
   }
 
-  void run_evaluation() {
+  // `final`: the evaluation at the end of training, which also writes the first episode's trace.
+  void run_evaluation(bool final) {
+    std::vector<std::string> trace;
     const auto results = evaluate(*eval_env, *learner, experiment.trainer.eval_seed,
-                                  static_cast<int>(experiment.trainer.eval_episodes));
+                                  static_cast<int>(experiment.trainer.eval_episodes), final ? &trace : nullptr);
     for (std::size_t i = 0; i < results.size(); ++i) {
       auto numbers = result_numbers(results[i]);
       numbers["train_episode"] = static_cast<double>(progress.episodes_done);
       numbers["eval_episode"] = static_cast<double>(i);
       numbers["seed"] = static_cast<double>(results[i].seed);
       eval_table.add_row(numbers);
+      for (const auto& [name, series] : results[i].metrics.series) {
+        const std::vector<double> aligned = aligned_series(series, series_length());
+        if (aligned.empty()) continue;
+        std::map<std::string, double> row = {{"train_episode", numbers["train_episode"]},
+                                             {"eval_episode", numbers["eval_episode"]}, {"seed", numbers["seed"]}};
+        for (std::size_t slot = 0; slot < aligned.size(); ++slot) row[fmt::format("slot_{}", slot + 1)] = aligned[slot];
+        eval_series_table.add_row(row, {{"series", name}});
+      }
     }
     const auto summary = summarize(results);
     nlohmann::json entry;
@@ -244,7 +569,10 @@ struct Trainer::State {
       const double mean = stats.at("mean");
       entry[metric] = std::isnan(mean) ? nlohmann::json(nullptr) : nlohmann::json(mean);
     }
+    last_eval_series = series_json(summarize_series(results, series_length()));
+    if (!last_eval_series.empty()) entry["series"] = last_eval_series;
     eval_history.push_back(entry);
+    if (final && !trace.empty()) write_trace(results.front(), trace);
     if (tensorboard) {
       std::map<std::string, double> scalars;
       for (const auto& [metric, stats] : summary) scalars["eval/" + metric] = stats.at("mean");
@@ -268,6 +596,9 @@ struct Trainer::State {
     summary["total_steps"] = progress.total_steps;
     summary["wall_s"] = progress.wall_s;
     summary["final_eval"] = last_eval_summary;
+    summary["final_eval_series"] = last_eval_series;
+    summary["evaluation"] = evaluation_block();
+    summary["inference"] = inference_block();
     // Training returns over the last tenth of the episodes (at least one).
     const auto& rows = train_table.rows();
     const std::size_t tail = std::max<std::size_t>(1, rows.size() / 10);
@@ -299,9 +630,12 @@ Trainer::Trainer(Experiment experiment, TrainOptions options) : state_(std::make
   context.threads = e.trainer.threads;
   s.learner = e.algorithm->make(s.train_env->spec(), e.algo_params, context);
   s.explore_rng.seed(derive_seed(e.seed, 0xE8B1));
+  s.eval_series_table = State::make_series_table(s.series_length());
 
   const fs::path config_path = s.run_dir / "config.toml";
-  if (s.options.resume) {
+  const bool interrupted_start = !fs::exists(config_path) && holds_only_an_interrupted_start(s.run_dir);
+  if (interrupted_start) remove_interrupted_start(s.run_dir);
+  if (s.options.resume && !interrupted_start) {
     if (!fs::exists(config_path))
       throw Error("--resume: " + s.run_dir.string() + " is not a run folder (no config.toml)");
     check_same_experiment(config::load_config_file(config_path.string()), e.resolved, config_path);
@@ -320,6 +654,7 @@ Trainer::Trainer(Experiment experiment, TrainOptions options) : state_(std::make
     }
     if (loaded) {
       s.explore_rng.set_state(s.progress.explore_rng);
+      s.last_eval_summary = nlohmann::json::parse(s.progress.last_eval_summary);
       s.train_table = TableFile::read(s.run_dir / "train.csv", s.progress.train_rows);
       s.eval_table = TableFile::read(s.run_dir / "eval.csv", s.progress.eval_rows);
       if (fs::exists(s.run_dir / "eval_history.json")) {
@@ -327,10 +662,13 @@ Trainer::Trainer(Experiment experiment, TrainOptions options) : state_(std::make
         while (!s.eval_history.empty() && s.eval_history.back()["train_episode"].get<std::int64_t>() > s.progress.episodes_done)
           s.eval_history.erase(s.eval_history.size() - 1);
       }
+      s.restore_series_table();
+      if (!s.eval_history.empty())
+        s.last_eval_series = s.eval_history.back().value("series", nlohmann::json::object());
     }
     // With no checkpoint yet, the run starts over in the same folder.
-  } else {
-    if (fs::exists(s.run_dir) && !fs::is_empty(s.run_dir))
+  } else if (!s.options.resume) {
+    if (fs::exists(s.run_dir) && !fs::is_empty(s.run_dir) && !interrupted_start)
       throw Error(s.run_dir.string() + " already holds a run: continue it with --resume, or choose another " +
                   "folder with --out DIR or --set run.name=NAME");
   }
@@ -353,13 +691,21 @@ TrainOutcome Trainer::run() {
     return wall_before + std::chrono::duration<double>(std::chrono::steady_clock::now() - segment_start).count();
   };
 
+  // The untrained policy's evaluation (train_episode 0): the "before training" of a comparison.
+  if (settings.eval_at_start && s.progress.episodes_done == 0 && s.eval_history.empty()) s.run_evaluation(false);
   std::int64_t ran = 0;
   while (s.progress.episodes_done < settings.episodes) {
     if (s.options.stop_after_episodes >= 0 && ran >= s.options.stop_after_episodes) break;
     const std::int64_t episode = s.progress.episodes_done;
-    const std::uint64_t seed = derive_seed(e.seed, static_cast<std::uint64_t>(episode));
-    EpisodeResult result = run_episode(*s.train_env, *s.learner, ActMode::Explore, s.explore_rng, seed, true);
-    const Stats end_stats = s.learner->end_episode();
+    const std::uint64_t seed = training_episode_seed(e.seed, episode, settings);
+    EpisodeResult result;
+    Stats end_stats;
+    try {
+      result = run_episode(*s.train_env, *s.learner, ActMode::Explore, s.explore_rng, seed, true);
+      end_stats = s.learner->end_episode();
+    } catch (const NumericalError& error) {
+      throw s.numerical_failure(error, episode + 1, s.progress.total_steps);
+    }
     s.progress.episodes_done = episode + 1;
     s.progress.total_steps += result.steps;
     ++ran;
@@ -382,7 +728,11 @@ TrainOutcome Trainer::run() {
     }
 
     const bool last = s.progress.episodes_done == settings.episodes;
-    if (last || (settings.eval_every > 0 && s.progress.episodes_done % settings.eval_every == 0)) s.run_evaluation();
+    if (last || (settings.eval_every > 0 && s.progress.episodes_done % settings.eval_every == 0)) {
+      // The final evaluation also times every greedy act (summary.json "inference").
+      if (last) s.measure_inference([&] { s.run_evaluation(true); });
+      else s.run_evaluation(false);
+    }
     if (last || (settings.checkpoint_every > 0 && s.progress.episodes_done % settings.checkpoint_every == 0)) {
       s.progress.wall_s = wall_now();
       s.save_checkpoint();

@@ -11,5 +11,6 @@ marl_add_component(marl_uavbs_physics SOURCES geometry.cc path_loss.cc sinr.cc m
 set_source_files_properties(geometry.cc path_loss.cc PROPERTIES COMPILE_OPTIONS
   "$<$<CXX_COMPILER_ID:GNU,Clang>:-fno-math-errno;-fno-trapping-math;-ffp-contract=off>;$<$<CXX_COMPILER_ID:GNU>:-fvect-cost-model=dynamic>")
 
-# The environment (registered as scenario "uavbs") and its commands (marl probe, marl rollout).
-marl_add_component(marl_scenario_uavbs SOURCES uavbs_env.cc uavbs_commands.cc DEPENDS marl_uavbs_physics)
+# The environment (registered as scenario "uavbs"), the readers of its commands' input
+# (uavbs_inputs.cc) and the commands (marl probe, marl rollout).
+marl_add_component(marl_scenario_uavbs SOURCES uavbs_env.cc trace.cc uavbs_inputs.cc uavbs_commands.cc DEPENDS marl_uavbs_physics)

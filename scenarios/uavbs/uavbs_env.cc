@@ -52,7 +52,7 @@ const config::Schema& uavbs_schema() {
       param_real_matrix("uav.start_positions", {},
                         "start positions [[x, y, z], ...], one per UAV in side order; []: drawn with the layout")
           .with_length(3),
-      param_real("uav.battery_mah", 5870.0, "battery capacity (mAh)").above(0),
+      param_real("uav.battery_mah", 5870.0, "battery capacity (mAh); 0: every UAV is grounded from the start").at_least(0),
       param_real("uav.battery_v", 15.2, "battery voltage (V)").above(0),
       param_bool("uav.mask_out_of_region", false, "mask moves leaving the region (default: stay and pay zeta1)"),
       param_real("uav.speed_mps", 20.0, "flight speed V (m/s) of the propulsion power").above(0),
@@ -366,7 +366,7 @@ UavbsEnv::UavbsEnv(UavbsConfig config, std::uint64_t run_seed) : config_(std::mo
       {"served_by_me", 5, 1, "users this agent has served / N"},
       {"users", 6, 3 * config_.max_users,
        "per user slot: clip(SNR_dB / scale, -1, 1) if observed else 0, observed bit, candidate bit"}};
-  spec_.action_names = {"hover", "+x", "-x", "+y", "-y", "+z", "-z"};
+  spec_.action_names.assign(kMoveActionNames.begin(), kMoveActionNames.end());
   for (int i = 0; i < config_.max_users; ++i) spec_.action_names.push_back(fmt::format("associate_{}", i));
 
   // The fixed layout: drawn once from the run seed.
@@ -516,7 +516,7 @@ void UavbsEnv::write_observations() {
     obs[0] = static_cast<float>(p.x());
     obs[1] = static_cast<float>(p.y());
     obs[2] = static_cast<float>(p.z());
-    obs[3] = static_cast<float>(energy_[m] / battery_j_);
+    obs[3] = battery_j_ > 0.0 ? static_cast<float>(energy_[m] / battery_j_) : 0.0f;  // E0 = 0: an empty battery
     obs[4] = static_cast<float>(step_) * inv_T;
     obs[5] = static_cast<float>(served_per_uav_[m]) * inv_N;
     const double* snr = snr_db_.data() + static_cast<std::size_t>(m) * user_count_;
@@ -563,7 +563,8 @@ StepView UavbsEnv::reset(std::uint64_t seed) {
   std::fill(spent_.begin(), spent_.end(), 0.0);
   std::fill(total_reward_.begin(), total_reward_.end(), 0.0);
   std::fill(active_slots_.begin(), active_slots_.end(), 0);
-  std::fill(grounded_.begin(), grounded_.end(), std::uint8_t{0});
+  // A UAV without energy (uav.battery_mah = 0) is grounded from the first slot.
+  for (std::size_t m = 0; m < M; ++m) grounded_[m] = static_cast<std::uint8_t>(energy_[m] <= 0.0);
   std::fill(served_per_uav_.begin(), served_per_uav_.end(), 0);
   served_.assign(N, 0);
   served_by_.assign(N, -1);
@@ -720,7 +721,18 @@ EpisodeMetrics UavbsEnv::metrics() const {
   s["served"] = served_count_;
   s["connection_ratio"] = served_count_ / N;
   s["steps_to_full"] = steps_to_full_ > 0 ? steps_to_full_ : std::numeric_limits<double>::quiet_NaN();
+  // 1 when every user was served: its mean over episodes is the success rate of steps_to_full.
+  s["full_association"] = served_count_ == user_count_ ? 1.0 : 0.0;
   s["steps"] = step_;
+  // Link quality of the associations made (section 8); NaN when there were none.
+  double sinr_sum = 0.0, rate_sum = 0.0;
+  for (const Association& a : associations_) {
+    sinr_sum += a.sinr_db;
+    rate_sum += a.rate_mbps;
+  }
+  const double associations = static_cast<double>(associations_.size());
+  s["association_sinr_db_mean"] = associations > 0 ? sinr_sum / associations : std::numeric_limits<double>::quiet_NaN();
+  s["association_rate_mbps_mean"] = associations > 0 ? rate_sum / associations : std::numeric_limits<double>::quiet_NaN();
   const double window_s = config_.max_steps * config_.slot_s;
   double energy_total = 0.0, power_sum = 0.0, active_sum = 0.0, reward_sum = 0.0;
   for (int m = 0; m < uav_count_; ++m) {

@@ -41,6 +41,9 @@ enum class RewardShaping { paper, potential };
 
 inline constexpr int kHover = 0;
 inline constexpr int kMoveActionCount = 7;  // hover + 6 moves; association slots follow
+// Names of the movement actions (EnvSpec::action_names, trace records).
+inline constexpr std::array<const char*, kMoveActionCount> kMoveActionNames = {"hover", "+x", "-x", "+y",
+                                                                               "-y", "+z", "-z"};
 
 // Every parameter of the scenario, resolved and validated (the [scenario] table).
 struct UavbsConfig {
@@ -127,6 +130,8 @@ class UavbsEnv final : public MultiAgentEnv {
   StepView reset(std::uint64_t seed) override;
   StepView step(std::span<const int> actions) override;
   EpisodeMetrics metrics() const override;
+  // The trace record (scenarios/uavbs/trace.h) of the latest reset() (step_index() == 0) or step().
+  std::string trace_record_json() const override;
 
   // ---- Full-information, read-only view (baselines, traces, tests) -------------------------
   const UavbsConfig& config() const { return config_; }

@@ -63,7 +63,10 @@ TEST(Plugin, BadPluginsAreRefusedClearly) {
   Registries local;
   EXPECT_THAT(error_of([&] { load_plugin("/nonexistent/plugin.so", local); }), HasSubstr("file not found"));
   EXPECT_THAT(error_of([&] { load_plugin(MARL_LIBRARY_PATH, local); }), HasSubstr("not a marl plugin"));
-  EXPECT_THAT(error_of([&] { load_plugin(__FILE__, local); }), HasSubstr("cannot load the shared library"));
+  // A file that exists but is no shared library (an absolute path: __FILE__ may be relative).
+  testing::TempDir dir;
+  const auto not_a_library = dir.write("plugin.so", "this is text, not an ELF file\n");
+  EXPECT_THAT(error_of([&] { load_plugin(not_a_library.string(), local); }), HasSubstr("cannot load the shared library"));
   EXPECT_TRUE(local.scenarios.names().empty());
 }
 

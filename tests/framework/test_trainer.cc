@@ -8,6 +8,8 @@
 #include <sstream>
 
 #include "framework/core/io.h"
+#include "framework/core/registry.h"
+#include "framework/train/statistics.h"
 #include "framework/train/table_file.h"
 #include "framework/train/trainer.h"
 #include "tests/framework/test_helpers.h"
@@ -172,6 +174,269 @@ TEST(Trainer, SummarizeSkipsUndefinedValues) {
   EXPECT_DOUBLE_EQ(summary.at("steps_to_full").at("mean"), 5.0);
   EXPECT_DOUBLE_EQ(summary.at("steps_to_full").at("defined"), 2.0 / 3.0);
   EXPECT_DOUBLE_EQ(summary.at("steps_to_full").at("std"), std::sqrt(2.0));
+}
+
+// ---- Evaluation protocol: held-out seeds, per-slot series, the summary's evaluation block ----
+
+// Every reset of every environment a run builds: (instance, seed); instance 0 is the trainer's
+// training environment, 1 its evaluation environment.
+struct ResetLog {
+  int instances = 0;
+  std::vector<std::pair<int, std::uint64_t>> resets;
+  std::vector<std::uint64_t> seeds_of(int instance) const {
+    std::vector<std::uint64_t> seeds;
+    for (const auto& [id, seed] : resets)
+      if (id == instance) seeds.push_back(seed);
+    return seeds;
+  }
+};
+
+// One agent, two actions; an episode lasts 1 + seed % horizon steps, so episodes of different
+// lengths meet in the per-slot statistics. Series "cumulative" is the step count after each
+// step; the trace record says the step and the seed.
+class SeedRecorderEnv final : public MultiAgentEnv {
+ public:
+  SeedRecorderEnv(std::shared_ptr<ResetLog> log, int horizon, bool seed_dependent)
+      : log_(std::move(log)), id_(log_->instances++) {
+    spec_.name = "seed_recorder";
+    spec_.horizon = horizon;
+    spec_.num_actions = 2;
+    spec_.seed_dependent = seed_dependent;
+  }
+  const EnvSpec& spec() const override { return spec_; }
+  StepView reset(std::uint64_t seed) override {
+    log_->resets.emplace_back(id_, seed);
+    seed_ = seed;
+    length_ = 1 + static_cast<int>(spec_.seed_dependent ? seed % spec_.horizon : 0);
+    step_ = 0;
+    cumulative_.clear();
+    reward_[0] = 0.0f;
+    return view(false);
+  }
+  StepView step(std::span<const int> actions) override {
+    check_joint_action(spec_, masks_, actions, step_);
+    ++step_;
+    cumulative_.push_back(step_);
+    reward_[0] = static_cast<float>(actions[0]);
+    return view(step_ >= length_);
+  }
+  EpisodeMetrics metrics() const override {
+    EpisodeMetrics metrics;
+    metrics.scalars["length"] = length_;
+    metrics.series["cumulative"] = cumulative_;
+    return metrics;
+  }
+  std::string trace_record_json() const override {
+    return nlohmann::json{{"t", step_}, {"seed", seed_}}.dump();
+  }
+
+ private:
+  StepView view(bool terminated) const {
+    StepView view;
+    view.observations = observation_;
+    view.action_masks = masks_;
+    view.rewards = reward_;
+    view.terminated = terminated;
+    view.step = step_;
+    return view;
+  }
+  std::shared_ptr<ResetLog> log_;
+  int id_;
+  EnvSpec spec_;
+  std::uint64_t seed_ = 0;
+  int length_ = 1, step_ = 0;
+  std::vector<double> cumulative_;
+  std::vector<float> observation_{0.0f}, reward_{0.0f};
+  std::vector<std::uint8_t> masks_{1, 1};
+};
+
+// Registries with the seed recorder (logging into `log`) and the random learner.
+std::unique_ptr<Registries> recorder_registries(std::shared_ptr<ResetLog> log) {
+  auto local = std::make_unique<Registries>();
+  ScenarioInfo info;
+  info.name = "seed_recorder";
+  info.description = "test scenario that records its reset seeds";
+  info.params = {config::param_int("horizon", 4, "steps").range(1, 100),
+                 config::param_bool("seed_dependent", true, "episodes differ by seed")};
+  info.make = [log](const config::Params& params, std::uint64_t) -> std::unique_ptr<MultiAgentEnv> {
+    return std::make_unique<SeedRecorderEnv>(log, static_cast<int>(params.get_int("horizon")),
+                                             params.get_bool("seed_dependent"));
+  };
+  local->scenarios.add(info);
+  local->algorithms.add(registries().algorithms.get("random"));
+  return local;
+}
+
+std::string recorder_config(int episodes, const std::string& trainer_extra) {
+  return "[run]\nseed = 3\n[trainer]\nepisodes = " + std::to_string(episodes) +
+         "\neval_every = 3\neval_episodes = 3\neval_seed = 100\ncheckpoint_every = 3\nprogress = \"none\"\n"
+         "tensorboard = false\n" + trainer_extra + "\n[scenario]\nname = \"seed_recorder\"\n[algo]\nname = \"random\"\n";
+}
+
+TEST(Evaluation, SeriesAreAlignedPerSlotAndAnEndedEpisodeKeepsItsFinalValue) {
+  EXPECT_EQ(aligned_series({1, 2}, 4), (std::vector<double>{1, 2, 2, 2}));
+  EXPECT_EQ(aligned_series({1, 2, 3}, 2), (std::vector<double>{1, 2}));
+  EXPECT_TRUE(aligned_series({}, 3).empty());
+
+  // Episodes of 3, 2 and 1 steps, one with an undefined value, one without the series.
+  std::vector<EpisodeResult> results(4);
+  results[0].metrics.series["served"] = {1, 2, 3};
+  results[1].metrics.series["served"] = {2, 4};
+  results[2].metrics.series["served"] = {0};
+  results[3].metrics.series["served"] = {};
+  results[0].metrics.series["flat"] = {5};
+  results[1].metrics.series["flat"] = {5, NAN};
+  const auto summary = summarize_series(results, 4);
+  const SeriesSummary& served = summary.at("served");
+  EXPECT_EQ(served.episodes, 3);
+  // Aligned: [1, 2, 3, 3], [2, 4, 4, 4], [0, 0, 0, 0].
+  ASSERT_EQ(served.mean.size(), 4u);
+  EXPECT_DOUBLE_EQ(served.mean[0], 1.0);
+  EXPECT_DOUBLE_EQ(served.mean[1], 2.0);
+  EXPECT_DOUBLE_EQ(served.mean[2], 7.0 / 3.0);
+  EXPECT_DOUBLE_EQ(served.mean[3], 7.0 / 3.0);
+  EXPECT_DOUBLE_EQ(served.std[0], 1.0);
+  EXPECT_DOUBLE_EQ(served.std[1], 2.0);
+  EXPECT_DOUBLE_EQ(served.std[2], std::sqrt(39.0 / 9.0));
+  const std::vector<std::vector<double>> slots = {{1, 2, 0}, {2, 4, 0}, {3, 4, 0}, {3, 4, 0}};
+  for (std::size_t k = 0; k < slots.size(); ++k) {
+    const ConfidenceInterval ci = bootstrap_mean_ci(slots[k], 0.95, 2000);
+    EXPECT_DOUBLE_EQ(served.ci95_low[k], ci.low) << k;
+    EXPECT_DOUBLE_EQ(served.ci95_high[k], ci.high) << k;
+    EXPECT_LT(served.ci95_low[k], served.mean[k]) << k;
+    EXPECT_GT(served.ci95_high[k], served.mean[k]) << k;
+  }
+  // Slot 2 of "flat": the second episode's NaN is left out; every value is 5, so is the CI.
+  const SeriesSummary& flat = summary.at("flat");
+  EXPECT_EQ(flat.episodes, 2);
+  EXPECT_DOUBLE_EQ(flat.mean[1], 5.0);
+  EXPECT_DOUBLE_EQ(flat.ci95_low[1], 5.0);
+  EXPECT_DOUBLE_EQ(flat.ci95_high[1], 5.0);
+  EXPECT_DOUBLE_EQ(flat.std[1], 0.0);
+}
+
+TEST(Evaluation, TrainingSeedsNeverHitTheEvaluationSeeds) {
+  // An episode whose natural seed derive_seed(3, e) is a valid eval_seed (below 2^63).
+  std::int64_t colliding = -1;
+  for (std::int64_t e = 0; e < 64 && colliding < 0; ++e)
+    if (derive_seed(3, static_cast<std::uint64_t>(e)) <= static_cast<std::uint64_t>(INT64_MAX)) colliding = e;
+  ASSERT_GE(colliding, 0);
+  const std::uint64_t natural = derive_seed(3, static_cast<std::uint64_t>(colliding));
+  TrainerSettings settings;
+  settings.eval_seed = natural;
+  settings.eval_episodes = 2;
+  EXPECT_TRUE(is_evaluation_seed(natural, settings));
+  EXPECT_TRUE(is_evaluation_seed(natural + 1, settings));
+  EXPECT_FALSE(is_evaluation_seed(natural + 2, settings));
+  EXPECT_FALSE(is_evaluation_seed(natural - 1, settings));
+  const std::uint64_t moved = training_episode_seed(3, colliding, settings);
+  EXPECT_NE(moved, natural);
+  EXPECT_FALSE(is_evaluation_seed(moved, settings));
+  // Other episodes keep their seeds; a range holding half of all seeds is still avoided.
+  EXPECT_EQ(training_episode_seed(3, colliding + 1, settings), derive_seed(3, static_cast<std::uint64_t>(colliding + 1)));
+  TrainerSettings half;
+  half.eval_seed = 0;
+  half.eval_episodes = INT64_MAX;
+  for (std::int64_t e = 0; e < 200; ++e)
+    EXPECT_FALSE(is_evaluation_seed(training_episode_seed(7, e, half), half)) << e;
+
+  // A whole run: the training environment never resets on an evaluation seed, the evaluation
+  // environment only on them.
+  TempDir dir;
+  auto log = std::make_shared<ResetLog>();
+  const auto local = recorder_registries(log);
+  const auto config = dir.write("recorder.toml", recorder_config(static_cast<int>(colliding) + 3, ""));
+  const std::vector<std::string> sets = {"trainer.eval_seed=" + std::to_string(natural), "trainer.eval_episodes=2"};
+  TrainOptions options;
+  options.run_dir = dir.path() / "run";
+  Trainer(load_experiment(config.string(), sets, *local), options).run();
+  const auto training = log->seeds_of(0), evaluation = log->seeds_of(1);
+  ASSERT_EQ(training.size(), static_cast<std::size_t>(colliding + 3));
+  for (std::size_t e = 0; e < training.size(); ++e) {
+    EXPECT_FALSE(is_evaluation_seed(training[e], settings)) << e;
+    if (static_cast<std::int64_t>(e) != colliding) EXPECT_EQ(training[e], derive_seed(3, e)) << e;
+  }
+  EXPECT_EQ(training[colliding], moved);
+  ASSERT_FALSE(evaluation.empty());
+  for (std::uint64_t seed : evaluation) EXPECT_TRUE(is_evaluation_seed(seed, settings));
+}
+
+TEST(Evaluation, SummaryCarriesTheProtocolTheSeriesAndTheTrace) {
+  TempDir dir;
+  auto log = std::make_shared<ResetLog>();
+  const auto local = recorder_registries(log);
+  const auto config = dir.write("recorder.toml", recorder_config(6, "eval_at_start = true"));
+  TrainOptions straight;
+  straight.run_dir = dir.path() / "straight";
+  Trainer(load_experiment(config.string(), {}, *local), straight).run();
+  const auto summary = nlohmann::json::parse(read_text_file(straight.run_dir / "summary.json"));
+
+  const auto& evaluation = summary["evaluation"];
+  EXPECT_EQ(evaluation["protocol"], "held_out_seeds");
+  EXPECT_EQ(evaluation["seeds"], nlohmann::json::array({100, 101, 102}));
+  EXPECT_EQ(evaluation["episodes"], 3);
+  EXPECT_EQ(evaluation["train_episode"], 6);
+  EXPECT_TRUE(evaluation["seeds_disjoint_from_training"].get<bool>());
+  EXPECT_TRUE(evaluation["at_start"].get<bool>());
+  EXPECT_EQ(evaluation["horizon"], 4);
+
+  // Evaluation seeds 100, 101, 102 last 1, 2 and 3 steps: [1 1 1 1], [1 2 2 2], [1 2 3 3].
+  const auto& series = summary["final_eval_series"]["cumulative"];
+  EXPECT_EQ(series["episodes"], 3);
+  EXPECT_EQ(series["slot"], nlohmann::json::array({1, 2, 3, 4}));
+  ASSERT_EQ(series["mean"].size(), 4u);
+  EXPECT_DOUBLE_EQ(series["mean"][0].get<double>(), 1.0);
+  EXPECT_DOUBLE_EQ(series["mean"][1].get<double>(), 5.0 / 3.0);
+  EXPECT_DOUBLE_EQ(series["mean"][2].get<double>(), 2.0);
+  EXPECT_DOUBLE_EQ(series["mean"][3].get<double>(), 2.0);
+  EXPECT_DOUBLE_EQ(series["ci95_low"][0].get<double>(), 1.0);
+  EXPECT_LE(series["ci95_low"][3].get<double>(), 2.0);
+  EXPECT_GE(series["ci95_high"][3].get<double>(), 2.0);
+  EXPECT_EQ(summary["final_eval"]["length"]["mean"], 2.0);
+
+  // eval_at_start: evaluations at 0 (untrained), 3 and 6, each with its series.
+  const auto history = nlohmann::json::parse(read_text_file(straight.run_dir / "eval_history.json"));
+  ASSERT_EQ(history.size(), 3u);
+  EXPECT_EQ(history[0]["train_episode"], 0);
+  EXPECT_EQ(history[2]["series"], summary["final_eval_series"]);
+  const TableFile rows = TableFile::read_all(straight.run_dir / "eval_series.csv");
+  ASSERT_EQ(rows.size(), 9u);  // 3 evaluations x 3 episodes
+  EXPECT_THAT(rows.columns(), ::testing::ElementsAre("train_episode", "eval_episode", "seed", "series", "slot_1",
+                                                     "slot_2", "slot_3", "slot_4"));
+  EXPECT_EQ(rows.rows()[8].at("series"), "cumulative");
+  EXPECT_EQ(rows.rows()[8].at("seed"), "102");
+  EXPECT_EQ(rows.rows()[8].at("slot_4"), "3");
+  EXPECT_EQ(rows.rows()[6].at("slot_4"), "1");
+
+  // The first episode of the final evaluation, record by record: the reset, then one step.
+  const auto trace = nlohmann::json::parse(read_text_file(straight.run_dir / "eval_trace.json"));
+  EXPECT_EQ(trace["scenario"], "seed_recorder");
+  EXPECT_EQ(trace["train_episode"], 6);
+  EXPECT_EQ(trace["seed"], 100);
+  EXPECT_EQ(trace["records"], nlohmann::json::parse(R"([{"t": 0, "seed": 100}, {"t": 1, "seed": 100}])"));
+
+  // A resumed run writes the same evaluation outputs.
+  TrainOptions interrupted;
+  interrupted.run_dir = dir.path() / "interrupted";
+  interrupted.stop_after_episodes = 4;
+  Trainer(load_experiment(config.string(), {}, *local), interrupted).run();
+  fs::remove(interrupted.run_dir / "checkpoints" / "episode_000000004.ckpt");
+  interrupted.resume = true;
+  interrupted.stop_after_episodes = -1;
+  Trainer(load_experiment(config.string(), {}, *local), interrupted).run();
+  EXPECT_EQ(read_text_file(straight.run_dir / "eval_series.csv"), read_text_file(interrupted.run_dir / "eval_series.csv"));
+  EXPECT_EQ(read_text_file(straight.run_dir / "eval_trace.json"), read_text_file(interrupted.run_dir / "eval_trace.json"));
+  const auto resumed = nlohmann::json::parse(read_text_file(interrupted.run_dir / "summary.json"));
+  EXPECT_EQ(resumed["final_eval_series"], summary["final_eval_series"]);
+  EXPECT_EQ(resumed["evaluation"], summary["evaluation"]);
+
+  // A scenario whose episodes do not depend on the seed is evaluated on its own environment.
+  TrainOptions fixed;
+  fixed.run_dir = dir.path() / "fixed";
+  Trainer(load_experiment(config.string(), {"scenario.seed_dependent=false"}, *local), fixed).run();
+  const auto fixed_summary = nlohmann::json::parse(read_text_file(fixed.run_dir / "summary.json"));
+  EXPECT_EQ(fixed_summary["evaluation"]["protocol"], "fixed");
+  EXPECT_FALSE(fixed_summary["evaluation"]["episodes_depend_on_seed"].get<bool>());
 }
 
 TEST(TableFile, AddsLateColumnsAndRoundTrips) {

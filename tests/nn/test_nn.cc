@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
 #include <vector>
 
 #include "framework/core/error.h"
@@ -58,6 +59,20 @@ bool same_parameters(const torch::nn::Module& a, const torch::nn::Module& b) {
 // ---------------------------------------------------------------------------------------------
 // BatchedMlp
 
+TEST(NumericalGuardHelpers, FindTheFirstMemberWithANonFiniteValue) {
+  torch::Tensor values = torch::zeros({3, 2, 4});
+  EXPECT_EQ(first_non_finite_row(values), -1);
+  values[2][1][3] = std::numeric_limits<float>::infinity();
+  values[1][0][0] = -7.0f;
+  EXPECT_EQ(first_non_finite_row(values), 2);
+  values[1][0][1] = std::numeric_limits<float>::quiet_NaN();
+  EXPECT_EQ(first_non_finite_row(values), 1);
+  EXPECT_TRUE(std::isnan(row_abs_max(values, 1)));
+  EXPECT_EQ(row_abs_max(values, 0), 0.0);
+  EXPECT_EQ(first_non_finite_row(torch::tensor({1.0f, 2.0f})), -1);
+  EXPECT_EQ(first_non_finite_row(torch::tensor(std::numeric_limits<float>::infinity())), 0);
+}
+
 TEST(BatchedMlp, ShapesAndCounts) {
   BatchedMlp net(small_options(3));
   EXPECT_EQ(net->num_layers(), 3);
@@ -70,6 +85,11 @@ TEST(BatchedMlp, ShapesAndCounts) {
   EXPECT_EQ(mlp_forward_flops(shape), 2 * (7 * 6 + 6 * 4 + 4 * 2) + (6 + 4 + 2));
   const MlpShape uavbs{126, {1024, 1024, 1024, 1024}, 47};
   EXPECT_EQ(mlp_forward_flops(uavbs), 2 * (126 * 1024 + 3 * 1024 * 1024 + 1024 * 47) + (4 * 1024 + 47));
+  // Table VIII's convention adds one operation per hidden activation: 4 -> [8] -> 2 is
+  // 2*(4*8 + 8*2) + (8 + 2) + 8 = 114.
+  EXPECT_EQ(mlp_inference_flops(MlpShape{4, {8}, 2}), 114);
+  EXPECT_EQ(mlp_inference_flops(shape), mlp_forward_flops(shape) + 6 + 4);
+  EXPECT_EQ(mlp_shape_text(shape), "7-6-4-2");
   const torch::Tensor output = net->forward(torch::randn({3, 5, 7}));
   EXPECT_EQ(output.sizes(), (std::vector<std::int64_t>{3, 5, 2}));
   EXPECT_THROW(net->forward(torch::randn({2, 5, 7})), Error);

@@ -1,0 +1,370 @@
+// Fault injection with real processes (issue 8, item 3): `marl train` is SIGKILLed at seeded
+// pseudo-random points, some at a random time and some inside an atomic write (through the
+// MARL_FAULT_KILL_* testing hook of framework/core/io.cc: during the first write of config.toml,
+// of a checkpoint, of train.csv, of eval.csv / eval_history.json and of the final summary.json),
+// and continued with --resume until it finishes. After every kill each file visible under its
+// final name is complete; the run that finally finishes has the results of one that was never
+// stopped. (A sweep killed mid-way is tested in test_sweep.cc, AKilledSweepLosesNoFinishedRun.)
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <fcntl.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <regex>
+#include <set>
+#include <sstream>
+#include <thread>
+
+#include "framework/config/loader.h"
+#include "framework/core/archive.h"
+#include "framework/core/io.h"
+#include "framework/core/rng.h"
+#include "framework/train/experiment.h"
+#include "framework/train/table_file.h"
+#include "tests/framework/test_helpers.h"
+
+namespace marl {
+namespace {
+
+namespace fs = std::filesystem;
+using marl::testing::TempDir;
+
+constexpr const char* kConfig = "configs/tests/fault_injection_dqn.toml";
+
+// How one invocation of `marl train` is to die.
+struct Fault {
+  std::string matching;       // MARL_FAULT_KILL_MATCHING ("" with write_number 0: no hook)
+  long write_number = 0;      // MARL_FAULT_KILL_ON_WRITE
+  long long after_bytes = -1; // MARL_FAULT_KILL_AFTER_BYTES (-1: unset, half the file)
+  double kill_after_s = 0.0;  // > 0: SIGKILL from outside after this long
+  bool after_progress = false;  // count kill_after_s from the first new checkpoint (while training)
+  std::string describe() const {
+    std::string text = write_number > 0 ? "inside write " + std::to_string(write_number) + " of '" + matching + "'" +
+                                              (after_bytes >= 0 ? " after " + std::to_string(after_bytes) + " bytes" : "")
+                                        : "no hook";
+    if (kill_after_s > 0)
+      text += ", timer " + std::to_string(kill_after_s) + " s" + (after_progress ? " after its first checkpoint" : "");
+    return text;
+  }
+};
+
+struct Invocation {
+  bool killed = false;  // died of SIGKILL
+  int exit_code = -1;   // when it exited
+  std::string log;
+};
+
+std::map<long, fs::path> checkpoints(const fs::path& run_dir);
+
+// Runs `marl train kConfig --out run_dir [--resume]` with the fault's hook in its environment.
+Invocation run_train(const fs::path& run_dir, bool resume, const Fault& fault, const fs::path& log_file,
+                     const std::vector<std::string>& sets = {}) {
+  const pid_t pid = ::fork();
+  if (pid < 0) return {};
+  if (pid == 0) {
+    const int fd = ::open(log_file.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    if (fd >= 0) {
+      ::dup2(fd, 1);
+      ::dup2(fd, 2);
+    }
+    if (fault.write_number > 0) {
+      ::setenv("MARL_FAULT_KILL_ON_WRITE", std::to_string(fault.write_number).c_str(), 1);
+      ::setenv("MARL_FAULT_KILL_MATCHING", fault.matching.c_str(), 1);
+      if (fault.after_bytes >= 0) ::setenv("MARL_FAULT_KILL_AFTER_BYTES", std::to_string(fault.after_bytes).c_str(), 1);
+    }
+    ::setenv("OMP_WAIT_POLICY", "PASSIVE", 1);
+    std::vector<std::string> arguments = {MARL_BINARY_PATH, "train", kConfig, "--out", run_dir.string()};
+    if (resume) arguments.push_back("--resume");
+    for (const auto& set : sets) {
+      arguments.push_back("--set");
+      arguments.push_back(set);
+    }
+    std::vector<char*> argv;
+    for (auto& argument : arguments) argv.push_back(argument.data());
+    argv.push_back(nullptr);
+    ::execv(MARL_BINARY_PATH, argv.data());
+    ::_exit(127);
+  }
+  int status = 0;
+  auto start = std::chrono::steady_clock::now();
+  const auto first = std::chrono::steady_clock::now();
+  const auto newest = [&] {
+    const auto found = checkpoints(run_dir);
+    return found.empty() ? -1L : found.rbegin()->first;
+  };
+  const long newest_at_start = newest();
+  bool timing = !fault.after_progress;
+  // No invocation of this small run takes a minute: past that, kill it (and the test fails).
+  const double limit_s = fault.kill_after_s > 0 ? fault.kill_after_s : 60.0;
+  while (true) {
+    const pid_t done = ::waitpid(pid, &status, WNOHANG);
+    if (done == pid) break;
+    const auto now = std::chrono::steady_clock::now();
+    if (!timing && newest() != newest_at_start) {
+      timing = true;
+      start = now;
+    }
+    if ((timing && std::chrono::duration<double>(now - start).count() >= limit_s) ||
+        std::chrono::duration<double>(now - first).count() >= 60.0) {
+      ::kill(pid, SIGKILL);
+      ::waitpid(pid, &status, 0);
+      break;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
+  Invocation result;
+  result.killed = WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL;
+  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  result.log = fs::exists(log_file) ? read_text_file(log_file) : "";
+  return result;
+}
+
+bool finished(const fs::path& run_dir) {
+  if (!fs::exists(run_dir / "summary.json")) return false;
+  return nlohmann::json::parse(read_text_file(run_dir / "summary.json")).value("finished", false);
+}
+
+// Checkpoints of a run folder by episode (the trainer's naming).
+std::map<long, fs::path> checkpoints(const fs::path& run_dir) {
+  std::map<long, fs::path> found;
+  if (!fs::is_directory(run_dir / "checkpoints")) return found;
+  static const std::regex pattern("episode_([0-9]{9})\\.ckpt");
+  for (const auto& entry : fs::directory_iterator(run_dir / "checkpoints")) {
+    std::smatch match;
+    const std::string name = entry.path().filename().string();
+    if (std::regex_match(name, match, pattern)) found[std::stol(match[1])] = entry.path();
+  }
+  return found;
+}
+
+// Temporary files an interrupted atomic write left ("<name>.tmp.<pid>"), relative to the run.
+std::set<std::string> leftovers(const fs::path& run_dir) {
+  std::set<std::string> found;
+  for (const auto& entry : fs::recursive_directory_iterator(run_dir))
+    if (entry.path().filename().string().find(".tmp.") != std::string::npos)
+      found.insert(fs::relative(entry.path(), run_dir).string());
+  return found;
+}
+
+// Every file visible under its final name is complete: checkpoints pass their size and CRC
+// checks, CSVs end with a full line, JSON parses, config.toml loads.
+void expect_only_complete_files(const fs::path& run_dir, const std::string& when) {
+  for (const auto& [episode, path] : checkpoints(run_dir))
+    EXPECT_NO_THROW(read_archive_file(path)) << when << ": " << path;
+  for (const char* csv : {"train.csv", "eval.csv"})
+    if (fs::exists(run_dir / csv)) {
+      const std::string text = read_text_file(run_dir / csv);
+      EXPECT_TRUE(!text.empty() && text.back() == '\n') << when << ": " << csv << " ends mid-line";
+      EXPECT_NO_THROW(TableFile::read_all(run_dir / csv)) << when << ": " << csv;
+    }
+  for (const char* json : {"eval_history.json", "summary.json"})
+    if (fs::exists(run_dir / json)) EXPECT_NO_THROW(nlohmann::json::parse(read_text_file(run_dir / json))) << when << ": " << json;
+  if (fs::exists(run_dir / "config.toml")) EXPECT_NO_THROW(config::load_config_file((run_dir / "config.toml").string())) << when;
+}
+
+// A CSV without its wall-clock column, which differs between runs by nature.
+std::string without_wall_clock(const fs::path& path) {
+  const TableFile table = TableFile::read_all(path);
+  std::string out;
+  for (const auto& row : table.rows()) {
+    for (const auto& column : table.columns())
+      if (column != "wall_s")
+        if (auto found = row.find(column); found != row.end()) out += column + "=" + found->second + ",";
+    out += "\n";
+  }
+  return out;
+}
+
+// A checkpoint's payload as comparable bytes: the trainer's wall-clock field zeroed, and each
+// embedded libtorch optimiser archive (with its length) replaced by a marker. libtorch keys an
+// optimiser's per-parameter state by the tensor's address in memory and orders it by that key,
+// so those archives differ between processes (in order, padding and size) even when their
+// contents are equal; the optimiser moments are compared in effect instead, by continuing both
+// runs. The networks' archives are compared byte for byte.
+std::vector<std::uint8_t> comparable_payload(const fs::path& path) {
+  std::vector<std::uint8_t> payload = read_archive_file(path);
+  BinaryWriter prefix;  // the fields before wall_s, as Trainer::State::save_checkpoint writes them
+  prefix.write_tag("trainer");
+  prefix.write<std::int64_t>(0);
+  prefix.write<std::int64_t>(0);
+  write_rng_state(prefix, Rng(0).state());
+  prefix.write<std::uint64_t>(0);
+  prefix.write<std::uint64_t>(0);
+  const std::size_t offset = prefix.bytes().size();
+  EXPECT_GE(payload.size(), offset + sizeof(double));
+  if (payload.size() < offset + sizeof(double)) return payload;
+  std::fill_n(payload.begin() + offset, sizeof(double), std::uint8_t{0});
+  // A zip archive runs from a local file header "PK\3\4" to the end of its central directory
+  // "PK\5\6" (22 bytes without a comment); libtorch stores its entries uncompressed, so an
+  // optimiser's archive shows Adam's "exp_avg" in plain text.
+  const std::string text(payload.begin(), payload.end());
+  std::string out;
+  std::size_t at = 0;
+  while (true) {
+    const std::size_t begin = text.find(std::string("PK\x03\x04", 4), at);
+    const std::size_t directory = begin == std::string::npos ? begin : text.find(std::string("PK\x05\x06", 4), begin);
+    if (directory == std::string::npos) break;
+    const std::size_t end = std::min(text.size(), directory + 22);
+    const bool optimiser = text.substr(begin, end - begin).find("exp_avg") != std::string::npos;
+    if (optimiser && begin >= at + sizeof(std::uint64_t)) {
+      out += text.substr(at, begin - sizeof(std::uint64_t) - at) + "<optimiser archive>";
+    } else {
+      out += text.substr(at, end - at);
+    }
+    at = end;
+  }
+  out += text.substr(at);
+  return std::vector<std::uint8_t>(out.begin(), out.end());
+}
+
+// The parts of a finished run that must not depend on how it was interrupted.
+struct RunRecord {
+  std::string train, eval, eval_history, eval_series, config;
+  nlohmann::json summary;
+  std::map<long, std::vector<std::uint8_t>> checkpoints;
+};
+
+RunRecord record_of(const fs::path& run) {
+  RunRecord record;
+  record.train = without_wall_clock(run / "train.csv");
+  record.eval = read_text_file(run / "eval.csv");
+  record.eval_history = read_text_file(run / "eval_history.json");
+  if (fs::exists(run / "eval_series.csv")) record.eval_series = read_text_file(run / "eval_series.csv");
+  record.config = read_text_file(run / "config.toml");
+  record.summary = nlohmann::json::parse(read_text_file(run / "summary.json"));
+  record.summary.erase("wall_s");
+  // Timings of the final evaluation's act() calls (null when it ran in an earlier invocation).
+  for (const char* timing : {"latency_us_median", "latency_us_p90", "acts_timed"}) record.summary["inference"].erase(timing);
+  for (const auto& [episode, path] : checkpoints(run)) record.checkpoints[episode] = comparable_payload(path);
+  return record;
+}
+
+void expect_same_record(const RunRecord& run, const RunRecord& reference, const std::string& when) {
+  EXPECT_EQ(run.train, reference.train) << when;
+  EXPECT_EQ(run.eval, reference.eval) << when;
+  EXPECT_EQ(run.eval_history, reference.eval_history) << when;
+  EXPECT_EQ(run.eval_series, reference.eval_series) << when;
+  EXPECT_EQ(run.config, reference.config) << when;
+  EXPECT_EQ(run.summary, reference.summary) << when;
+  EXPECT_FALSE(run.summary["final_eval"].is_null()) << when;
+  ASSERT_FALSE(run.checkpoints.empty()) << when;
+  std::vector<long> kept, reference_kept;
+  for (const auto& [episode, bytes] : run.checkpoints) kept.push_back(episode);
+  for (const auto& [episode, bytes] : reference.checkpoints) reference_kept.push_back(episode);
+  ASSERT_EQ(kept, reference_kept) << when;
+  for (const auto& [episode, bytes] : run.checkpoints) {
+    const auto& other = reference.checkpoints.at(episode);
+    const auto mismatch = std::mismatch(bytes.begin(), bytes.end(), other.begin(), other.end());
+    EXPECT_TRUE(mismatch.first == bytes.end() && mismatch.second == other.end())
+        << when << ": the checkpoint of episode " << episode << " differs from byte "
+        << (mismatch.first - bytes.begin()) << " of its payload (sizes " << bytes.size() << ", " << other.size() << ")";
+  }
+}
+
+TEST(FaultInjection, RunKilledAtRandomPointsResumesToTheUninterruptedResult) {
+  TempDir dir;
+  const fs::path straight = dir.path() / "straight";
+  const Invocation reference = run_train(straight, false, Fault{}, dir.path() / "straight.log");
+  ASSERT_EQ(reference.exit_code, 0) << reference.log;
+  ASSERT_TRUE(finished(straight));
+
+  // The seeded schedule: hook kills inside each kind of write, and timer kills while training
+  // (from the first new checkpoint on) or while starting up. The timer kills also arm the
+  // summary.json hook, so that an invocation that reaches the end first still dies there.
+  Rng rng(20261216);
+  auto timer = [&](bool while_training) {
+    Fault fault{"summary.json", 1, static_cast<long long>(rng.uniform_int(0, 400))};
+    fault.after_progress = while_training;
+    fault.kill_after_s = while_training ? rng.uniform(0.005, 0.3) : rng.uniform(0.05, 0.6);
+    return fault;
+  };
+  auto hook = [](std::string matching, long write_number, long long after_bytes = -1) {
+    return Fault{std::move(matching), write_number, after_bytes};
+  };
+  const std::vector<Fault> schedule = {
+      hook("config.toml", 1, rng.uniform_int(0, 200)),  // the very first write of the run
+      hook(".ckpt", 1, rng.uniform_int(0, 4096)),       // a torn header or the start of the payload
+      timer(true),
+      hook("train.csv", rng.uniform_int(1, 2)),
+      timer(false),
+      hook(".ckpt", rng.uniform_int(1, 2)),  // half of a checkpoint
+      timer(true),
+      hook("eval", rng.uniform_int(1, 3)),  // eval.csv or eval_history.json
+      timer(true),
+      hook(".ckpt", 1, 1LL << 40),  // the whole checkpoint written, killed before the rename
+      timer(true),
+      hook("summary.json", 1),  // runs to the end and dies writing the summary
+  };
+  const auto scheduled_hooks =
+      std::count_if(schedule.begin(), schedule.end(), [](const Fault& fault) { return fault.kill_after_s == 0.0; });
+
+  const fs::path run = dir.path() / "interrupted";
+  int kills = 0, hook_kills = 0, summary_kills = 0, timer_kills_in_writes = 0, invocations = 0;
+  bool done = false;
+  for (std::size_t round = 0; !done && round < 40; ++round) {
+    const Fault fault = round < schedule.size() ? schedule[round] : Fault{};
+    const auto newest_before = checkpoints(run);
+    const auto leftovers_before = fs::exists(run) ? leftovers(run) : std::set<std::string>{};
+    const Invocation result = run_train(run, invocations > 0, fault, dir.path() / ("round" + std::to_string(round) + ".log"));
+    ++invocations;
+    const std::string when = "round " + std::to_string(round) + " (" + fault.describe() + ")";
+    if (!result.killed) {
+      ASSERT_EQ(result.exit_code, 0) << when << "\n" << result.log;
+      done = true;
+      break;
+    }
+    ++kills;
+    expect_only_complete_files(run, "after the kill of " + when);
+    std::set<std::string> fresh;
+    for (const auto& name : leftovers(run))
+      if (!leftovers_before.count(name)) fresh.insert(name);
+    if (fault.kill_after_s == 0.0 && fault.matching != "summary.json") {
+      // A hook kill: it died inside the write it was aimed at, leaving that write's temporary file.
+      ASSERT_EQ(fresh.size(), 1u) << when << "\n" << result.log;
+      EXPECT_NE(fresh.begin()->find(fault.matching), std::string::npos) << when << ": " << *fresh.begin();
+      ++hook_kills;
+      if (fault.matching == ".ckpt") {
+        // The resumed invocation continued from the newest complete checkpoint: the checkpoint it
+        // died writing is the one after it.
+        const long resumed_from = newest_before.empty() ? 0 : newest_before.rbegin()->first;
+        const long every = static_cast<long>(load_experiment(kConfig, {}).trainer.checkpoint_every);
+        char expected[64];
+        std::snprintf(expected, sizeof expected, "episode_%09ld.ckpt.tmp.", (resumed_from / every + fault.write_number) * every);
+        EXPECT_NE(fresh.begin()->find(expected), std::string::npos) << when << ": " << *fresh.begin();
+      }
+    } else if (std::any_of(fresh.begin(), fresh.end(), [](const std::string& name) { return name.find("summary.json") == 0; })) {
+      ++summary_kills;  // this invocation reached the end and died writing the summary
+    } else if (!fresh.empty()) {
+      ++timer_kills_in_writes;  // the timer happened to strike inside an atomic write
+    }
+  }
+  ASSERT_TRUE(done) << "the run did not finish in 40 invocations";
+  ASSERT_GE(invocations, static_cast<int>(schedule.size())) << "the run finished before the schedule ran out";
+  ASSERT_TRUE(finished(run));
+  std::printf("[ fault injection ] %d kills survived: %d by the hook inside chosen atomic writes, %d while writing "
+              "summary.json, %d at random times (%d of them inside a write); %d invocations\n",
+              kills, hook_kills, summary_kills, kills - hook_kills - summary_kills, timer_kills_in_writes, invocations);
+  EXPECT_EQ(hook_kills, scheduled_hooks - 1);  // the summary.json hook counts below
+  EXPECT_GE(kills - hook_kills - summary_kills, 3);
+  EXPECT_GE(summary_kills, 1);
+
+  // The results of the run that was never stopped, and the same state: both continue alike
+  // (which compares the networks and optimiser moments, left out of the byte comparison).
+  expect_same_record(record_of(run), record_of(straight), "the finished runs");
+  const std::vector<std::string> more = {"trainer.episodes=" + std::to_string(load_experiment(kConfig, {}).trainer.episodes + 6)};
+  ASSERT_EQ(run_train(run, true, Fault{}, dir.path() / "more.log", more).exit_code, 0);
+  ASSERT_EQ(run_train(straight, true, Fault{}, dir.path() / "straight_more.log", more).exit_code, 0);
+  expect_same_record(record_of(run), record_of(straight), "both runs continued for 6 episodes");
+}
+
+}  // namespace
+}  // namespace marl
