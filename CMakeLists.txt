@@ -21,6 +21,7 @@ option(MARL_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(MARL_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
 set(MARL_EXCLUDE "" CACHE STRING "Component folders to leave out (development only)")
 option(MARL_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(MARL_SANITIZE_TORCH "With MARL_SANITIZE, also instrument the files that include libtorch (slow to compile)" OFF)
 
 find_program(CCACHE_PROGRAM ccache)
 if(CCACHE_PROGRAM)

@@ -10,6 +10,17 @@ function(marl_define_dependency_targets)
   target_link_libraries(marl_torch INTERFACE ${TORCH_LIBRARIES})
 endfunction()
 
+# In a sanitizer build, translation units that include libtorch's headers are compiled without
+# instrumentation unless MARL_SANITIZE_TORCH is on: instrumenting libtorch's inline code makes
+# those few files take most of a cold build (tens of minutes on two cores), while libtorch itself
+# is not instrumented anyway. Everything else in marl is instrumented, and calls from the torch
+# components into it are checked.
+function(marl_skip_sanitizers_for_torch target)
+  if(MARL_SANITIZE AND NOT MARL_SANITIZE_TORCH)
+    target_compile_options(${target} PRIVATE -fno-sanitize=all)
+  endif()
+endfunction()
+
 # marl_add_component(NAME SOURCES ... [TORCH] [DEPENDS other_components...])
 # Compiles SOURCES into an OBJECT library and adds its objects to libmarl.so. TORCH gives the
 # component libtorch's headers and a precompiled torch header, so that the heavy include is paid
@@ -22,6 +33,7 @@ function(marl_add_component name)
   if(ARG_TORCH)
     target_link_libraries(${name} PUBLIC marl_torch)
     target_precompile_headers(${name} PRIVATE <torch/torch.h>)
+    marl_skip_sanitizers_for_torch(${name})
   endif()
   target_sources(marl PRIVATE $<TARGET_OBJECTS:${name}>)
   target_link_libraries(marl PRIVATE ${name})
@@ -33,6 +45,9 @@ function(marl_add_test name)
   cmake_parse_arguments(ARG "" "" "SOURCES;LABELS;LINK" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE marl GTest::gtest GTest::gmock GTest::gtest_main ${ARG_LINK})
+  if("marl_torch" IN_LIST ARG_LINK)
+    marl_skip_sanitizers_for_torch(${name})
+  endif()
   set(labels unit)
   if(ARG_LABELS)
     set(labels ${ARG_LABELS})
