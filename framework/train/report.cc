@@ -5,6 +5,9 @@
 #include <fmt/format.h>
 #include <map>
 #include <set>
+#include <vector>
+
+#include "framework/train/statistics.h"
 
 namespace marl {
 namespace {
@@ -42,11 +45,18 @@ std::string render_table(const std::string& title, const std::vector<std::string
                          const std::vector<std::vector<std::string>>& rows, ReportFormat format) {
   std::string out;
   if (format == ReportFormat::Csv) {
+    // Cells such as "0.93 [0.88, 0.97] (n=5)" hold commas: quote them (RFC 4180).
+    auto csv_cell = [](const std::string& cell) {
+      if (cell.find_first_of(",\"") == std::string::npos) return cell;
+      std::string quoted = "\"";
+      for (char c : cell) quoted += c == '"' ? std::string("\"\"") : std::string(1, c);
+      return quoted + "\"";
+    };
     out += "# " + title + "\n";
-    for (std::size_t i = 0; i < header.size(); ++i) out += (i ? "," : "") + header[i];
+    for (std::size_t i = 0; i < header.size(); ++i) out += (i ? "," : "") + csv_cell(header[i]);
     out += "\n";
     for (const auto& row : rows) {
-      for (std::size_t i = 0; i < row.size(); ++i) out += (i ? "," : "") + row[i];
+      for (std::size_t i = 0; i < row.size(); ++i) out += (i ? "," : "") + csv_cell(row[i]);
       out += "\n";
     }
     return out + "\n";
@@ -122,6 +132,7 @@ std::string render_report(const std::vector<StoredResult>& results, ReportFormat
       {"Converged average total reward (Table VI)", {"total_reward", "return"}, 1.0, 2},
       {"Connection percentage (Table VII)", {"connection_ratio"}, 100.0, 1},
       {"Steps to full association (Fig. 11)", {"steps_to_full"}, 1.0, 1},
+      {"Episodes reaching full association, % (Fig. 11)", {"full_association"}, 100.0, 1},
       {"Average power, W (Fig. 12)", {"avg_power_w"}, 1.0, 1},
   };
   std::set<std::string> metrics_present;
@@ -135,8 +146,8 @@ std::string render_report(const std::vector<StoredResult>& results, ReportFormat
         break;
       }
     if (metric.empty()) continue;
-    // config -> column -> (sum, count)
-    std::map<std::string, std::map<std::string, std::pair<double, int>>> cells;
+    // config -> column -> each run's mean (scaled)
+    std::map<std::string, std::map<std::string, std::vector<double>>> cells;
     // Threshold columns in numeric order (-4.4, 4.2, 10), anything else alphabetically.
     auto numeric_order = [](const std::string& a, const std::string& b) {
       char* end_a = nullptr;
@@ -151,10 +162,7 @@ std::string render_report(const std::vector<StoredResult>& results, ReportFormat
       const std::string column = column_key(r);
       columns.insert(column);
       auto& cell = cells[row_key(r.config, r.grid)][column];
-      if (!std::isnan(r.mean)) {
-        cell.first += r.mean * table.scale;
-        cell.second += 1;
-      }
+      if (!std::isnan(r.mean)) cell.push_back(r.mean * table.scale);
     }
     std::vector<std::string> header = {"algorithm"};
     for (const auto& c : columns) header.push_back(c == "all" ? metric : c + " dB");
@@ -163,9 +171,18 @@ std::string render_report(const std::vector<StoredResult>& results, ReportFormat
       std::vector<std::string> row = {config};
       for (const auto& c : columns) {
         auto found = by_column.find(c);
-        if (found == by_column.end() || found->second.second == 0) row.push_back("-");
-        else row.push_back(fmt::format("{:.{}f} (n={})", found->second.first / found->second.second, table.decimals,
-                                       found->second.second));
+        if (found == by_column.end() || found->second.empty()) {
+          row.push_back("-");
+          continue;
+        }
+        // The mean over runs (training seeds) with its 95% bootstrap interval once there are two.
+        const std::vector<double>& values = found->second;
+        const ConfidenceInterval ci = bootstrap_mean_ci(values, 0.95, 2000);
+        if (values.size() < 2)
+          row.push_back(fmt::format("{:.{}f} (n=1)", ci.mean, table.decimals));
+        else
+          row.push_back(fmt::format("{:.{}f} [{:.{}f}, {:.{}f}] (n={})", ci.mean, table.decimals, ci.low,
+                                    table.decimals, ci.high, table.decimals, values.size()));
       }
       rows.push_back(row);
     }

@@ -9,6 +9,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <regex>
 #include <sstream>
 #include <thread>
 
@@ -216,6 +217,43 @@ TEST(Sweep, AFinishedRunWhosePresetChangedIsKeptAsideAndRetrained) {
     EXPECT_EQ(run_status(run.run_dir), RunStatus::Finished);
     EXPECT_TRUE(std::filesystem::exists(run.run_dir.string() + ".stale")) << run.name;
   }
+}
+
+}  // namespace
+}  // namespace marl
+
+namespace marl {
+namespace {
+
+// A cell of several training seeds shows their mean with its 95% bootstrap interval; the
+// interval holds the mean and lies within the runs' range. CSV quotes such cells.
+TEST(Report, CellsOfSeveralSeedsCarryTheirBootstrapInterval) {
+  auto result = [](const std::string& run, const std::string& seed, double connection_ratio) {
+    StoredResult r;
+    r.run = run;
+    r.config = "proposed_cpu";
+    r.algorithm = "dqn";
+    r.grid = {{"run.seed", seed}, {"scenario.channel.sinr_threshold_db", "-4.4"}};
+    r.metric = "connection_ratio";
+    r.mean = connection_ratio;
+    return r;
+  };
+  const std::vector<StoredResult> results = {result("a", "1", 0.80), result("b", "2", 0.90), result("c", "3", 1.00),
+                                             result("d", "4", 1.00)};
+  const std::string text = render_report(results, ReportFormat::Text);
+  // Mean 92.5%; every resampled mean lies in [80, 100], and the interval is not a point.
+  EXPECT_THAT(text, ::testing::HasSubstr("Connection percentage (Table VII)"));
+  std::smatch match;
+  ASSERT_TRUE(std::regex_search(text, match, std::regex(R"(92\.5 \[([0-9.]+), ([0-9.]+)\] \(n=4\))"))) << text;
+  const double low = std::stod(match[1]), high = std::stod(match[2]);
+  EXPECT_GE(low, 80.0);
+  EXPECT_LT(low, 92.5);
+  EXPECT_GT(high, 92.5);
+  EXPECT_LE(high, 100.0);
+  const std::string csv = render_report(results, ReportFormat::Csv);
+  EXPECT_THAT(csv, ::testing::HasSubstr("proposed_cpu,\"92.5 ["));
+  // One run: the value alone.
+  EXPECT_THAT(render_report({result("a", "1", 0.8)}, ReportFormat::Text), ::testing::HasSubstr("80.0 (n=1)"));
 }
 
 }  // namespace
