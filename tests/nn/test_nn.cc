@@ -3,6 +3,8 @@
 
 #include <gtest/gtest.h>
 
+#include <dlfcn.h>
+
 #include <cmath>
 #include <limits>
 #include <vector>
@@ -397,7 +399,11 @@ TEST(Threads, SetAndQuery) {
   EXPECT_EQ(torch_threads(), 2);
   EXPECT_THROW(set_torch_threads(0), Error);
   set_torch_threads(original);
-  EXPECT_TRUE(tune_malloc_for_tensors());
+  // Under AddressSanitizer (whose runtime is in the process even where this file is compiled
+  // without instrumentation) the allocator replaces glibc's and ignores mallopt(): the tuning
+  // must then report that it did not take effect.
+  const bool address_sanitizer = ::dlsym(RTLD_DEFAULT, "__asan_init") != nullptr;
+  EXPECT_EQ(tune_malloc_for_tensors(), !address_sanitizer);
 }
 
 TEST(Activations, NamesRoundTrip) {
