@@ -28,6 +28,17 @@ inline torch::Device resolve_device(const std::string& device) {
   throw Error("algo.device = \"cuda\": this libtorch build has no usable CUDA device; use \"cpu\" or \"auto\"");
 }
 
+// Table VIII: what acts at execution time is the actor (one member per agent); the critic is
+// training-only and not counted.
+inline InferenceCost actor_inference_cost(const nn::BatchedMlp& actor, int num_agents) {
+  const nn::MlpShape& shape = actor->options().shape;
+  InferenceCost cost;
+  cost.flops_per_step = static_cast<std::int64_t>(num_agents) * nn::mlp_inference_flops(shape);
+  cost.parameters = nn::parameter_count(*actor);
+  cost.networks = "actor " + std::to_string(actor->members()) + " x " + nn::mlp_shape_text(shape);
+  return cost;
+}
+
 // A host buffer as a tensor on `device` (copied).
 template <typename T>
 torch::Tensor to_tensor(const std::vector<T>& values, torch::IntArrayRef shape, torch::ScalarType type,

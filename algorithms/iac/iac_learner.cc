@@ -200,14 +200,7 @@ Stats IacLearner::update_segment() {
           {"critic_grad_norm", critic_norm_mean}};
 }
 
-InferenceCost IacLearner::inference_cost() const {
-  const nn::MlpShape& shape = actor_->options().shape;
-  InferenceCost cost;
-  cost.flops_per_step = static_cast<std::int64_t>(spec_.num_agents) * nn::mlp_inference_flops(shape);
-  cost.parameters = nn::parameter_count(*actor_);
-  cost.networks = fmt::format("actor {} x {}", actor_->members(), nn::mlp_shape_text(shape));
-  return cost;
-}
+InferenceCost IacLearner::inference_cost() const { return ac::actor_inference_cost(actor_, spec_.num_agents); }
 
 Stats IacLearner::end_episode() {
   ++episodes_;
