@@ -290,17 +290,21 @@ TEST(FaultInjection, RunKilledAtRandomPointsResumesToTheUninterruptedResult) {
   auto hook = [](std::string matching, long write_number, long long after_bytes = -1) {
     return Fault{std::move(matching), write_number, after_bytes};
   };
+  // The hook kills come first: each lets the run advance a few checkpoints at most (18 of its 60
+  // episodes in all), so every one of them strikes before the run can end. A timer kill can let
+  // it advance any number of episodes on a fast machine (then the summary.json hook it arms
+  // strikes instead), so the timers follow.
   const std::vector<Fault> schedule = {
       hook("config.toml", 1, rng.uniform_int(0, 200)),  // the very first write of the run
       hook(".ckpt", 1, rng.uniform_int(0, 4096)),       // a torn header or the start of the payload
-      timer(true),
       hook("train.csv", rng.uniform_int(1, 2)),
-      timer(false),
       hook(".ckpt", rng.uniform_int(1, 2)),  // half of a checkpoint
+      hook("eval", rng.uniform_int(1, 3)),   // eval.csv, eval_history.json or eval_series.csv
+      hook(".ckpt", 1, 1LL << 40),           // the whole checkpoint written, killed before the rename
+      timer(false),
       timer(true),
-      hook("eval", rng.uniform_int(1, 3)),  // eval.csv or eval_history.json
       timer(true),
-      hook(".ckpt", 1, 1LL << 40),  // the whole checkpoint written, killed before the rename
+      timer(true),
       timer(true),
       hook("summary.json", 1),  // runs to the end and dies writing the summary
   };
@@ -354,7 +358,9 @@ TEST(FaultInjection, RunKilledAtRandomPointsResumesToTheUninterruptedResult) {
               "summary.json, %d at random times (%d of them inside a write); %d invocations\n",
               kills, hook_kills, summary_kills, kills - hook_kills - summary_kills, timer_kills_in_writes, invocations);
   EXPECT_EQ(hook_kills, scheduled_hooks - 1);  // the summary.json hook counts below
-  EXPECT_GE(kills - hook_kills - summary_kills, 3);
+  // Every timer round was killed, by its timer or, where the run reached its end first, by the
+  // summary.json hook it arms.
+  EXPECT_GE(kills - hook_kills, 6);
   EXPECT_GE(summary_kills, 1);
 
   // The results of the run that was never stopped, and the same state: both continue alike
