@@ -39,7 +39,7 @@ function(marl_add_component name)
   target_link_libraries(marl PRIVATE ${name})
 endfunction()
 
-# marl_add_test(NAME SOURCES ... [LABELS ...] [LINK ...])
+# marl_add_test(NAME SOURCES ... [LABELS unit|learning|mpi] [LINK ...])
 # One GoogleTest executable; each TEST becomes its own ctest entry.
 function(marl_add_test name)
   cmake_parse_arguments(ARG "" "" "SOURCES;LABELS;LINK" ${ARGN})
@@ -51,6 +51,13 @@ function(marl_add_test name)
   set(labels unit)
   if(ARG_LABELS)
     set(labels ${ARG_LABELS})
+  endif()
+  # One label per test: it is the test's tier (unit, learning, mpi). gtest_discover_tests
+  # flattens its PROPERTIES list, so a second label would be read as a property name and the
+  # properties after it (ENVIRONMENT) would be lost without a word.
+  list(LENGTH labels label_count)
+  if(NOT label_count EQUAL 1)
+    message(FATAL_ERROR "marl_add_test(${name}): LABELS takes exactly one of unit, learning, mpi; got '${labels}'")
   endif()
   # marl_unit_tests builds every test executable labelled "unit" (what scripts/sanitize.sh runs).
   if("unit" IN_LIST labels)

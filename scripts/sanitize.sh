@@ -35,6 +35,7 @@ export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
 
 # -O1 instead of Release's -O3: the level the sanitizers' documentation suggests (precise
 # reports, tests fast enough), and less compile time for a build that CI starts cold.
+scripts/install_deps.sh  # a no-op when the packages are there (after scripts/test.sh, in .ci/run)
 cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release "-DCMAKE_CXX_FLAGS_RELEASE=-O1 -DNDEBUG" -DMARL_SANITIZE=ON \
   -DMARL_BUILD_BENCHMARKS=OFF
 # Only what the unit tests need (marl_unit_tests depends on every test executable labelled

@@ -19,7 +19,10 @@ void check_joint_action(const EnvSpec& spec, std::span<const std::uint8_t> masks
     if (!masks[static_cast<std::size_t>(agent) * spec.num_actions + action]) {
       std::string legal;
       for (int a = 0; a < spec.num_actions; ++a)
-        if (masks[static_cast<std::size_t>(agent) * spec.num_actions + a]) legal += (legal.empty() ? "" : ",") + std::to_string(a);
+        if (masks[static_cast<std::size_t>(agent) * spec.num_actions + a]) {
+          if (!legal.empty()) legal += ',';
+          legal += std::to_string(a);  // appended, not `"," + std::string&&` (g++ 12 -Wrestrict false positive)
+        }
       throw IllegalActionError(spec.name + ": step " + std::to_string(step) + ", agent " + std::to_string(agent) +
                                ": action " + std::to_string(action) + " is masked (legal: " + legal + ")");
     }

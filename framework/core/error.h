@@ -35,6 +35,7 @@ struct NumericalFault {
   std::int64_t episode = -1;     // 1-based training episode (train.csv's "episode")
   std::int64_t episode_step = -1;  // 1-based step within that episode
   std::map<std::string, double> values;  // what was seen (loss, grad norm, largest |Q|, ...)
+  std::string during;            // where outside training, e.g. "during the evaluation after training episode 4"
 };
 
 // "non-finite critic_loss for agent 1 at update 12 (step 37, episode 7, step 2 of the
@@ -63,6 +64,7 @@ inline std::string describe_numerical_fault(const NumericalFault& fault) {
   add("episode ", fault.episode, "");
   add("step ", fault.episode_step, " of the episode");
   if (!context.empty()) message.append(" (").append(context).append(")");
+  if (!fault.during.empty()) message.append(" ").append(fault.during);
   const char* separator = "; seen: ";
   for (const auto& [name, value] : fault.values) {
     message.append(separator).append(name).append("=").append(number(value));

@@ -12,6 +12,7 @@
 #include <cstring>
 #include <fstream>
 #include <sstream>
+#include <vector>
 
 #include "framework/core/archive.h"
 #include "framework/core/error.h"
@@ -115,6 +116,46 @@ void write_file_atomically(const std::filesystem::path& path, std::span<const st
 void write_file_atomically(const std::filesystem::path& path, std::string_view contents) {
   write_file_atomically(path, std::span<const std::uint8_t>(
                                   reinterpret_cast<const std::uint8_t*>(contents.data()), contents.size()));
+}
+
+namespace {
+// The pid of "<name>.tmp.<pid>", or -1 when `filename` is not a temporary of write_file_atomically.
+long temporary_owner(const std::string& filename) {
+  const std::size_t marker = filename.rfind(".tmp.");
+  if (marker == std::string::npos || marker == 0) return -1;
+  const std::string digits = filename.substr(marker + 5);
+  if (digits.empty() || digits.size() > 9 ||
+      !std::all_of(digits.begin(), digits.end(), [](char c) { return c >= '0' && c <= '9'; }))
+    return -1;
+  return std::stol(digits);
+}
+
+bool abandoned(long owner) {
+  if (owner == static_cast<long>(::getpid())) return true;
+  return ::kill(static_cast<pid_t>(owner), 0) != 0 && errno == ESRCH;
+}
+
+template <typename Iterator>
+std::size_t remove_abandoned(Iterator entries) {
+  std::vector<std::filesystem::path> doomed;
+  for (const auto& entry : entries) {
+    if (!entry.is_regular_file()) continue;
+    const long owner = temporary_owner(entry.path().filename().string());
+    if (owner > 0 && abandoned(owner)) doomed.push_back(entry.path());
+  }
+  std::size_t removed = 0;
+  for (const auto& path : doomed) {
+    std::error_code ignored;  // another resumer may have removed it first
+    if (std::filesystem::remove(path, ignored)) ++removed;
+  }
+  return removed;
+}
+}  // namespace
+
+std::size_t remove_abandoned_temporaries(const std::filesystem::path& dir, bool recursive) {
+  if (!std::filesystem::is_directory(dir)) return 0;
+  if (recursive) return remove_abandoned(std::filesystem::recursive_directory_iterator(dir));
+  return remove_abandoned(std::filesystem::directory_iterator(dir));
 }
 
 std::string read_text_file(const std::filesystem::path& path) {

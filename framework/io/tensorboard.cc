@@ -118,8 +118,8 @@ TensorBoardWriter::TensorBoardWriter(const std::filesystem::path& folder) {
   const double wall = now_seconds();
   // A fresh file per writer (a resumed run adds one); the counter keeps names unique.
   for (int attempt = 0;; ++attempt) {
-    path_ = folder / fmt::format("events.out.tfevents.{}.marl{}", static_cast<long long>(wall),
-                                 attempt ? "." + std::to_string(attempt) : "");
+    path_ = folder / (attempt ? fmt::format("events.out.tfevents.{}.marl.{}", static_cast<long long>(wall), attempt)
+                              : fmt::format("events.out.tfevents.{}.marl", static_cast<long long>(wall)));
     if (!std::filesystem::exists(path_)) break;
   }
   out_.open(path_, std::ios::binary);

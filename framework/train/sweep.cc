@@ -164,6 +164,8 @@ RunStatus run_status(const fs::path& run_dir) {
 SweepPlan plan_sweep(const Sweep& sweep) {
   SweepPlan plan;
   fs::create_directories(sweep.folder / "runs");
+  // The sweep's own files (results.*) a killed sweep was writing; each run's trainer cleans its folder.
+  remove_abandoned_temporaries(sweep.folder, /*recursive=*/false);
   for (std::size_t i = 0; i < sweep.runs.size(); ++i) {
     const SweepRun& run = sweep.runs[i];
     RunStatus status = run_status(run.run_dir);

@@ -382,25 +382,36 @@ struct Trainer::State {
     return block;
   }
 
-  // A numerical guard fired in training episode `episode` (1-based), which began after
-  // `steps_before` steps: completes the fault, writes <run>/failure.json (atomically) and
-  // returns the error to throw. Nothing else is written, so the newest checkpoint stays the
-  // last one from before the fault.
-  NumericalError numerical_failure(const NumericalError& error, std::int64_t episode, std::int64_t steps_before) {
+  // A numerical guard fired. In training (`evaluation` false): in training episode `episode`
+  // (1-based), which began after `steps_before` steps. In an evaluation: in the greedy episodes
+  // run after progress.episodes_done training episodes (the fault's episode fields are then
+  // those of the evaluation episode, or unset). Completes the fault, writes <run>/failure.json
+  // (atomically) and returns the error to throw. Nothing else is written, so the newest
+  // checkpoint stays the last one from before the fault.
+  NumericalError numerical_failure(const NumericalError& error, bool evaluation, std::int64_t episode = -1,
+                                   std::int64_t steps_before = 0) {
     NumericalFault fault = error.fault();
-    fault.episode = episode;
-    if (fault.total_step > steps_before && fault.episode_step < 0) fault.episode_step = fault.total_step - steps_before;
+    if (evaluation) {
+      fault.during = "during the evaluation after training episode " + std::to_string(progress.episodes_done);
+    } else {
+      fault.episode = episode;
+      if (fault.total_step > steps_before && fault.episode_step < 0) fault.episode_step = fault.total_step - steps_before;
+    }
     const auto checkpoints = list_checkpoints(run_dir);
     const std::string kept = checkpoints.empty() ? "" : checkpoints.front().second.string();
+    const auto optional = [](std::int64_t value) { return value >= 0 ? nlohmann::json(value) : nlohmann::json(nullptr); };
     nlohmann::json record;
     record["message"] = describe_numerical_fault(fault);
+    record["phase"] = evaluation ? "evaluation" : "training";
     record["quantity"] = fault.quantity;
     record["where"] = fault.where;
     record["agent"] = fault.agent >= 0 ? nlohmann::json(fault.agent) : nlohmann::json(nullptr);
-    record["total_step"] = fault.total_step >= 0 ? nlohmann::json(fault.total_step) : nlohmann::json(nullptr);
-    record["update"] = fault.update >= 0 ? nlohmann::json(fault.update) : nlohmann::json(nullptr);
-    record["episode"] = fault.episode;
-    record["episode_step"] = fault.episode_step >= 0 ? nlohmann::json(fault.episode_step) : nlohmann::json(nullptr);
+    record["total_step"] = optional(fault.total_step);
+    record["update"] = optional(fault.update);
+    record["episode"] = optional(fault.episode);
+    record["episode_step"] = optional(fault.episode_step);
+    // An evaluation's faults belong to the episodes after this many training episodes.
+    record["train_episodes_done"] = progress.episodes_done;
     record["values"] = nlohmann::json::object();
     // JSON has no NaN or infinity: such values are written as the strings "nan", "inf", "-inf".
     for (const auto& [name, value] : fault.values)
@@ -545,8 +556,13 @@ struct Trainer::State {
   // `final`: the evaluation at the end of training, which also writes the first episode's trace.
   void run_evaluation(bool final) {
     std::vector<std::string> trace;
-    const auto results = evaluate(*eval_env, *learner, experiment.trainer.eval_seed,
-                                  static_cast<int>(experiment.trainer.eval_episodes), final ? &trace : nullptr);
+    std::vector<EpisodeResult> results;
+    try {
+      results = evaluate(*eval_env, *learner, experiment.trainer.eval_seed,
+                         static_cast<int>(experiment.trainer.eval_episodes), final ? &trace : nullptr);
+    } catch (const NumericalError& error) {
+      throw numerical_failure(error, /*evaluation=*/true);
+    }
     for (std::size_t i = 0; i < results.size(); ++i) {
       auto numbers = result_numbers(results[i]);
       numbers["train_episode"] = static_cast<double>(progress.episodes_done);
@@ -639,6 +655,7 @@ Trainer::Trainer(Experiment experiment, TrainOptions options) : state_(std::make
     if (!fs::exists(config_path))
       throw Error("--resume: " + s.run_dir.string() + " is not a run folder (no config.toml)");
     check_same_experiment(config::load_config_file(config_path.string()), e.resolved, config_path);
+    remove_abandoned_temporaries(s.run_dir, /*recursive=*/true);  // what the killed invocation was writing
     const auto checkpoints = list_checkpoints(s.run_dir);
     bool loaded = false;
     for (const auto& [episodes, path] : checkpoints) {
@@ -704,7 +721,7 @@ TrainOutcome Trainer::run() {
       result = run_episode(*s.train_env, *s.learner, ActMode::Explore, s.explore_rng, seed, true);
       end_stats = s.learner->end_episode();
     } catch (const NumericalError& error) {
-      throw s.numerical_failure(error, episode + 1, s.progress.total_steps);
+      throw s.numerical_failure(error, /*evaluation=*/false, episode + 1, s.progress.total_steps);
     }
     s.progress.episodes_done = episode + 1;
     s.progress.total_steps += result.steps;

@@ -7,7 +7,9 @@
 //   nan_observation  the observation after that step (0: the reset's) is NaN (caught when acting)
 // The episode is the trainer's training episode `poison_episode` (1-based), recognised by its
 // seed: the trainer seeds training episode e (0-based) with derive_seed(run.seed, e)
-// (training_episode_seed, framework/train/trainer.h). Registered by the tests that use it,
+// (training_episode_seed, framework/train/trainer.h). With `poison_seed` > 0 the episode is
+// instead the one reset with that seed: evaluation episode i uses trainer.eval_seed + i, so
+// an evaluation episode can be poisoned. Registered by the tests that use it,
 // which also share the helpers below.
 
 #include <gtest/gtest.h>
@@ -35,6 +37,7 @@ class PoisonedScenario final : public MultiAgentEnv {
  public:
   PoisonedScenario(const config::Params& params, std::uint64_t run_seed)
       : poison_episode_(params.get_int("poison_episode")),
+        poison_seed_(static_cast<std::uint64_t>(params.get_int("poison_seed"))),
         poison_step_(static_cast<int>(params.get_int("poison_step"))),
         poison_agent_(static_cast<int>(params.get_int("poison_agent"))),
         poison_(params.get_string("poison")),
@@ -53,7 +56,9 @@ class PoisonedScenario final : public MultiAgentEnv {
   const EnvSpec& spec() const override { return spec_; }
 
   StepView reset(std::uint64_t seed) override {
-    armed_ = poison_episode_ > 0 && seed == derive_seed(run_seed_, static_cast<std::uint64_t>(poison_episode_ - 1));
+    armed_ = poison_seed_ > 0 ? seed == poison_seed_
+                              : poison_episode_ > 0 &&
+                                    seed == derive_seed(run_seed_, static_cast<std::uint64_t>(poison_episode_ - 1));
     rng_.seed(seed);
     step_ = 0;
     total_reward_ = 0;
@@ -101,6 +106,7 @@ class PoisonedScenario final : public MultiAgentEnv {
   }
 
   std::int64_t poison_episode_;
+  std::uint64_t poison_seed_;
   int poison_step_, poison_agent_;
   std::string poison_;
   std::uint64_t run_seed_;
@@ -124,6 +130,7 @@ inline void register_poisoned_scenario() {
       param_int("agents", 2, "agents").range(1, 8),
       param_int("steps", 5, "steps per episode").range(1, 100),
       param_int("poison_episode", 0, "1-based training episode that is poisoned (0: none)").at_least(0),
+      param_int("poison_seed", 0, "poison the episode reset with this seed instead (0: use poison_episode)").at_least(0),
       param_int("poison_step", 1, "step of that episode (0: the reset observation)").at_least(0),
       param_int("poison_agent", 1, "the agent that gets the poisoned value").at_least(0),
       param_string("poison", "huge_reward", "what is poisoned").one_of({"huge_reward", "nan_reward", "nan_observation"}),

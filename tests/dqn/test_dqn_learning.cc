@@ -116,7 +116,9 @@ TEST(DqnResume, PerLearnerResumesToTheSameResults) {
       const auto& ra = a.rows()[row];
       const auto& rb = b.rows()[row];
       ASSERT_EQ(ra.count(column), rb.count(column)) << column << " row " << row;
-      if (ra.count(column)) EXPECT_EQ(ra.at(column), rb.at(column)) << column << " row " << row;
+      if (ra.count(column)) {
+        EXPECT_EQ(ra.at(column), rb.at(column)) << column << " row " << row;
+      }
     }
   EXPECT_EQ(read_text_file(dir.path() / "straight" / "eval.csv"), read_text_file(interrupted.run_dir / "eval.csv"));
 }

@@ -33,13 +33,14 @@ using marl::testing::train_until_fault;
 // Two DQN agents on the poisoned scenario, 5 steps per episode, a checkpoint every 2 episodes.
 // The replay holds the last 32 transitions and each update samples 32, so a poisoned
 // transition is sampled within a few updates.
-std::string dqn_config(const std::string& poison, int episode, int step, const std::string& algo_extra = "") {
+std::string dqn_config(const std::string& poison, int episode, int step, const std::string& algo_extra = "",
+                       const std::string& scenario_extra = "") {
   return "[run]\nseed = 5\n"
          "[trainer]\nepisodes = 12\neval_every = 4\neval_episodes = 2\ncheckpoint_every = 2\nkeep_checkpoints = 10\n"
          "progress = \"none\"\nthreads = 1\ntensorboard = false\n"
          "[scenario]\nname = \"poisoned\"\nagents = 2\nsteps = 5\npoison = \"" +
          poison + "\"\npoison_episode = " + std::to_string(episode) + "\npoison_step = " + std::to_string(step) +
-         "\npoison_agent = 1\n"
+         "\npoison_agent = 1\n" + scenario_extra +
          "[algo]\nname = \"dqn\"\nnetwork.hidden = [16]\nbatch_size = 32\nreplay.capacity = 32\nreplay.warmup = 8\n"
          "learning_rate = 1e-3\n" +
          algo_extra;
@@ -80,6 +81,7 @@ TEST_F(DqnGuards, AnOverflowingLossStopsTrainingAndKeepsTheLastGoodCheckpoint) {
   EXPECT_FALSE(fs::exists(run / "summary.json"));
 
   const auto record = nlohmann::json::parse(read_text_file(run / "failure.json"));
+  EXPECT_EQ(record["phase"], "training");
   EXPECT_EQ(record["quantity"], "loss");
   EXPECT_EQ(record["where"], "update");
   EXPECT_EQ(record["agent"], 1);
@@ -146,6 +148,32 @@ TEST_F(DqnGuards, ANanObservationIsCaughtByTheGreedyAct) {
   EXPECT_EQ(seen->fault.episode, 3);
   EXPECT_EQ(seen->fault.episode_step, 1);
   EXPECT_THAT(seen->message, HasSubstr("non-finite q_value for agent 1 in act (step 11, episode 3, step 1 of the episode)"));
+}
+
+TEST_F(DqnGuards, AFaultInAnEvaluationWritesFailureJsonAndKeepsTheCheckpointBeforeIt) {
+  TempDir dir;
+  // The second episode of every evaluation (seed eval_seed + 1) has a NaN reset observation;
+  // the first evaluation runs after training episode 4, before that episode's checkpoint.
+  const auto config = dir.write("dqn.toml", dqn_config("nan_observation", 0, 0, "", "poison_seed = 1000001\n"));
+  const fs::path run = dir.path() / "run";
+  const auto seen = train_until_fault(config, run);
+  ASSERT_TRUE(seen) << "training finished although evaluation episode 2 observes NaN";
+  EXPECT_EQ(seen->fault.where, "greedy act");
+  EXPECT_EQ(seen->fault.quantity, "q_value");
+  EXPECT_EQ(seen->fault.agent, 1);
+  EXPECT_EQ(seen->fault.total_step, -1);  // a greedy act is not a training step
+  EXPECT_EQ(seen->fault.episode_step, 1);
+  EXPECT_THAT(seen->message, HasSubstr("non-finite q_value for agent 1 in greedy act (step 1 of the episode) "
+                                       "during the evaluation after training episode 4; seen: q[0]=nan"));
+  EXPECT_THAT(seen->message, HasSubstr("episode_000000002.ckpt"));
+  EXPECT_EQ(checkpoint_episodes(run), (std::vector<std::int64_t>{2}));
+  const auto record = nlohmann::json::parse(read_text_file(run / "failure.json"));
+  EXPECT_EQ(record["phase"], "evaluation");
+  EXPECT_EQ(record["message"], describe_numerical_fault(seen->fault));
+  EXPECT_EQ(record["train_episodes_done"], 4);
+  EXPECT_TRUE(record["total_step"].is_null());
+  EXPECT_EQ(record["agent"], 1);
+  EXPECT_FALSE(fs::exists(run / "summary.json"));
 }
 
 // `marl train` prints the message and exits non-zero, on a built-in scenario: a matrix game

@@ -3,7 +3,12 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <fstream>
+#include <string>
+#include <vector>
 
 #include "framework/core/archive.h"
 #include "framework/core/io.h"
@@ -80,12 +85,46 @@ TEST(Io, AtomicWriteLeavesNoTemporaryFile) {
   EXPECT_EQ(files, 1);
 }
 
+// The pid of a process that has exited and been reaped, so that no process has it (until the
+// kernel hands it out again, which takes a full turn of the pid space).
+long exited_pid() {
+  const pid_t child = ::fork();
+  if (child == 0) ::_exit(0);
+  int status = 0;
+  ::waitpid(child, &status, 0);
+  return static_cast<long>(child);
+}
+
+TEST(Io, AbandonedTemporariesAreRemovedAndLiveOnesKept) {
+  TempDir dir;
+  const std::string own = std::to_string(::getpid()), dead = std::to_string(exited_pid());
+  const std::vector<std::string> abandoned = {"eval.csv.tmp." + own, "summary.json.tmp." + dead};
+  // pid 1 runs as long as the machine does: its temporary may still be being written.
+  const std::vector<std::string> kept = {"results.csv.tmp.1", "notes.tmp.abc", "plain.tmp", "data.csv", ".tmp." + dead};
+  for (const auto& name : abandoned) dir.write(name, "partial");
+  for (const auto& name : kept) dir.write(name, "keep");
+  std::filesystem::create_directories(dir.path() / "checkpoints");
+  dir.write("checkpoints/episode_000000010.ckpt.tmp." + dead, "torn");
+
+  EXPECT_EQ(remove_abandoned_temporaries(dir.path(), /*recursive=*/false), 2u);
+  for (const auto& name : abandoned) EXPECT_FALSE(std::filesystem::exists(dir.path() / name)) << name;
+  for (const auto& name : kept) EXPECT_TRUE(std::filesystem::exists(dir.path() / name)) << name;
+  EXPECT_TRUE(std::filesystem::exists(dir.path() / "checkpoints" / ("episode_000000010.ckpt.tmp." + dead)));
+
+  EXPECT_EQ(remove_abandoned_temporaries(dir.path(), /*recursive=*/true), 1u);
+  EXPECT_FALSE(std::filesystem::exists(dir.path() / "checkpoints" / ("episode_000000010.ckpt.tmp." + dead)));
+  for (const auto& name : kept) EXPECT_TRUE(std::filesystem::exists(dir.path() / name)) << name;
+  EXPECT_EQ(remove_abandoned_temporaries(dir.path() / "missing", true), 0u);
+}
+
 TEST(Rng, SameSeedSameStreamDifferentSeedDifferent) {
   Rng a(7), b(7), c(8);
   for (int i = 0; i < 100; ++i) {
     const auto x = a.next();
     EXPECT_EQ(x, b.next());
-    if (i == 0) EXPECT_NE(x, c.next());
+    if (i == 0) {
+      EXPECT_NE(x, c.next());
+    }
   }
 }
 

@@ -167,8 +167,12 @@ void expect_only_complete_files(const fs::path& run_dir, const std::string& when
       EXPECT_NO_THROW(TableFile::read_all(run_dir / csv)) << when << ": " << csv;
     }
   for (const char* json : {"eval_history.json", "summary.json"})
-    if (fs::exists(run_dir / json)) EXPECT_NO_THROW(nlohmann::json::parse(read_text_file(run_dir / json))) << when << ": " << json;
-  if (fs::exists(run_dir / "config.toml")) EXPECT_NO_THROW(config::load_config_file((run_dir / "config.toml").string())) << when;
+    if (fs::exists(run_dir / json)) {
+      EXPECT_NO_THROW(nlohmann::json::parse(read_text_file(run_dir / json))) << when << ": " << json;
+    }
+  if (fs::exists(run_dir / "config.toml")) {
+    EXPECT_NO_THROW(config::load_config_file((run_dir / "config.toml").string())) << when;
+  }
 }
 
 // A CSV without its wall-clock column, which differs between runs by nature.
@@ -354,6 +358,8 @@ TEST(FaultInjection, RunKilledAtRandomPointsResumesToTheUninterruptedResult) {
   ASSERT_TRUE(done) << "the run did not finish in 40 invocations";
   ASSERT_GE(invocations, static_cast<int>(schedule.size())) << "the run finished before the schedule ran out";
   ASSERT_TRUE(finished(run));
+  // Each resume removed the temporary files of the invocation killed before it.
+  EXPECT_EQ(leftovers(run), std::set<std::string>{});
   std::printf("[ fault injection ] %d kills survived: %d by the hook inside chosen atomic writes, %d while writing "
               "summary.json, %d at random times (%d of them inside a write); %d invocations\n",
               kills, hook_kills, summary_kills, kills - hook_kills - summary_kills, timer_kills_in_writes, invocations);

@@ -298,7 +298,9 @@ TEST(SweepMpi, TwoRanksGiveTheLocalPoolsResultsAndBothTrain) {
   EXPECT_EQ(mpi_names, local_names);
   EXPECT_TRUE(mpi_contents.count("runs/penalty_dqn__seed=2/checkpoints/episode_000000120.ckpt"));
   for (const auto& [name, value] : local_contents)
-    if (mpi_contents.count(name)) EXPECT_EQ(mpi_contents.at(name), value) << name;
+    if (mpi_contents.count(name)) {
+      EXPECT_EQ(mpi_contents.at(name), value) << name;
+    }
   const auto mpi_rows = store_rows(mpi_out / "mpi" / "results.sqlite");
   EXPECT_GT(mpi_rows.size(), 4u);
   EXPECT_EQ(mpi_rows, store_rows(local_out / "mpi" / "results.sqlite"));

@@ -354,7 +354,9 @@ TEST(Evaluation, TrainingSeedsNeverHitTheEvaluationSeeds) {
   ASSERT_EQ(training.size(), static_cast<std::size_t>(colliding + 3));
   for (std::size_t e = 0; e < training.size(); ++e) {
     EXPECT_FALSE(is_evaluation_seed(training[e], settings)) << e;
-    if (static_cast<std::int64_t>(e) != colliding) EXPECT_EQ(training[e], derive_seed(3, e)) << e;
+    if (static_cast<std::int64_t>(e) != colliding) {
+      EXPECT_EQ(training[e], derive_seed(3, e)) << e;
+    }
   }
   EXPECT_EQ(training[colliding], moved);
   ASSERT_FALSE(evaluation.empty());
