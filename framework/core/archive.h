@@ -97,6 +97,7 @@ class BinaryReader {
     if (found != tag) fail("expected section '" + std::string(tag) + "', found '" + found + "'");
   }
   bool at_end() const { return offset_ == bytes_.size(); }
+  std::size_t position() const { return offset_; }  // bytes read so far
   void expect_end() const {
     if (!at_end())
       fail(std::to_string(bytes_.size() - offset_) + " unexpected bytes after the last section");
@@ -124,11 +125,16 @@ std::uint32_t crc32(std::span<const std::uint8_t> bytes);
 // Writes `payload` to `path` atomically (temporary file, fsync, rename) inside a framed file:
 // magic "MARLCKPT", format version, payload size, CRC-32, payload.
 void write_archive_file(const std::filesystem::path& path, std::span<const std::uint8_t> payload);
-// Reads a file written by write_archive_file, checking magic, version, size and checksum.
-std::vector<std::uint8_t> read_archive_file(const std::filesystem::path& path);
+// Reads a file written by write_archive_file, checking magic, version, size and checksum. Any
+// version from kOldestReadableArchiveVersion to kArchiveFormatVersion is accepted; `version`
+// (when given) receives the file's, for readers of sections that changed.
+std::vector<std::uint8_t> read_archive_file(const std::filesystem::path& path, std::uint32_t* version = nullptr);
 
-// 2: the trainer section also holds the latest evaluation summary.
-inline constexpr std::uint32_t kArchiveFormatVersion = 2;
+// The format history (the trainer's section, framework/train/trainer.cc, reads each):
+//   2: the trainer section also holds the latest evaluation summary;
+//   3: ... and the final evaluation's act() latency (summary.json "inference").
+inline constexpr std::uint32_t kArchiveFormatVersion = 3;
+inline constexpr std::uint32_t kOldestReadableArchiveVersion = 2;
 
 // A generator's full state, for checkpoints.
 inline void write_rng_state(BinaryWriter& out, const Rng::State& state) {

@@ -198,7 +198,7 @@ void write_archive_file(const std::filesystem::path& path, std::span<const std::
   write_file_atomically(path, std::span<const std::uint8_t>(file));
 }
 
-std::vector<std::uint8_t> read_archive_file(const std::filesystem::path& path) {
+std::vector<std::uint8_t> read_archive_file(const std::filesystem::path& path, std::uint32_t* version_read) {
   const std::string contents = read_text_file(path);
   const std::span<const std::uint8_t> bytes(reinterpret_cast<const std::uint8_t*>(contents.data()),
                                             contents.size());
@@ -211,14 +211,16 @@ std::vector<std::uint8_t> read_archive_file(const std::filesystem::path& path) {
   const auto version = header.read<std::uint32_t>();
   const auto size = header.read<std::uint64_t>();
   const auto checksum = header.read<std::uint32_t>();
-  if (version != kArchiveFormatVersion)
+  if (version < kOldestReadableArchiveVersion || version > kArchiveFormatVersion)
     throw Error(what + ": checkpoint format version " + std::to_string(version) +
-                " is not supported (this build reads version " + std::to_string(kArchiveFormatVersion) + ")");
+                " is not supported (this build reads versions " + std::to_string(kOldestReadableArchiveVersion) +
+                " to " + std::to_string(kArchiveFormatVersion) + ")");
   if (size != bytes.size() - kHeaderBytes)
     throw Error(what + ": checkpoint is truncated or padded (header says " + std::to_string(size) +
                 " payload bytes, file has " + std::to_string(bytes.size() - kHeaderBytes) + ")");
   const auto payload = bytes.subspan(kHeaderBytes);
   if (crc32(payload) != checksum) throw Error(what + ": checkpoint checksum mismatch (file is corrupted)");
+  if (version_read != nullptr) *version_read = version;
   return std::vector<std::uint8_t>(payload.begin(), payload.end());
 }
 

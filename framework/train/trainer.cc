@@ -230,10 +230,13 @@ struct TrainerCheckpoint {
   // The latest evaluation's summary (JSON), so that a run resumed from its final checkpoint
   // writes the same summary.json as one that was never stopped.
   std::string last_eval_summary = "null";
+  // The final evaluation's act() timings (JSON; null before it), for the same reason.
+  std::string inference_latency = "null";
 };
 
 TrainerCheckpoint read_checkpoint(const fs::path& path, Learner& learner) {
-  const std::vector<std::uint8_t> payload = read_archive_file(path);
+  std::uint32_t version = 0;
+  const std::vector<std::uint8_t> payload = read_archive_file(path, &version);
   BinaryReader in(payload, path.string());
   in.expect_tag("trainer");
   TrainerCheckpoint checkpoint;
@@ -246,6 +249,13 @@ TrainerCheckpoint read_checkpoint(const fs::path& path, Learner& learner) {
   checkpoint.last_eval = in.read_string();
   checkpoint.last_eval_summary = in.read_string();
   if (!nlohmann::json::accept(checkpoint.last_eval_summary)) in.fail("the latest evaluation summary is not JSON");
+  if (version >= 3) {
+    checkpoint.inference_latency = in.read_string();
+    const auto latency = nlohmann::json::parse(checkpoint.inference_latency, nullptr, /*allow_exceptions=*/false);
+    const bool complete = latency.is_object() && latency.contains("latency_us_median") &&
+                          latency.contains("latency_us_p90") && latency.contains("acts_timed") && latency.contains("threads");
+    if (!latency.is_null() && !complete) in.fail("the inference latency is neither null nor a complete timing record");
+  }
   // A correct checksum does not make the counts right (a file renamed or copied over another):
   // resuming from them would repeat or skip episodes.
   if (checkpoint.episodes_done < 0 || path.filename() != checkpoint_path("", checkpoint.episodes_done).filename())
@@ -544,6 +554,7 @@ struct Trainer::State {
     out.write(progress.wall_s);
     out.write_string(progress.last_eval);
     out.write_string(last_eval_summary.dump());
+    out.write_string(inference_latency.dump());  // null until the final evaluation
     out.write_tag("learner");
     learner->save(out);
     write_archive_file(checkpoint_path(run_dir, progress.episodes_done), out.bytes());
@@ -672,6 +683,7 @@ Trainer::Trainer(Experiment experiment, TrainOptions options) : state_(std::make
     if (loaded) {
       s.explore_rng.set_state(s.progress.explore_rng);
       s.last_eval_summary = nlohmann::json::parse(s.progress.last_eval_summary);
+      s.inference_latency = nlohmann::json::parse(s.progress.inference_latency);
       s.train_table = TableFile::read(s.run_dir / "train.csv", s.progress.train_rows);
       s.eval_table = TableFile::read(s.run_dir / "eval.csv", s.progress.eval_rows);
       if (fs::exists(s.run_dir / "eval_history.json")) {

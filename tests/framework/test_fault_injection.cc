@@ -188,7 +188,8 @@ std::string without_wall_clock(const fs::path& path) {
   return out;
 }
 
-// A checkpoint's payload as comparable bytes: the trainer's wall-clock field zeroed, and each
+// A checkpoint's payload as comparable bytes: the trainer's wall-clock field zeroed, the final
+// evaluation's act() timings replaced by a marker, and each
 // embedded libtorch optimiser archive (with its length) replaced by a marker. libtorch keys an
 // optimiser's per-parameter state by the tensor's address in memory and orders it by that key,
 // so those archives differ between processes (in order, padding and size) even when their
@@ -207,6 +208,23 @@ std::vector<std::uint8_t> comparable_payload(const fs::path& path) {
   EXPECT_GE(payload.size(), offset + sizeof(double));
   if (payload.size() < offset + sizeof(double)) return payload;
   std::fill_n(payload.begin() + offset, sizeof(double), std::uint8_t{0});
+  // The final evaluation's act() timings (after the last evaluation's text and summary) are
+  // measured, so they differ too: the string (with its length) becomes a marker.
+  BinaryReader fields(payload, path.string());
+  fields.expect_tag("trainer");
+  for (int skip = 0; skip < 2; ++skip) fields.read<std::int64_t>();
+  read_rng_state(fields);
+  for (int skip = 0; skip < 2; ++skip) fields.read<std::uint64_t>();
+  fields.read<double>();
+  fields.read_string();  // last_eval
+  fields.read_string();  // last_eval_summary
+  const std::size_t latency_begin = fields.position();
+  const bool latency_measured = fields.read_string() != "null";
+  if (latency_measured) {
+    static const std::string marker = "<latency>";
+    payload.erase(payload.begin() + static_cast<long>(latency_begin), payload.begin() + static_cast<long>(fields.position()));
+    payload.insert(payload.begin() + static_cast<long>(latency_begin), marker.begin(), marker.end());
+  }
   // A zip archive runs from a local file header "PK\3\4" to the end of its central directory
   // "PK\5\6" (22 bytes without a comment); libtorch stores its entries uncompressed, so an
   // optimiser's archive shows Adam's "exp_avg" in plain text.
@@ -246,7 +264,7 @@ RunRecord record_of(const fs::path& run) {
   record.config = read_text_file(run / "config.toml");
   record.summary = nlohmann::json::parse(read_text_file(run / "summary.json"));
   record.summary.erase("wall_s");
-  // Timings of the final evaluation's act() calls (null when it ran in an earlier invocation).
+  // Timings of the final evaluation's act() calls: measured, so they differ between runs.
   for (const char* timing : {"latency_us_median", "latency_us_p90", "acts_timed"}) record.summary["inference"].erase(timing);
   for (const auto& [episode, path] : checkpoints(run)) record.checkpoints[episode] = comparable_payload(path);
   return record;
@@ -358,6 +376,10 @@ TEST(FaultInjection, RunKilledAtRandomPointsResumesToTheUninterruptedResult) {
   ASSERT_TRUE(done) << "the run did not finish in 40 invocations";
   ASSERT_GE(invocations, static_cast<int>(schedule.size())) << "the run finished before the schedule ran out";
   ASSERT_TRUE(finished(run));
+  // The last invocation resumed from the final checkpoint (its predecessor died writing
+  // summary.json), yet it reports the final evaluation's latency, which that checkpoint holds.
+  const auto summary = nlohmann::json::parse(read_text_file(run / "summary.json"));
+  EXPECT_TRUE(summary["inference"]["latency_us_median"].is_number()) << summary["inference"];
   // Each resume removed the temporary files of the invocation killed before it.
   EXPECT_EQ(leftovers(run), std::set<std::string>{});
   std::printf("[ fault injection ] %d kills survived: %d by the hook inside chosen atomic writes, %d while writing "

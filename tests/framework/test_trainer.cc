@@ -4,9 +4,11 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstring>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "framework/core/archive.h"
 #include "framework/core/io.h"
 #include "framework/core/registry.h"
 #include "framework/train/statistics.h"
@@ -115,6 +117,34 @@ TEST(Trainer, ResumeAfterAKillMatchesAnUninterruptedRun) {
   const auto b = nlohmann::json::parse(read_text_file(interrupted.run_dir / "summary.json"));
   EXPECT_EQ(a["final_eval"], b["final_eval"]);
   EXPECT_EQ(a["train_return_last_tenth"], b["train_return_last_tenth"]);
+}
+
+// Checkpoints of the previous format (version 2, without the inference timings) still load:
+// the fuzzers' seed checkpoint is one (the climbing game with the random learner, 4 episodes).
+TEST(Trainer, ReadsCheckpointsOfTheOlderFormatVersion) {
+  TempDir dir;
+  const fs::path seed_checkpoint = "tests/fuzz/corpus/fuzz_archive/climbing_random_episode_4.ckpt";
+  const std::string bytes = read_text_file(seed_checkpoint);
+  ASSERT_GE(bytes.size(), 12u);
+  std::uint32_t version = 0;
+  std::memcpy(&version, bytes.data() + 8, sizeof version);
+  ASSERT_EQ(version, 2u) << "the seed checkpoint was rewritten in another format";
+  ASSERT_LT(version, kArchiveFormatVersion);
+  ASSERT_GE(version, kOldestReadableArchiveVersion);
+  fs::create_directories(dir.path() / "run" / "checkpoints");
+  fs::copy_file(seed_checkpoint, dir.path() / "run" / "checkpoints" / "episode_000000004.ckpt");
+  const Experiment experiment = load_experiment("configs/matrix_game/climbing.toml", {});
+  auto env = experiment.scenario->make(experiment.scenario_params, experiment.seed);
+  auto learner = experiment.algorithm->make(env->spec(), experiment.algo_params, LearnerContext{});
+  EXPECT_EQ(load_latest_checkpoint(dir.path() / "run", *learner), 4);
+  // A version this build does not know is refused with both versions named.
+  std::string newer = bytes;
+  const std::uint32_t unknown = kArchiveFormatVersion + 1;
+  std::memcpy(newer.data() + 8, &unknown, sizeof unknown);
+  write_file_atomically(dir.path() / "run" / "checkpoints" / "episode_000000004.ckpt", newer);
+  EXPECT_THAT(error_of([&] { load_latest_checkpoint(dir.path() / "run", *learner); }),
+              HasSubstr("format version " + std::to_string(unknown) + " is not supported (this build reads versions 2 to " +
+                        std::to_string(kArchiveFormatVersion) + ")"));
 }
 
 TEST(Trainer, ResumeSkipsACorruptedNewestCheckpoint) {
