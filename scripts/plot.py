@@ -68,11 +68,19 @@ def column(rows, name):
     return np.array(values, dtype=float)
 
 
+# Keys that do not make two runs different experiments: their names, seeds, descriptions, and
+# what `marl train --resume` also allows to change (the progress display and the compute
+# threads, which a sweep's pool sets per run from the cores it has).
+IGNORED_KEYS = {"run.name", "run.seed", "run.description", "trainer.progress", "trainer.progress_interval_s",
+                "trainer.threads"}
+
+
 def group_key(config):
+    """Runs with equal keys are seeds of one experiment (plotted as one line with a band)."""
     config = json.loads(json.dumps(config))
-    config.get("run", {}).pop("seed", None)
-    config.get("run", {}).pop("name", None)
-    config.get("trainer", {}).pop("progress", None)
+    for dotted in IGNORED_KEYS:
+        section, key = dotted.split(".", 1)
+        config.get(section, {}).pop(key, None)
     return json.dumps(config, sort_keys=True)
 
 
@@ -85,9 +93,6 @@ def flatten(table, prefix=""):
         else:
             items[full] = json.dumps(value)
     return items
-
-
-IGNORED_KEYS = {"run.name", "run.seed", "run.description", "trainer.progress", "trainer.threads"}
 
 
 def make_labeller(groups):
