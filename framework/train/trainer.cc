@@ -415,7 +415,7 @@ struct Trainer::State {
     record["phase"] = evaluation ? "evaluation" : "training";
     record["quantity"] = fault.quantity;
     record["where"] = fault.where;
-    record["agent"] = fault.agent >= 0 ? nlohmann::json(fault.agent) : nlohmann::json(nullptr);
+    record["agent"] = optional(fault.agent);
     record["total_step"] = optional(fault.total_step);
     record["update"] = optional(fault.update);
     record["episode"] = optional(fault.episode);
