@@ -484,7 +484,8 @@ def plot_action_timeline(trace, title, path, written):
         return
     agents = len(records[0]["decoded"])
     slots = len(records)
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(max(8, 0.22 * slots + 3), 1.0 + 0.7 * agents + 2.6),
+    height_in = 1.0 + 0.7 * agents + 2.6
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(max(8, 0.22 * slots + 3), height_in),
                                       gridspec_kw={"height_ratios": [agents, 2.2]}, sharex=True)
     font = 8 if slots <= 20 else 6 if slots <= 40 else 4.5
     for t, record in enumerate(records):
@@ -507,7 +508,9 @@ def plot_action_timeline(trace, title, path, written):
     handles += [plt.Rectangle((0, 0), 1, 1, color=c) for c in (ASSOCIATE_COLOUR, FAILED_COLOUR, DROPPED_COLOUR)]
     names += ["associate: served (number: the user)", "associate: failed (the slot's SINR check)",
               "associate: dropped (another UAV took the user)"]
-    top.legend(handles, names, fontsize=7, ncol=3, loc="upper center", bbox_to_anchor=(0.5, -0.02 - 0.9 / agents))
+    # Below both panels, so that the panels share their slot axis without a gap between them.
+    legend_in = 0.6  # three rows of 7-point text
+    fig.legend(handles, names, fontsize=7, ncol=3, loc="lower center")
     top.set_title(f"{title}\nactions per slot, first episode of the final evaluation (seed {trace.get('seed')}) (Fig. 14)",
                   fontsize=9)
     served = np.array([len(r.get("served", [])) for r in records])
@@ -525,7 +528,7 @@ def plot_action_timeline(trace, title, path, written):
     more = twin.get_legend_handles_labels()
     bottom.legend(lines[0] + more[0], lines[1] + more[1], fontsize=7, loc="upper left")
     bottom.set_xlim(0.5, slots + 0.5)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, legend_in / height_in, 1, 1))
     save(fig, path, written)
 
 
