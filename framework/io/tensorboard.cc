@@ -154,11 +154,25 @@ void TensorBoardWriter::write_scalars(std::int64_t step, const std::map<std::str
   write_record(event(now_seconds(), step, "", summary));
 }
 
+void TensorBoardWriter::write_session_start(std::int64_t step) {
+  std::string session_log;
+  put_key(session_log, 1, 0);
+  put_varint(session_log, 1);  // SessionLog.START
+  std::string data = event(now_seconds(), step, "", "");
+  put_bytes(data, 6, session_log);
+  write_record(data);
+}
+
 void TensorBoardWriter::flush() { out_.flush(); }
 
 std::vector<TensorBoardScalar> read_tensorboard_scalars(const std::filesystem::path& path) {
+  return read_tensorboard_events(path).scalars;
+}
+
+TensorBoardEvents read_tensorboard_events(const std::filesystem::path& path) {
   const std::string contents = read_text_file(path);
-  std::vector<TensorBoardScalar> scalars;
+  TensorBoardEvents events;
+  std::vector<TensorBoardScalar>& scalars = events.scalars;
   std::size_t at = 0;
   for (int record = 0; at < contents.size(); ++record) {
     const std::string where = fmt::format("{}: record {}", path.string(), record);
@@ -178,6 +192,7 @@ std::vector<TensorBoardScalar> read_tensorboard_scalars(const std::filesystem::p
     try {
       Cursor cursor{data};
       std::int64_t step = 0;
+      bool session_start = false;
       std::vector<std::pair<std::string, float>> values;
       while (!cursor.done()) {
         const auto key = cursor.varint();
@@ -204,16 +219,25 @@ std::vector<TensorBoardScalar> read_tensorboard_scalars(const std::filesystem::p
             }
             values.push_back(value);
           }
+        } else if (field == 6 && wire == 2) {
+          const std::string session_log = cursor.bytes();
+          Cursor status_cursor{session_log};
+          while (!status_cursor.done()) {
+            const auto status_key = status_cursor.varint();
+            if (status_key == ((1u << 3) | 0)) session_start = status_cursor.varint() == 1;
+            else status_cursor.skip(static_cast<int>(status_key & 7));
+          }
         } else {
           cursor.skip(wire);
         }
       }
       for (auto& [tag, value] : values) scalars.push_back({step, tag, value});
+      if (session_start) events.session_starts.push_back(step);
     } catch (const Error& error) {
       throw Error(where + ": malformed event: " + error.what());
     }
   }
-  return scalars;
+  return events;
 }
 
 }  // namespace marl

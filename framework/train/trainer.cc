@@ -703,7 +703,11 @@ Trainer::Trainer(Experiment experiment, TrainOptions options) : state_(std::make
   }
   fs::create_directories(s.run_dir / "checkpoints");
   write_file_atomically(config_path, config::format_toml_document(e.resolved));
-  if (e.trainer.tensorboard) s.tensorboard = std::make_unique<TensorBoardWriter>(s.run_dir / "tensorboard");
+  if (e.trainer.tensorboard) {
+    s.tensorboard = std::make_unique<TensorBoardWriter>(s.run_dir / "tensorboard");
+    // What an interrupted invocation logged after the checkpoint is replayed: hide its copy.
+    if (s.progress.episodes_done > 0) s.tensorboard->write_session_start(s.progress.episodes_done + 1);
+  }
 }
 
 Trainer::~Trainer() = default;

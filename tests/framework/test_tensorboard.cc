@@ -4,7 +4,9 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstring>
+#include <numeric>
 
 #include "framework/core/io.h"
 #include "framework/io/tensorboard.h"
@@ -84,6 +86,45 @@ TEST(TensorBoard, TrainerWritesTrainingAndEvaluationScalars) {
   }
   EXPECT_EQ(train_returns, 20);
   EXPECT_EQ(eval_returns, 2);
+  EXPECT_TRUE(read_tensorboard_events(files[0]).session_starts.empty());  // a fresh run starts none
+}
+
+// A run killed after its checkpoint has logged episodes that the resumed run trains again. The
+// resumed run's file starts with a SessionLog START at the first replayed episode; read as
+// TensorBoard reads a folder (files in name order, a START dropping the earlier events from its
+// step on), every episode appears once.
+TEST(TensorBoard, AResumedRunHidesTheEpisodesLoggedAfterItsCheckpoint) {
+  TempDir dir;
+  const auto config = dir.write("c.toml",
+                                "[trainer]\nepisodes = 30\neval_every = 0\ncheckpoint_every = 10\nprogress = \"none\"\n"
+                                "[scenario]\nname = \"matrix_game\"\n[algo]\nname = \"random\"\n");
+  TrainOptions options;
+  options.run_dir = dir.path() / "run";
+  options.stop_after_episodes = 15;  // checkpoints at 10 and 15 (the stop's)
+  Trainer(load_experiment(config.string(), {}), options).run();
+  // As if killed after episode 15 with the checkpoint of episode 10 the newest.
+  std::filesystem::remove(options.run_dir / "checkpoints" / "episode_000000015.ckpt");
+  options.resume = true;
+  options.stop_after_episodes = -1;
+  Trainer(load_experiment(config.string(), {}), options).run();
+
+  std::vector<std::filesystem::path> files;
+  for (const auto& entry : std::filesystem::directory_iterator(options.run_dir / "tensorboard")) files.push_back(entry.path());
+  std::sort(files.begin(), files.end());
+  ASSERT_EQ(files.size(), 2u);
+  EXPECT_TRUE(read_tensorboard_events(files[0]).session_starts.empty());
+  const TensorBoardEvents resumed = read_tensorboard_events(files[1]);
+  EXPECT_EQ(resumed.session_starts, std::vector<std::int64_t>{11});
+  std::vector<std::int64_t> shown;  // steps of train/return, as TensorBoard shows them
+  for (const auto& file : files) {
+    const TensorBoardEvents events = read_tensorboard_events(file);
+    for (std::int64_t start : events.session_starts) std::erase_if(shown, [&](std::int64_t step) { return step >= start; });
+    for (const auto& scalar : events.scalars)
+      if (scalar.tag == "train/return") shown.push_back(scalar.step);
+  }
+  std::vector<std::int64_t> expected(30);
+  std::iota(expected.begin(), expected.end(), 1);
+  EXPECT_EQ(shown, expected);
 }
 
 }  // namespace
