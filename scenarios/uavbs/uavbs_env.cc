@@ -95,6 +95,10 @@ const config::Schema& uavbs_schema() {
       param_string("action_space", "dual", "\"dual\": the paper's dual-mode masks; \"flat\": everything, zeta2 for wrong modes")
           .one_of({"dual", "flat"}),
       param_bool("dual.allow_hover_in_association", false, "dual space: also allow hover in association mode"),
+      param_string("dual.association_mode", "per_uav",
+                   "dual space: \"per_uav\": each UAV with a candidate associates; \"all_uavs\": all flying UAVs "
+                   "associate when each has a candidate, else all move (the paper's Section III)")
+          .one_of({"per_uav", "all_uavs"}),
       param_string("association.rule", "joint", "\"joint\": all requests succeed or none (C3); \"per_link\"")
           .one_of({"joint", "per_link"}),
       // reward
@@ -104,9 +108,18 @@ const config::Schema& uavbs_schema() {
       param_real_list("reward.w", {1.0, 1.0, 1.0, 1.0, 0.1}, "weights w1..w5 of eq. 33").with_length(5),
       param_real("reward.zeta1", 1.0, "value of the out-of-region term (weighted by w3)").at_least(0),
       param_real("reward.zeta2", 1.0, "value of the wrong-mode term (weighted by w4, flat space)").at_least(0),
+      param_string("reward.common", "team",
+                   "common term: \"team\": users served this slot (eq. 32); \"difference\": that minus the users "
+                   "the slot would serve without this UAV's request (0 for a UAV that does not request)")
+          .one_of({"team", "difference"}),
       param_real("reward.time_penalty", 0.0, "w6: subtracted from every agent's reward each slot"),
       param_real("reward.gamma", 0.99, "discount of the potential shaping").range(0, 1),
       param_real("observation.snr_scale_db", 60.0, "SNR normalisation: D = clip(SNR_dB / scale, -1, 1)").above(0),
+      param_bool("observation.leakage", false,
+                 "append per user slot D of the user's largest SNR at any other flying UAV (0 when served)"),
+      param_bool("observation.request_history", false,
+                 "append per user slot two bits: another UAV requested it in the previous slot; this agent "
+                 "requested it without serving since it last served or moved"),
   };
   return schema;
 }
@@ -303,15 +316,22 @@ UavbsConfig UavbsConfig::from_params(const config::Params& params) {
 
   c.action_space = params.get_string("action_space") == "dual" ? ActionSpace::dual : ActionSpace::flat;
   c.allow_hover_in_association = params.get_bool("dual.allow_hover_in_association");
+  c.mode_rule = params.get_string("dual.association_mode") == "per_uav" ? AssociationModeRule::per_uav
+                                                                        : AssociationModeRule::all_uavs;
+  if (c.action_space == ActionSpace::flat && c.mode_rule != AssociationModeRule::per_uav)
+    params.fail("dual.association_mode", "applies to action_space = \"dual\" only; the flat space has no modes");
   c.association = params.get_string("association.rule") == "joint" ? AssociationRule::joint : AssociationRule::per_link;
   c.shaping = params.get_string("reward.shaping") == "paper" ? RewardShaping::paper : RewardShaping::potential;
   const auto w = params.get_real_list("reward.w");
   std::copy(w.begin(), w.end(), c.w.begin());
   c.zeta1 = params.get_real("reward.zeta1");
   c.zeta2 = params.get_real("reward.zeta2");
+  c.common_reward = params.get_string("reward.common") == "team" ? CommonReward::team : CommonReward::difference;
   c.time_penalty = params.get_real("reward.time_penalty");
   c.gamma = params.get_real("reward.gamma");
   c.snr_scale_db = params.get_real("observation.snr_scale_db");
+  c.observe_leakage = params.get_bool("observation.leakage");
+  c.observe_request_history = params.get_bool("observation.request_history");
   return c;
 }
 
@@ -366,6 +386,14 @@ UavbsEnv::UavbsEnv(UavbsConfig config, std::uint64_t run_seed) : config_(std::mo
       {"served_by_me", 5, 1, "users this agent has served / N"},
       {"users", 6, 3 * config_.max_users,
        "per user slot: clip(SNR_dB / scale, -1, 1) if observed else 0, observed bit, candidate bit"}};
+  if (config_.observe_leakage)
+    spec_.observation_fields.push_back({"leakage", config_.leakage_offset(), config_.max_users,
+                                        "per user slot: D of its largest SNR at another flying UAV, 0 when served"});
+  if (config_.observe_request_history)
+    spec_.observation_fields.push_back(
+        {"request_history", config_.request_history_offset(), 2 * config_.max_users,
+         "per user slot: requested by another UAV in the previous slot; requested by this agent without serving "
+         "since it last served or moved"});
   spec_.action_names.assign(kMoveActionNames.begin(), kMoveActionNames.end());
   for (int i = 0; i < config_.max_users; ++i) spec_.action_names.push_back(fmt::format("associate_{}", i));
 
@@ -400,6 +428,9 @@ UavbsEnv::UavbsEnv(UavbsConfig config, std::uint64_t run_seed) : config_(std::mo
   last_actions_.assign(M, 0);
   last_served_.reserve(M);
   last_requests_.reserve(M);
+  counterfactual_requests_.reserve(M);
+  served_without_.assign(M, 0);
+  failed_requests_.assign(M * Nmax, 0);
   links_.reserve(M);
   link_sinr_.reserve(M);
   request_of_user_.reserve(Nmax);
@@ -482,15 +513,21 @@ void UavbsEnv::update_candidates_and_masks() {
       std::fill(cand, cand + N, std::uint8_t{0});
     }
     candidate_count_[m] = count;
-
+  }
+  const bool dual = config_.action_space == ActionSpace::dual;
+  // all_uavs: association mode only when every flying UAV has a candidate.
+  bool every_flying_has_candidate = true;
+  for (int m = 0; m < uav_count_; ++m) every_flying_has_candidate &= grounded_[m] || candidate_count_[m] > 0;
+  for (int m = 0; m < uav_count_; ++m) {
+    const std::uint8_t* cand = candidate_.data() + static_cast<std::size_t>(m) * Nmax;
     std::uint8_t* mask = masks_.data() + static_cast<std::size_t>(m) * A;
     std::fill(mask, mask + A, std::uint8_t{0});
     if (grounded_[m]) {
       mask[kHover] = 1;
       continue;
     }
-    const bool association_mode = count > 0;
-    const bool dual = config_.action_space == ActionSpace::dual;
+    const bool association_mode =
+        candidate_count_[m] > 0 && (config_.mode_rule == AssociationModeRule::per_uav || every_flying_has_candidate);
     if (!dual || !association_mode) {
       mask[kHover] = 1;
       for (int a = 1; a < kMoveActionCount; ++a)
@@ -534,6 +571,32 @@ void UavbsEnv::write_observations() {
       users[3 * n + 2] = static_cast<float>(cand[n]);
     }
     // Slots beyond N stay 0 (set at reset).
+    if (config_.observe_leakage) {
+      // The interference a request for user n would cause at the other UAVs is its received
+      // power there (eq. 17's interference term), so the largest such SNR bounds it.
+      float* leakage = obs + config_.leakage_offset();
+      for (int n = 0; n < N; ++n) {
+        double largest = -std::numeric_limits<double>::infinity();
+        for (int k = 0; k < uav_count_; ++k)
+          if (k != m && !grounded_[k]) largest = std::max(largest, snr_db_[static_cast<std::size_t>(k) * N + n]);
+        leakage[n] = served[n] || largest == -std::numeric_limits<double>::infinity()
+                         ? 0.0f
+                         : static_cast<float>(std::min(std::max(largest * scale, -1.0), 1.0));
+      }
+    }
+    if (config_.observe_request_history) {
+      float* others_requested = obs + config_.request_history_offset();
+      float* own_failed = others_requested + Nmax;
+      std::fill(others_requested, others_requested + 2 * Nmax, 0.0f);
+      if (step_ > 0) {
+        for (int k = 0; k < uav_count_; ++k) {
+          const int user = last_actions_[k] - kMoveActionCount;
+          if (k != m && user >= 0 && user < N) others_requested[user] = 1.0f;
+        }
+      }
+      const std::uint8_t* failed = failed_requests_.data() + static_cast<std::size_t>(m) * Nmax;
+      for (int n = 0; n < N; ++n) own_failed[n] = static_cast<float>(failed[n]);
+    }
   }
 }
 
@@ -573,6 +636,7 @@ StepView UavbsEnv::reset(std::uint64_t seed) {
   received_mw_.assign(M * N, 0.0);
   snr_db_.assign(M * N, 0.0);
   std::fill(candidate_.begin(), candidate_.end(), std::uint8_t{0});
+  std::fill(failed_requests_.begin(), failed_requests_.end(), std::uint8_t{0});
   std::fill(observations_.begin(), observations_.end(), 0.0f);
   std::fill(rewards_.begin(), rewards_.end(), 0.0f);
   std::fill(last_actions_.begin(), last_actions_.end(), 0);
@@ -590,6 +654,47 @@ StepView UavbsEnv::reset(std::uint64_t seed) {
   return view();
 }
 
+int UavbsEnv::resolve_requests(std::span<const int> actions, int excluded, std::vector<Request>& requests) {
+  // 1. Requests at the current positions; requests outside C_m (flat space) are dropped.
+  // Duplicates: the higher SNR keeps the request (ties: lower index).
+  requests.clear();
+  for (int m = 0; m < uav_count_; ++m) {
+    const int action = actions[m];
+    if (m == excluded || action < kMoveActionCount) continue;
+    const int user = action - kMoveActionCount;
+    if (!is_candidate(m, user)) continue;
+    const int other = request_of_user_[user];
+    if (other >= 0) {
+      Request& kept = requests[other];
+      if (snr_db(m, user) > snr_db(kept.uav, user)) kept.uav = m;  // ties keep the lower index
+      continue;
+    }
+    request_of_user_[user] = static_cast<int>(requests.size());
+    requests.push_back({m, user, 0.0, false});
+  }
+  for (const Request& request : requests) request_of_user_[request.user] = -1;
+  // Requests in UAV order (duplicate resolution may have moved one to a later UAV).
+  std::sort(requests.begin(), requests.end(), [](const Request& a, const Request& b) { return a.uav < b.uav; });
+
+  // 2-3. SINR of each remaining request with the others as interferers (eq. 17); the rule.
+  const std::size_t L = requests.size();
+  links_.resize(L);
+  link_sinr_.resize(L);
+  for (std::size_t i = 0; i < L; ++i) links_[i] = {requests[i].uav, requests[i].user};
+  if (L > 0) link_sinr_db(received_power_view(), links_, noise_mw_, link_sinr_);
+  bool all_feasible = true;
+  for (std::size_t i = 0; i < L; ++i) {
+    requests[i].sinr_db = link_sinr_[i];
+    all_feasible &= link_sinr_[i] >= gamma_db_;
+  }
+  int successes = 0;
+  for (Request& request : requests) {
+    request.success = config_.association == AssociationRule::joint ? all_feasible : request.sinr_db >= gamma_db_;
+    successes += request.success;
+  }
+  return successes;
+}
+
 StepView UavbsEnv::step(std::span<const int> actions) {
   if (terminated_ || truncated_) throw Error("uavbs: step() after the episode ended; call reset()");
   check_joint_action(spec_, masks_, actions, step_);
@@ -601,55 +706,28 @@ StepView UavbsEnv::step(std::span<const int> actions) {
   if (potential_shaping)
     for (int m = 0; m < M; ++m) potential_before_[m] = potential(m);
 
-  // 1. Requests at the current positions; requests outside C_m (flat space) are dropped, and the
-  // wrong mode costs zeta2. Duplicates: the higher SNR keeps the request (ties: lower index).
-  last_requests_.clear();
+  // 1. The wrong mode costs zeta2 (flat space: a movement while C_m is non-empty, or a request
+  // outside C_m, which is dropped).
   for (int m = 0; m < M; ++m) {
     RewardTerms& terms = last_terms_[m];
     terms = RewardTerms{};
     served_now_[m] = 0;
     const int action = actions[m];
-    const bool association_mode = candidate_count_[m] > 0;
-    if (action >= kMoveActionCount) {
-      const int user = action - kMoveActionCount;
-      if (!is_candidate(m, user)) {  // flat space only (dual masks it)
-        terms.zeta2 = config_.zeta2;
-        continue;
-      }
-      const int other = request_of_user_[user];
-      if (other >= 0) {
-        Request& kept = last_requests_[other];
-        if (snr_db(m, user) > snr_db(kept.uav, user)) kept.uav = m;  // ties keep the lower index
-        continue;
-      }
-      request_of_user_[user] = static_cast<int>(last_requests_.size());
-      last_requests_.push_back({m, user, 0.0, false});
-    } else if (flat && association_mode) {
-      terms.zeta2 = config_.zeta2;
-    }
+    const bool wrong_request = action >= kMoveActionCount && !is_candidate(m, action - kMoveActionCount);
+    if (wrong_request || (flat && action < kMoveActionCount && candidate_count_[m] > 0)) terms.zeta2 = config_.zeta2;
   }
-  // Requests in UAV order (duplicate resolution may have moved one to a later UAV).
-  std::sort(last_requests_.begin(), last_requests_.end(),
-            [](const Request& a, const Request& b) { return a.uav < b.uav; });
-
-  // 2-3. SINR of each remaining request with the others as interferers; the association rule.
-  const std::size_t L = last_requests_.size();
-  links_.resize(L);
-  link_sinr_.resize(L);
-  for (std::size_t i = 0; i < L; ++i) links_[i] = {last_requests_[i].uav, last_requests_[i].user};
-  if (L > 0) link_sinr_db(received_power_view(), links_, noise_mw_, link_sinr_);
-  bool all_feasible = true;
-  for (std::size_t i = 0; i < L; ++i) {
-    last_requests_[i].sinr_db = link_sinr_[i];
-    all_feasible &= link_sinr_[i] >= gamma_db_;
-  }
-
+  // 1-3. Requests, their SINR and the association rule.
+  const int served_now = resolve_requests(actions, -1, last_requests_);
+  // The difference reward's counterfactual: the same slot without UAV m's request (a UAV that
+  // does not request changes nothing).
+  if (config_.common_reward == CommonReward::difference)
+    for (int m = 0; m < M; ++m)
+      served_without_[m] = actions[m] >= kMoveActionCount ? resolve_requests(actions, m, counterfactual_requests_)
+                                                          : served_now;
   // 4. Serve.
   last_served_.clear();
-  for (std::size_t i = 0; i < L; ++i) {
+  for (std::size_t i = 0; i < last_requests_.size(); ++i) {
     Request& request = last_requests_[i];
-    request_of_user_[request.user] = -1;
-    request.success = config_.association == AssociationRule::joint ? all_feasible : request.sinr_db >= gamma_db_;
     if (!request.success) continue;
     served_[request.user] = 1;
     served_by_[request.user] = request.uav;
@@ -700,13 +778,28 @@ StepView UavbsEnv::step(std::span<const int> actions) {
     RewardTerms& terms = last_terms_[m];
     if (!served_now_[m])
       terms.individual = potential_shaping ? config_.gamma * potential(m) - potential_before_[m] : potential(m);
-    terms.common = common;
+    terms.common = config_.common_reward == CommonReward::team ? common : common - served_without_[m];
     const double reward = w[0] * terms.individual + w[1] * terms.common - w[2] * terms.zeta1 - w[3] * terms.zeta2 -
                           w[4] * terms.energy - config_.time_penalty;
     rewards_[m] = static_cast<float>(reward);
     total_reward_[m] += reward;
   }
 
+  // The requests each UAV made without serving since it last served or moved (observation);
+  // cleared as well once they cover its whole candidate set, so that they never freeze.
+  if (config_.observe_request_history) {
+    const int Nmax = config_.max_users;
+    for (int m = 0; m < M; ++m) {
+      std::uint8_t* failed = failed_requests_.data() + static_cast<std::size_t>(m) * Nmax;
+      const int user = actions[m] - kMoveActionCount;
+      if (served_now_[m] || moved_[m]) std::fill(failed, failed + Nmax, std::uint8_t{0});
+      else if (user >= 0 && user < user_count_) failed[user] = 1;
+      bool covers = candidate_count_[m] > 0;
+      const std::uint8_t* cand = candidate_.data() + static_cast<std::size_t>(m) * Nmax;
+      for (int n = 0; n < user_count_ && covers; ++n) covers = !cand[n] || served_[n] || failed[n];
+      if (covers) std::fill(failed, failed + Nmax, std::uint8_t{0});
+    }
+  }
   served_cumulative_.push_back(static_cast<double>(served_count_));
   trajectory_.insert(trajectory_.end(), positions_.begin(), positions_.end());
   update_candidates_and_masks();

@@ -10,7 +10,13 @@
 // Observation per agent (eq. 29, length 6 + 3 N_max): [x, y, z] normalised over the agent's own
 // region, E_m / E0, t / T, (users served by this agent) / N, then per user slot i:
 // clip(SNR_dB / snr_scale, -1, 1) (0 when absent, served or below the sensing threshold), the
-// "observed" bit and the "candidate" bit (i in C_m). state = the M observations concatenated.
+// "observed" bit and the "candidate" bit (i in C_m). Two optional blocks follow (beyond the
+// paper, off by default): observation.leakage adds N_max entries, per unserved user the feature
+// of its largest SNR at any other flying UAV (the interference a request for it would cause
+// there); observation.request_history adds 2 N_max bits, per user "another UAV requested it in
+// the previous slot" and "this agent requested it without serving since it last served or moved"
+// (cleared as well once that covers its whole candidate set).
+// state = the M observations concatenated.
 //
 // Full-information view for non-learning baselines (CBBA, planners): dynamic_cast the
 // MultiAgentEnv to UavbsEnv and use the const accessors below. They describe the state after the
@@ -38,6 +44,15 @@ enum class LayoutMode { fixed, per_episode };
 enum class ActionSpace { dual, flat };
 enum class AssociationRule { joint, per_link };
 enum class RewardShaping { paper, potential };
+// The common term of eq. 33: the team's count (eq. 32) or a difference reward (Wolpert & Tumer):
+// the count minus the count without this UAV's request, which credits the UAV that broke a joint
+// request and leaves the optimal joint policy unchanged (the subtracted term does not depend on
+// the UAV's own action).
+enum class CommonReward { team, difference };
+// Which UAVs are in association mode in the dual space: each UAV with a candidate (per_uav), or
+// every flying UAV when each of them has one and none otherwise (all_uavs: the paper's Section
+// III, "if any UAV-BS has no connectable indoor user, all UAV-BSs will move").
+enum class AssociationModeRule { per_uav, all_uavs };
 
 inline constexpr int kHover = 0;
 inline constexpr int kMoveActionCount = 7;  // hover + 6 moves; association slots follow
@@ -71,19 +86,26 @@ struct UavbsConfig {
 
   ActionSpace action_space = ActionSpace::dual;  // action_space
   bool allow_hover_in_association = false;       // dual.allow_hover_in_association
+  AssociationModeRule mode_rule = AssociationModeRule::per_uav;  // dual.association_mode
   AssociationRule association = AssociationRule::joint;  // association.rule
 
   RewardShaping shaping = RewardShaping::paper;  // reward.shaping
   std::array<double, 5> w = {1.0, 1.0, 1.0, 1.0, 0.1};  // reward.w = [w1..w5]
   double zeta1 = 1.0;              // reward.zeta1: value of the out-of-region term
   double zeta2 = 1.0;              // reward.zeta2: value of the wrong-mode term
+  CommonReward common_reward = CommonReward::team;  // reward.common
   double time_penalty = 0.0;       // reward.time_penalty (w6)
   double gamma = 0.99;             // reward.gamma (potential shaping)
   double snr_scale_db = 60.0;      // observation.snr_scale_db (D = clip(SNR_dB / scale, -1, 1))
+  bool observe_leakage = false;    // observation.leakage
+  bool observe_request_history = false;  // observation.request_history
 
   double battery_j() const { return battery_energy_j(battery_mah, battery_v); }
   int action_count() const { return kMoveActionCount + max_users; }
-  int obs_dim() const { return 6 + 3 * max_users; }
+  // Offsets of the optional observation blocks (equal to obs_dim() when a block is off).
+  int leakage_offset() const { return 6 + 3 * max_users; }
+  int request_history_offset() const { return leakage_offset() + (observe_leakage ? max_users : 0); }
+  int obs_dim() const { return request_history_offset() + (observe_request_history ? 2 * max_users : 0); }
 
   // Reads and validates the [scenario] table; cross-key errors name the key and where it was set.
   static UavbsConfig from_params(const config::Params& params);
@@ -203,6 +225,10 @@ class UavbsEnv final : public MultiAgentEnv {
  private:
   void place_layout(std::uint64_t seed);
   void recompute_row(int uav);
+  // Steps 1-3 of a slot for `actions` with UAV `excluded`'s request left out (-1: none): the
+  // requests inside C_m, duplicates resolved, in UAV order, with their SINR and success under the
+  // association rule. Returns the number of successes. Changes no episode state.
+  int resolve_requests(std::span<const int> actions, int excluded, std::vector<Request>& requests);
   void update_candidates_and_masks();
   void write_observations();
   double potential(int uav) const;  // max D over the unserved users this UAV observes
@@ -242,7 +268,9 @@ class UavbsEnv final : public MultiAgentEnv {
 
   // Step scratch and records (reserved at construction; no allocation in step()).
   std::vector<int> last_actions_, last_served_;
-  std::vector<Request> last_requests_;
+  std::vector<Request> last_requests_, counterfactual_requests_;
+  std::vector<int> served_without_;
+  std::vector<std::uint8_t> failed_requests_;  // [M x N_max]: unsuccessful requests since the UAV last served or moved  // difference reward: successes without each UAV's request
   std::vector<Link> links_;
   std::vector<double> link_sinr_;
   std::vector<int> request_of_user_;

@@ -8,3 +8,5 @@ marl_add_test(marl_uavbs_extreme_tests SOURCES test_uavbs_extreme.cc)
 marl_add_test(marl_uavbs_eval_tests SOURCES test_uavbs_eval.cc)
 target_compile_definitions(marl_uavbs_eval_tests PRIVATE MARL_BINARY_PATH="$<TARGET_FILE:marl_cli>")
 add_dependencies(marl_uavbs_eval_tests marl_cli)
+# The main job's preset trains to full association (minutes): label "learning".
+marl_add_test(marl_uavbs_learning_tests SOURCES test_uavbs_learning.cc LABELS learning LINK marl_torch)

@@ -471,6 +471,134 @@ TEST(UavbsEnv, ObservationLayoutAndNormalisation) {
             std::vector<float>(view.observations.begin(), view.observations.end()));
 }
 
+TEST(UavbsEnv, LeakageAndRequestHistoryObservationBlocks) {
+  // The joint-rule scene: both requests at 64-QAM fail together (UAV 0's link is below 10 dB).
+  const std::string users = "35,20,1\n39,39,1\n";
+  const std::string starts = "[[45,20,2.5],[40,45,2.5]]";
+  Scene scene(users, starts, 2,
+              {"channel.sinr_threshold=64qam", "users.max_count=4", "observation.leakage=true",
+               "observation.request_history=true"});
+  UavbsEnv& env = *scene.env;
+  const int D = 6 + 3 * 4, leakage = D, previous = D + 4;
+  ASSERT_EQ(env.spec().obs_dim, D + 4 + 2 * 4);
+  ASSERT_EQ(env.spec().observation_fields.size(), 7u);
+  EXPECT_EQ(env.spec().observation_fields[5].name, "leakage");
+  EXPECT_EQ(env.spec().observation_fields[6].name, "request_history");
+  EXPECT_EQ(env.spec().observation_fields[6].offset, previous);
+  StepView view = env.reset(0);
+  auto obs = [&](int agent, int index) { return view.observations[static_cast<std::size_t>(agent) * env.spec().obs_dim + index]; };
+  for (int n = 0; n < 2; ++n) {
+    // Agent 0's leakage is the user's SNR at UAV 1, and the other way round.
+    EXPECT_FLOAT_EQ(obs(0, leakage + n), static_cast<float>(std::clamp(env.snr_db(1, n) / 60.0, -1.0, 1.0)));
+    EXPECT_FLOAT_EQ(obs(1, leakage + n), static_cast<float>(std::clamp(env.snr_db(0, n) / 60.0, -1.0, 1.0)));
+  }
+  EXPECT_NE(obs(0, leakage), obs(0, leakage + 1));
+  for (int agent = 0; agent < 2; ++agent) {
+    for (int i = 2; i < 4; ++i) EXPECT_EQ(obs(agent, leakage + i), 0.0f);  // padding slots
+    for (int i = 0; i < 8; ++i) EXPECT_EQ(obs(agent, previous + i), 0.0f);  // nothing before the first slot
+  }
+  ASSERT_TRUE(env.is_candidate(0, 0));
+  ASSERT_TRUE(env.is_candidate(1, 1));
+  view = env.step(std::vector<int>{7, 8});
+  ASSERT_TRUE(env.last_served().empty());
+  // Agent 0 sees that UAV 1 requested user 1 and that its own request for user 0 failed.
+  EXPECT_EQ(obs(0, previous + 0), 0.0f);
+  EXPECT_EQ(obs(0, previous + 1), 1.0f);
+  EXPECT_EQ(obs(0, previous + 4 + 0), 1.0f);
+  EXPECT_EQ(obs(0, previous + 4 + 1), 0.0f);
+  EXPECT_EQ(obs(1, previous + 0), 1.0f);
+  EXPECT_EQ(obs(1, previous + 1), 0.0f);
+  EXPECT_EQ(obs(1, previous + 4 + 0), 0.0f);
+  EXPECT_EQ(obs(1, previous + 4 + 1), 1.0f);
+  // The same failure again changes nothing; then both request user 1: UAV 1 hears it better and
+  // serves it (its marks clear), UAV 0 loses the duplicate, and its unsuccessful requests now
+  // cover every user it could still serve, so its marks clear too.
+  ASSERT_TRUE(env.is_candidate(0, 1));
+  ASSERT_TRUE(env.is_candidate(1, 0));
+  view = env.step(std::vector<int>{7, 8});
+  EXPECT_EQ(obs(0, previous + 4 + 0), 1.0f);
+  EXPECT_EQ(obs(1, previous + 4 + 1), 1.0f);
+  ASSERT_GT(env.snr_db(1, 1), env.snr_db(0, 1));
+  view = env.step(std::vector<int>{8, 8});
+  ASSERT_EQ(std::vector<int>(env.last_served().begin(), env.last_served().end()), (std::vector<int>{1}));
+  for (int agent = 0; agent < 2; ++agent)
+    for (int i = 0; i < 4; ++i) EXPECT_EQ(obs(agent, previous + 4 + i), 0.0f) << agent << " " << i;
+  EXPECT_EQ(obs(1, previous + 1), 1.0f);  // UAV 0 requested user 1 in this slot
+  // A served user: no leakage (it no longer transmits), and a success is not a failure.
+  Scene alone(users, starts, 2,
+              {"channel.sinr_threshold=64qam", "users.max_count=4", "observation.leakage=true",
+               "observation.request_history=true", "dual.allow_hover_in_association=true"});
+  view = alone.env->step(std::vector<int>{0, 8});
+  ASSERT_EQ(alone.env->served()[1], 1);
+  const int stride = alone.env->spec().obs_dim;
+  EXPECT_EQ(view.observations[leakage + 1], 0.0f);
+  EXPECT_NE(view.observations[leakage + 0], 0.0f);
+  EXPECT_EQ(view.observations[previous + 1], 1.0f);             // agent 0: UAV 1 requested user 1
+  EXPECT_EQ(view.observations[stride + previous + 4 + 1], 0.0f);  // agent 1 served it
+  // reset() clears the previous slot.
+  view = alone.env->reset(0);
+  for (int i = 0; i < 8; ++i) EXPECT_EQ(view.observations[previous + i], 0.0f);
+}
+
+TEST(UavbsEnv, DifferenceRewardCreditsTheRequestThatBrokeTheJointAssociation) {
+  // The joint-rule scene: UAV 1's link alone would succeed at 64-QAM, UAV 0's alone too, but
+  // together UAV 0's falls below 10 dB and neither is served.
+  const std::string users = "35,20,1\n39,39,1\n", starts = "[[45,20,2.5],[40,45,2.5]]";
+  const std::vector<std::string> sets = {"channel.sinr_threshold=64qam", "dual.allow_hover_in_association=true",
+                                         "reward.w=[0,1,0,0,0]"};
+  auto difference = sets;
+  difference.push_back("reward.common=difference");
+  Scene team(users, starts, 2, sets), credit(users, starts, 2, difference);
+  for (Scene* scene : {&team, &credit}) {
+    scene->env->step(std::vector<int>{7, 8});
+    ASSERT_TRUE(scene->env->last_served().empty());
+  }
+  // Team: nobody served, 0 for both. Difference: without either request the other would have
+  // been served, so each request cost the team one user.
+  EXPECT_EQ(team.env->last_reward_terms()[0].common, 0.0);
+  EXPECT_EQ(credit.env->last_reward_terms()[0].common, -1.0);
+  EXPECT_EQ(credit.env->last_reward_terms()[1].common, -1.0);
+  EXPECT_FLOAT_EQ(credit.env->last_rewards()[0], -1.0f);
+  // One request alone succeeds: +1 to the UAV that served, 0 to the one that hovered (the team
+  // reward gives both 1).
+  Scene team_alone(users, starts, 2, sets), credit_alone(users, starts, 2, difference);
+  for (Scene* scene : {&team_alone, &credit_alone}) {
+    scene->env->step(std::vector<int>{7, 0});
+    ASSERT_EQ(scene->env->last_served().size(), 1u);
+  }
+  EXPECT_EQ(team_alone.env->last_reward_terms()[1].common, 1.0);
+  EXPECT_EQ(credit_alone.env->last_reward_terms()[0].common, 1.0);
+  EXPECT_EQ(credit_alone.env->last_reward_terms()[1].common, 0.0);
+  // The counterfactual changes no state: the two envs agree on everything but the common term.
+  EXPECT_EQ(std::vector<std::uint8_t>(team.env->served().begin(), team.env->served().end()),
+            std::vector<std::uint8_t>(credit.env->served().begin(), credit.env->served().end()));
+  ASSERT_EQ(credit.env->last_requests().size(), 2u);
+  EXPECT_DOUBLE_EQ(credit.env->last_requests()[0].sinr_db, team.env->last_requests()[0].sinr_db);
+}
+
+TEST(UavbsEnv, AllUavsModeMovesEveryUavWhenOneHasNoCandidate) {
+  // UAV 0 has a candidate, UAV 1 none: per_uav puts UAV 0 in association mode, all_uavs moves both.
+  const std::string users = "39,20,1\n5,5,46\n", starts = "[[45,20,2.5],[20,60,47.5]]";
+  const std::vector<std::string> sets = {"channel.sinr_threshold_db=55", "users.max_count=5"};
+  Scene per_uav(users, starts, 2, sets);
+  ASSERT_TRUE(per_uav.env->is_candidate(0, 0));
+  ASSERT_EQ(legal_actions(*per_uav.env, 0), (std::vector<int>{7}));
+  auto all_sets = sets;
+  all_sets.push_back("dual.association_mode=all_uavs");
+  Scene all(users, starts, 2, all_sets);
+  const std::vector<int> moves = {0, 1, 2, 3, 4, 5, 6};
+  EXPECT_TRUE(all.env->is_candidate(0, 0));  // still a candidate, but every UAV moves
+  EXPECT_EQ(legal_actions(*all.env, 0), moves);
+  EXPECT_EQ(legal_actions(*all.env, 1), moves);
+  // When every UAV has a candidate both rules put every UAV in association mode.
+  Scene both("35,20,1\n39,39,1\n", "[[45,20,2.5],[40,45,2.5]]", 2, {"dual.association_mode=all_uavs"});
+  for (int m = 0; m < 2; ++m)
+    for (int action : legal_actions(*both.env, m)) EXPECT_GE(action, kMoveActionCount);
+  // The rule belongs to the dual space.
+  EXPECT_THAT(error_of([] { make_env({"action_space=flat", "dual.association_mode=all_uavs"}); }),
+              HasSubstr("dual.association_mode"));
+}
+
 TEST(UavbsEnv, CheckEnvironmentPassesForDefaultAndWallsPresets) {
   for (const char* preset : {"configs/uavbs/default.toml", "configs/uavbs/walls.toml",
                              "configs/uavbs/layout_file.toml"}) {
