@@ -1,0 +1,77 @@
+#!/usr/bin/env python3
+"""The flagship targets per cell from a sweep's results.csv (docs/reproducing.md, "The flagship grid").
+
+For each (N, threshold) cell: how many training seeds of the learner reached full association in
+their final greedy evaluation, the learner's and the planner's mean slots to full association
+over the seeds that got there, their ratio, the paper's figure where it gives one, and whether
+the issue's target holds (every seed full, slots no more than the paper's, within 1.5x of the
+planner). Reads only the standard library.
+
+    scripts/flagship_table.py docs/results/flagship_cpu.csv [--learner proposed_cpu] [--reference planner]
+"""
+import argparse
+import csv
+import math
+import sys
+from collections import defaultdict
+
+# The paper's slots to full association (Fig. 11), where its text gives them.
+PAPER_SLOTS = {(20, -4.4): 9.0, (40, -4.4): 16.0, (40, 10.0): 23.0}
+
+
+def preset_of(row):
+    return row["run"].split("__")[0]
+
+
+def number(text):
+    try:
+        value = float(text)
+    except (TypeError, ValueError):
+        return math.nan
+    return value
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("results", help="a sweep's results.csv")
+    parser.add_argument("--learner", default="proposed_cpu", help="preset (run name prefix) of the learner")
+    parser.add_argument("--reference", default="planner", help="preset of the reference for the 1.5x target")
+    args = parser.parse_args()
+    try:
+        with open(args.results, newline="") as handle:
+            rows = list(csv.DictReader(handle))
+    except OSError as error:
+        sys.exit(f"flagship_table: {args.results}: {error.strerror}")
+    needed = ("run", "scenario.users.count", "scenario.channel.sinr_threshold_db", "full_association_mean",
+              "steps_to_full_mean", "connection_ratio_mean")
+    if not rows or any(column not in rows[0] for column in needed):
+        sys.exit(f"flagship_table: {args.results}: needs the columns {', '.join(needed)}")
+
+    cells = defaultdict(lambda: defaultdict(list))
+    for row in rows:
+        cell = (int(row["scenario.users.count"]), float(row["scenario.channel.sinr_threshold_db"]))
+        cells[cell][preset_of(row)].append(row)
+
+    print(f"| N | threshold, dB | seeds with full association | {args.learner} slots | {args.reference} slots "
+          "| ratio | paper's slots | connection % | target met |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for cell in sorted(cells):
+        learner, reference = cells[cell].get(args.learner, []), cells[cell].get(args.reference, [])
+        if not learner or not reference:
+            continue
+        full = sum(number(r["full_association_mean"]) == 1.0 for r in learner)
+        slots = [number(r["steps_to_full_mean"]) for r in learner if number(r["full_association_mean"]) == 1.0]
+        reference_slots = [number(r["steps_to_full_mean"]) for r in reference
+                           if number(r["full_association_mean"]) == 1.0]
+        mean = sum(slots) / len(slots) if slots else math.nan
+        reference_mean = sum(reference_slots) / len(reference_slots) if reference_slots else math.nan
+        ratio = mean / reference_mean if slots and reference_slots else math.nan
+        paper = PAPER_SLOTS.get(cell)
+        connection = 100.0 * sum(number(r["connection_ratio_mean"]) for r in learner) / len(learner)
+        met = full == len(learner) and ratio <= 1.5 and (paper is None or mean <= paper)
+        print(f"| {cell[0]} | {cell[1]:g} | {full} of {len(learner)} | {mean:.1f} | {reference_mean:.1f} | "
+              f"{ratio:.2f} | {paper if paper is not None else '-'} | {connection:.1f} | {'yes' if met else 'no'} |")
+
+
+if __name__ == "__main__":
+    main()
