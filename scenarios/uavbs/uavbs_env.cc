@@ -99,6 +99,9 @@ const config::Schema& uavbs_schema() {
                    "dual space: \"per_uav\": each UAV with a candidate associates; \"all_uavs\": all flying UAVs "
                    "associate when each has a candidate, else all move (the paper's Section III)")
           .one_of({"per_uav", "all_uavs"}),
+      param_bool("dual.repeat_failed_requests", true,
+                 "dual space: false masks the users a UAV requested without serving since it last served or moved "
+                 "(until they cover its candidate set)"),
       param_string("association.rule", "joint", "\"joint\": all requests succeed or none (C3); \"per_link\"")
           .one_of({"joint", "per_link"}),
       // reward
@@ -318,6 +321,9 @@ UavbsConfig UavbsConfig::from_params(const config::Params& params) {
   c.allow_hover_in_association = params.get_bool("dual.allow_hover_in_association");
   c.mode_rule = params.get_string("dual.association_mode") == "per_uav" ? AssociationModeRule::per_uav
                                                                         : AssociationModeRule::all_uavs;
+  c.repeat_failed_requests = params.get_bool("dual.repeat_failed_requests");
+  if (c.action_space == ActionSpace::flat && !c.repeat_failed_requests)
+    params.fail("dual.repeat_failed_requests", "applies to action_space = \"dual\" only; the flat space masks no request");
   if (c.action_space == ActionSpace::flat && c.mode_rule != AssociationModeRule::per_uav)
     params.fail("dual.association_mode", "applies to action_space = \"dual\" only; the flat space has no modes");
   c.association = params.get_string("association.rule") == "joint" ? AssociationRule::joint : AssociationRule::per_link;
@@ -513,6 +519,15 @@ void UavbsEnv::update_candidates_and_masks() {
       std::fill(cand, cand + N, std::uint8_t{0});
     }
     candidate_count_[m] = count;
+    if (config_.tracks_failed_requests()) {
+      // The no-repeat masks must leave a candidate: failed requests that cover the new candidate
+      // set are forgotten (step() has done so for the previous set; this catches a set that
+      // shrank onto them).
+      std::uint8_t* failed = failed_requests_.data() + static_cast<std::size_t>(m) * Nmax;
+      bool covers = count > 0;
+      for (int n = 0; n < N && covers; ++n) covers = !cand[n] || failed[n];
+      if (covers) std::fill(failed, failed + Nmax, std::uint8_t{0});
+    }
   }
   const bool dual = config_.action_space == ActionSpace::dual;
   // all_uavs: association mode only when every flying UAV has a candidate.
@@ -536,7 +551,15 @@ void UavbsEnv::update_candidates_and_masks() {
       mask[kHover] = 1;
     }
     if (dual) {
-      if (association_mode) std::copy(cand, cand + user_count_, mask + kMoveActionCount);
+      if (association_mode) {
+        std::copy(cand, cand + user_count_, mask + kMoveActionCount);
+        // dual.repeat_failed_requests = false: not the users this UAV failed with since it last
+        // served or moved (at least one candidate is left: see the clearing above).
+        if (!config_.repeat_failed_requests) {
+          const std::uint8_t* failed = failed_requests_.data() + static_cast<std::size_t>(m) * Nmax;
+          for (int n = 0; n < user_count_; ++n) mask[kMoveActionCount + n] &= static_cast<std::uint8_t>(!failed[n]);
+        }
+      }
     } else {
       std::fill(mask + kMoveActionCount, mask + kMoveActionCount + user_count_, std::uint8_t{1});
     }
@@ -785,15 +808,16 @@ StepView UavbsEnv::step(std::span<const int> actions) {
     total_reward_[m] += reward;
   }
 
-  // The requests each UAV made without serving since it last served or moved (observation);
-  // cleared as well once they cover its whole candidate set, so that they never freeze.
-  if (config_.observe_request_history) {
+  // The requests each UAV made without serving since it last served or moved (the request
+  // history and the no-repeat masks).
+  if (config_.tracks_failed_requests()) {
     const int Nmax = config_.max_users;
     for (int m = 0; m < M; ++m) {
       std::uint8_t* failed = failed_requests_.data() + static_cast<std::size_t>(m) * Nmax;
       const int user = actions[m] - kMoveActionCount;
       if (served_now_[m] || moved_[m]) std::fill(failed, failed + Nmax, std::uint8_t{0});
       else if (user >= 0 && user < user_count_) failed[user] = 1;
+      // Forgotten once they cover the slot's candidate set (the users it could have asked for).
       bool covers = candidate_count_[m] > 0;
       const std::uint8_t* cand = candidate_.data() + static_cast<std::size_t>(m) * Nmax;
       for (int n = 0; n < user_count_ && covers; ++n) covers = !cand[n] || served_[n] || failed[n];

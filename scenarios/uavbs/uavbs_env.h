@@ -87,6 +87,7 @@ struct UavbsConfig {
   ActionSpace action_space = ActionSpace::dual;  // action_space
   bool allow_hover_in_association = false;       // dual.allow_hover_in_association
   AssociationModeRule mode_rule = AssociationModeRule::per_uav;  // dual.association_mode
+  bool repeat_failed_requests = true;             // dual.repeat_failed_requests
   AssociationRule association = AssociationRule::joint;  // association.rule
 
   RewardShaping shaping = RewardShaping::paper;  // reward.shaping
@@ -102,6 +103,8 @@ struct UavbsConfig {
 
   double battery_j() const { return battery_energy_j(battery_mah, battery_v); }
   int action_count() const { return kMoveActionCount + max_users; }
+  // Whether the environment keeps each UAV's failed requests (request history, no-repeat masks).
+  bool tracks_failed_requests() const { return observe_request_history || !repeat_failed_requests; }
   // Offsets of the optional observation blocks (equal to obs_dim() when a block is off).
   int leakage_offset() const { return 6 + 3 * max_users; }
   int request_history_offset() const { return leakage_offset() + (observe_leakage ? max_users : 0); }

@@ -576,6 +576,34 @@ TEST(UavbsEnv, DifferenceRewardCreditsTheRequestThatBrokeTheJointAssociation) {
   EXPECT_DOUBLE_EQ(credit.env->last_requests()[0].sinr_db, team.env->last_requests()[0].sinr_db);
 }
 
+TEST(UavbsEnv, NoRepeatMasksTheUsersAUavFailedWithUntilTheyCoverItsCandidates) {
+  // The joint-rule scene: both UAVs have both users as candidates; (7, 8) fails at 64-QAM.
+  const std::string users = "35,20,1\n39,39,1\n", starts = "[[45,20,2.5],[40,45,2.5]]";
+  Scene scene(users, starts, 2, {"channel.sinr_threshold=64qam", "dual.repeat_failed_requests=false"});
+  UavbsEnv& env = *scene.env;
+  ASSERT_EQ(legal_actions(env, 0), (std::vector<int>{7, 8}));
+  env.step(std::vector<int>{7, 8});
+  ASSERT_TRUE(env.last_served().empty());
+  EXPECT_EQ(legal_actions(env, 0), (std::vector<int>{8}));
+  EXPECT_EQ(legal_actions(env, 1), (std::vector<int>{7}));
+  EXPECT_THROW(env.step(std::vector<int>{7, 7}), IllegalActionError);
+  // The default repeats freely.
+  Scene repeat(users, starts, 2, {"channel.sinr_threshold=64qam"});
+  repeat.env->step(std::vector<int>{7, 8});
+  EXPECT_EQ(legal_actions(*repeat.env, 0), (std::vector<int>{7, 8}));
+  // Both swap users and fail again: each UAV has now failed with every candidate, so both
+  // users are allowed again (the masks never empty a candidate set).
+  std::vector<double> sinr(2);
+  link_sinr_db(env.received_power_view(), std::vector<Link>{{0, 1}, {1, 0}}, env.noise_mw(), sinr);
+  ASSERT_LT(std::min(sinr[0], sinr[1]), 10.0);
+  env.step(std::vector<int>{8, 7});
+  ASSERT_TRUE(env.last_served().empty());
+  EXPECT_EQ(legal_actions(env, 0), (std::vector<int>{7, 8}));
+  EXPECT_EQ(legal_actions(env, 1), (std::vector<int>{7, 8}));
+  EXPECT_THAT(error_of([] { make_env({"action_space=flat", "dual.repeat_failed_requests=false"}); }),
+              HasSubstr("dual.repeat_failed_requests"));
+}
+
 TEST(UavbsEnv, AllUavsModeMovesEveryUavWhenOneHasNoCandidate) {
   // UAV 0 has a candidate, UAV 1 none: per_uav puts UAV 0 in association mode, all_uavs moves both.
   const std::string users = "39,20,1\n5,5,46\n", starts = "[[45,20,2.5],[20,60,47.5]]";
