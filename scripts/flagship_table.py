@@ -7,7 +7,9 @@ over the seeds that got there, their ratio, the paper's figure where it gives on
 the issue's target holds (every seed full, slots no more than the paper's, within 1.5x of the
 planner). Reads only the standard library.
 
-    scripts/flagship_table.py docs/results/flagship_cpu.csv [--learner proposed_cpu] [--reference planner]
+    scripts/flagship_table.py docs/results/flagship_cpu.csv [MORE.csv ...] [--learner proposed_cpu] [--reference planner]
+
+Several files are read as one (for a learner of another sweep on the same seeds and cells).
 """
 import argparse
 import csv
@@ -33,19 +35,22 @@ def number(text):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("results", help="a sweep's results.csv")
+    parser.add_argument("results", nargs="+", help="sweeps' results.csv files")
     parser.add_argument("--learner", default="proposed_cpu", help="preset (run name prefix) of the learner")
     parser.add_argument("--reference", default="planner", help="preset of the reference for the 1.5x target")
     args = parser.parse_args()
-    try:
-        with open(args.results, newline="") as handle:
-            rows = list(csv.DictReader(handle))
-    except OSError as error:
-        sys.exit(f"flagship_table: {args.results}: {error.strerror}")
     needed = ("run", "scenario.users.count", "scenario.channel.sinr_threshold_db", "full_association_mean",
               "steps_to_full_mean", "connection_ratio_mean")
-    if not rows or any(column not in rows[0] for column in needed):
-        sys.exit(f"flagship_table: {args.results}: needs the columns {', '.join(needed)}")
+    rows = []
+    for path in args.results:
+        try:
+            with open(path, newline="") as handle:
+                file_rows = list(csv.DictReader(handle))
+        except OSError as error:
+            sys.exit(f"flagship_table: {path}: {error.strerror}")
+        if not file_rows or any(column not in file_rows[0] for column in needed):
+            sys.exit(f"flagship_table: {path}: needs the columns {', '.join(needed)}")
+        rows += file_rows
 
     cells = defaultdict(lambda: defaultdict(list))
     for row in rows:
