@@ -46,8 +46,8 @@ enum class AssociationRule { joint, per_link };
 enum class RewardShaping { paper, potential };
 // The common term of eq. 33: the team's count (eq. 32) or a difference reward (Wolpert & Tumer):
 // the count minus the count without this UAV's request, which credits the UAV that broke a joint
-// request and leaves the optimal joint policy unchanged (the subtracted term does not depend on
-// the UAV's own action).
+// request; within a slot a UAV's best action is unchanged (the subtracted term does not depend
+// on the UAV's own action).
 enum class CommonReward { team, difference };
 // Which UAVs are in association mode in the dual space: each UAV with a candidate (per_uav), or
 // every flying UAV when each of them has one and none otherwise (all_uavs: the paper's Section
