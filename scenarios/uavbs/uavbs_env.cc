@@ -499,6 +499,14 @@ double UavbsEnv::potential(int uav) const {
   return any ? feature(best) : 0.0;
 }
 
+void UavbsEnv::forget_failures_covering(int uav, const std::uint8_t* candidates, int candidate_count,
+                                        const std::uint8_t* served) {
+  std::uint8_t* failed = failed_requests_of(uav);
+  bool covers = candidate_count > 0;
+  for (int n = 0; n < user_count_ && covers; ++n) covers = !candidates[n] || (served && served[n]) || failed[n];
+  if (covers) std::fill(failed, failed + config_.max_users, std::uint8_t{0});
+}
+
 void UavbsEnv::update_candidates_and_masks() {
   const int Nmax = config_.max_users, A = action_count_;
   for (int m = 0; m < uav_count_; ++m) {
@@ -523,10 +531,7 @@ void UavbsEnv::update_candidates_and_masks() {
       // The no-repeat masks must leave a candidate: failed requests that cover the new candidate
       // set are forgotten (step() has done so for the previous set; this catches a set that
       // shrank onto them).
-      std::uint8_t* failed = failed_requests_.data() + static_cast<std::size_t>(m) * Nmax;
-      bool covers = count > 0;
-      for (int n = 0; n < N && covers; ++n) covers = !cand[n] || failed[n];
-      if (covers) std::fill(failed, failed + Nmax, std::uint8_t{0});
+      forget_failures_covering(m, cand, count, nullptr);
     }
   }
   const bool dual = config_.action_space == ActionSpace::dual;
@@ -556,7 +561,7 @@ void UavbsEnv::update_candidates_and_masks() {
         // dual.repeat_failed_requests = false: not the users this UAV failed with since it last
         // served or moved (at least one candidate is left: see the clearing above).
         if (!config_.repeat_failed_requests) {
-          const std::uint8_t* failed = failed_requests_.data() + static_cast<std::size_t>(m) * Nmax;
+          const std::uint8_t* failed = failed_requests_of(m);
           for (int n = 0; n < user_count_; ++n) mask[kMoveActionCount + n] &= static_cast<std::uint8_t>(!failed[n]);
         }
       }
@@ -617,7 +622,7 @@ void UavbsEnv::write_observations() {
           if (k != m && user >= 0 && user < N) others_requested[user] = 1.0f;
         }
       }
-      const std::uint8_t* failed = failed_requests_.data() + static_cast<std::size_t>(m) * Nmax;
+      const std::uint8_t* failed = failed_requests_of(m);
       for (int n = 0; n < N; ++n) own_failed[n] = static_cast<float>(failed[n]);
     }
   }
@@ -813,15 +818,13 @@ StepView UavbsEnv::step(std::span<const int> actions) {
   if (config_.tracks_failed_requests()) {
     const int Nmax = config_.max_users;
     for (int m = 0; m < M; ++m) {
-      std::uint8_t* failed = failed_requests_.data() + static_cast<std::size_t>(m) * Nmax;
+      std::uint8_t* failed = failed_requests_of(m);
       const int user = actions[m] - kMoveActionCount;
       if (served_now_[m] || moved_[m]) std::fill(failed, failed + Nmax, std::uint8_t{0});
       else if (user >= 0 && user < user_count_) failed[user] = 1;
       // Forgotten once they cover the slot's candidate set (the users it could have asked for).
-      bool covers = candidate_count_[m] > 0;
-      const std::uint8_t* cand = candidate_.data() + static_cast<std::size_t>(m) * Nmax;
-      for (int n = 0; n < user_count_ && covers; ++n) covers = !cand[n] || served_[n] || failed[n];
-      if (covers) std::fill(failed, failed + Nmax, std::uint8_t{0});
+      forget_failures_covering(m, candidate_.data() + static_cast<std::size_t>(m) * Nmax, candidate_count_[m],
+                               served_.data());
     }
   }
   served_cumulative_.push_back(static_cast<double>(served_count_));

@@ -232,6 +232,14 @@ class UavbsEnv final : public MultiAgentEnv {
   // requests inside C_m, duplicates resolved, in UAV order, with their SINR and success under the
   // association rule. Returns the number of successes. Changes no episode state.
   int resolve_requests(std::span<const int> actions, int excluded, std::vector<Request>& requests);
+  // UAV `uav`'s row of failed_requests_ (N_max entries).
+  std::uint8_t* failed_requests_of(int uav) {
+    return failed_requests_.data() + static_cast<std::size_t>(uav) * config_.max_users;
+  }
+  // Forgets the UAV's failed requests once they cover `candidates` (its candidate bits, with
+  // `candidate_count` set; users marked in `served`, when given, count as covered).
+  void forget_failures_covering(int uav, const std::uint8_t* candidates, int candidate_count,
+                                const std::uint8_t* served);
   void update_candidates_and_masks();
   void write_observations();
   double potential(int uav) const;  // max D over the unserved users this UAV observes
