@@ -67,9 +67,11 @@ function(marl_add_test name)
     add_dependencies(marl_unit_tests ${name})
   endif()
   include(GoogleTest)
+  # A GTEST_SKIP shows as "Skipped" in ctest rather than as a pass, and
+  # scripts/check_test_results.py fails the README's test command on any skip.
   gtest_discover_tests(${name}
     WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
-    PROPERTIES LABELS "${labels}" ENVIRONMENT "OMP_WAIT_POLICY=PASSIVE"
+    PROPERTIES LABELS "${labels}" ENVIRONMENT "OMP_WAIT_POLICY=PASSIVE" SKIP_REGULAR_EXPRESSION "\\[  SKIPPED \\]"
     DISCOVERY_TIMEOUT 60)
 endfunction()
 

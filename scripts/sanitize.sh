@@ -34,12 +34,17 @@ export LSAN_OPTIONS="suppressions=$root/tests/sanitizer/lsan.supp:print_suppress
 export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
 
 # -O1 instead of Release's -O3: the level the sanitizers' documentation suggests (precise
-# reports, tests fast enough), and less compile time for a build that CI starts cold.
+# reports, tests fast enough), and less compile time for a build that CI starts cold. Without
+# -DNDEBUG, unlike every other build: this is the run in which marl's assert() checks hold.
 scripts/install_deps.sh  # a no-op when the packages are there (after scripts/test.sh, in .ci/run)
-cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release "-DCMAKE_CXX_FLAGS_RELEASE=-O1 -DNDEBUG" -DMARL_SANITIZE=ON \
+cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release "-DCMAKE_CXX_FLAGS_RELEASE=-O1" -DMARL_SANITIZE=ON \
   -DMARL_BUILD_BENCHMARKS=OFF
 # Only what the unit tests need (marl_unit_tests depends on every test executable labelled
 # "unit", which depend on the marl binary and the example plugin).
 cmake --build "$build" -j"$(nproc)" --target marl_unit_tests
 # Sanitized tests use 2-3x the memory and time: one test per core, each given 30 minutes.
-ctest --test-dir "$build" -L unit --output-on-failure -j"$(nproc)" --timeout 1800 "$@"
+# With no extra arguments (CI), every unit test must pass, none skipped (scripts/check_test_results.py).
+junit="$(realpath "$build")/ctest-results.xml"
+ctest --test-dir "$build" -L unit --output-on-failure -j"$(nproc)" --timeout 1800 --no-tests=error \
+  --output-junit "$junit" "$@"
+if [[ $# -eq 0 ]]; then scripts/check_test_results.py "$build" "$junit" unit; fi

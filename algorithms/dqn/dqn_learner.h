@@ -74,6 +74,8 @@ class DqnLearner final : public Learner {
   double epsilon() const;
   double beta() const;
   const ReplayBuffer<Sampler>& buffer() const { return buffer_; }
+  // The slots and importance weights of the latest update's minibatch.
+  const SampledIndices& last_sample() const { return indices_; }
   nn::BatchedMlp& online() { return online_; }
   nn::BatchedMlp& target() { return target_; }
 

@@ -5,6 +5,8 @@
 
 #include <cmath>
 #include <map>
+#include <stdexcept>
+#include <type_traits>
 #include <nlohmann/json.hpp>
 
 #include "framework/core/error.h"
@@ -16,13 +18,17 @@ namespace fs = std::filesystem;
 
 namespace {
 
+// An open SQLite database; the statements it prepares are finalized when it closes.
 class Database {
  public:
   Database(const fs::path& path, int flags) : path_(path) {
     if (sqlite3_open_v2(path.c_str(), &db_, flags, nullptr) != SQLITE_OK)
       throw Error(path.string() + ": cannot open the results store: " + sqlite3_errmsg(db_));
   }
-  ~Database() { sqlite3_close(db_); }
+  ~Database() {
+    for (sqlite3_stmt* statement : statements_) sqlite3_finalize(statement);
+    sqlite3_close(db_);
+  }
   void exec(const std::string& sql) {
     char* message = nullptr;
     if (sqlite3_exec(db_, sql.c_str(), nullptr, nullptr, &message) != SQLITE_OK) {
@@ -35,6 +41,7 @@ class Database {
     sqlite3_stmt* statement = nullptr;
     if (sqlite3_prepare_v2(db_, sql.c_str(), -1, &statement, nullptr) != SQLITE_OK)
       throw Error(path_.string() + ": " + sqlite3_errmsg(db_));
+    statements_.push_back(statement);  // finalized with the database
     return statement;
   }
   void step_and_reset(sqlite3_stmt* statement) {
@@ -46,6 +53,7 @@ class Database {
  private:
   fs::path path_;
   sqlite3* db_ = nullptr;
+  std::vector<sqlite3_stmt*> statements_;
 };
 
 void bind_value(sqlite3_stmt* s, int i, const std::string& v) { sqlite3_bind_text(s, i, v.c_str(), -1, SQLITE_TRANSIENT); }
@@ -57,15 +65,24 @@ void bind_value(sqlite3_stmt* s, int i, std::int64_t v) { sqlite3_bind_int64(s, 
 
 double json_number(const nlohmann::json& value) { return value.is_number() ? value.get<double>() : NAN; }
 
-}  // namespace
+// A number of a run's eval.csv, or an Error naming the file, the column and the text.
+template <typename Number>
+Number csv_number(const fs::path& file, const std::string& column, const std::string& text) {
+  try {
+    std::size_t used = 0;
+    const Number value = std::is_integral_v<Number> ? static_cast<Number>(std::stoll(text, &used))
+                                                    : static_cast<Number>(std::stod(text, &used));
+    if (used == text.size()) return value;
+  } catch (const std::logic_error&) {  // std::invalid_argument, std::out_of_range
+  }
+  throw Error(file.string() + ": column " + column + ": expected a number, got '" + text + "'");
+}
 
-int write_results_store(const Sweep& sweep) {
-  const fs::path final_path = sweep.folder / "results.sqlite";
-  const fs::path temporary = final_path.string() + ".tmp." + std::to_string(::getpid());
-  fs::remove(temporary);
+// Fills a new results store at `path` with the sweep's finished runs; returns how many.
+int fill_results_store(const fs::path& path, const Sweep& sweep) {
   int stored = 0;
   {
-    Database db(temporary, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE);
+    Database db(path, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE);
     db.exec(
         "CREATE TABLE runs(run TEXT PRIMARY KEY, config TEXT, algorithm TEXT, scenario TEXT, seed INTEGER,"
         " episodes INTEGER, total_steps INTEGER, wall_s REAL);"
@@ -131,23 +148,40 @@ int write_results_store(const Sweep& sweep) {
         bind_number(8, "threads");
         db.step_and_reset(inference_row);
       }
-      const TableFile all = TableFile::read_all(run.run_dir / "eval.csv");
+      const fs::path eval_csv = run.run_dir / "eval.csv";
+      const TableFile all = TableFile::read_all(eval_csv);
       for (const auto& row : all.rows()) {
         for (const auto& [column, value] : row) {
           if (column == "train_episode" || column == "eval_episode" || column == "seed") continue;
           bind_value(episode_row, 1, run.name);
-          bind_value(episode_row, 2, static_cast<std::int64_t>(std::stoll(row.at("train_episode"))));
-          bind_value(episode_row, 3, static_cast<std::int64_t>(std::stoll(row.at("eval_episode"))));
-          bind_value(episode_row, 4, static_cast<std::int64_t>(std::stoll(row.at("seed"))));
+          for (const auto& [index, key] : {std::pair{2, "train_episode"}, {3, "eval_episode"}, {4, "seed"}})
+            bind_value(episode_row, index, csv_number<std::int64_t>(eval_csv, key, row.at(key)));
           bind_value(episode_row, 5, column);
-          bind_value(episode_row, 6, value.empty() ? NAN : std::stod(value));
+          bind_value(episode_row, 6, value.empty() ? NAN : csv_number<double>(eval_csv, column, value));
           db.step_and_reset(episode_row);
         }
       }
       ++stored;
     }
-    for (auto* statement : {run_row, grid_row, metric_row, episode_row, inference_row}) sqlite3_finalize(statement);
     db.exec("COMMIT;");
+  }
+  return stored;
+}
+
+}  // namespace
+
+int write_results_store(const Sweep& sweep) {
+  // Built under a temporary name and renamed: a reader (or a failure midway, such as a run's
+  // unreadable eval.csv) never sees a half-written store, and the previous one stays whole.
+  const fs::path final_path = sweep.folder / "results.sqlite";
+  const fs::path temporary = final_path.string() + ".tmp." + std::to_string(::getpid());
+  fs::remove(temporary);
+  int stored = 0;
+  try {
+    stored = fill_results_store(temporary, sweep);
+  } catch (...) {
+    fs::remove(temporary);
+    throw;
   }
   fs::rename(temporary, final_path);
   return stored;
@@ -163,7 +197,6 @@ Grids read_grids(Database& db) {
   while (sqlite3_step(s) == SQLITE_ROW)
     grids[reinterpret_cast<const char*>(sqlite3_column_text(s, 0))].emplace_back(
         reinterpret_cast<const char*>(sqlite3_column_text(s, 1)), reinterpret_cast<const char*>(sqlite3_column_text(s, 2)));
-  sqlite3_finalize(s);
   return grids;
 }
 
@@ -195,7 +228,6 @@ std::vector<StoredResult> read_results_store(const fs::path& path) {
     result.grid = grids[result.run];
     results.push_back(std::move(result));
   }
-  sqlite3_finalize(s);
   return results;
 }
 
@@ -206,7 +238,6 @@ std::vector<StoredInference> read_inference_costs(const fs::path& path) {
   {
     sqlite3_stmt* s = db.prepare("SELECT COUNT(*) FROM sqlite_master WHERE type = 'table' AND name = 'inference'");
     const bool present = sqlite3_step(s) == SQLITE_ROW && sqlite3_column_int64(s, 0) > 0;
-    sqlite3_finalize(s);
     if (!present) return costs;  // a store from before Table VIII
   }
   Grids grids = read_grids(db);
@@ -228,7 +259,6 @@ std::vector<StoredInference> read_inference_costs(const fs::path& path) {
     cost.grid = grids[cost.run];
     costs.push_back(std::move(cost));
   }
-  sqlite3_finalize(s);
   return costs;
 }
 

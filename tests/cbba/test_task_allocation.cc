@@ -12,6 +12,7 @@
 #include "framework/core/io.h"
 #include "framework/core/registry.h"
 #include "framework/train/experiment.h"
+#include "framework/train/table_file.h"
 #include "framework/train/trainer.h"
 #include "scenarios/task_allocation/task_allocation.h"
 #include "tests/framework/test_helpers.h"
@@ -128,6 +129,8 @@ TEST(CbbaLearner, RunsEpisodesWithTheCbbaAssignmentOnEveryGraph) {
   }
 }
 
+// Through the Trainer, each final evaluation episode scores exactly what cbba::solve finds for
+// that episode's instance (rebuilt from the seed eval.csv records) on the preset's ring.
 TEST(CbbaLearner, TrainsAndEvaluatesThroughTheTrainer) {
   TempDir dir;
   TrainOptions options;
@@ -136,10 +139,24 @@ TEST(CbbaLearner, TrainsAndEvaluatesThroughTheTrainer) {
                                                       "trainer.progress=\"none\""});
   const TrainOutcome outcome = Trainer(e, options).run();
   EXPECT_TRUE(outcome.finished);
+  const TableFile eval = TableFile::read_all(options.run_dir / "eval.csv");
+  ASSERT_EQ(eval.rows().size(), 8u);
+  auto env = e.scenario->make(e.scenario_params, e.seed);
+  auto& task_env = dynamic_cast<TaskAllocationEnv&>(*env);
+  double expected_mean = 0.0;
+  for (const auto& row : eval.rows()) {
+    task_env.reset(std::stoull(row.at("seed")));
+    const auto& instance = task_env.instance();
+    const cbba::Result expected = cbba::solve(
+        instance.agents, instance.tasks, [&](int a, std::span<const int> p) { return instance.path_score(a, p); },
+        cbba::CommGraph::make(cbba::GraphKind::Ring, instance.agents), cbba::Options{.bundle_size = instance.bundle_size});
+    EXPECT_NEAR(std::stod(row.at("total_score")), expected.total_score, 1e-4) << "seed " << row.at("seed");
+    EXPECT_EQ(std::stod(row.at("collisions")), 0.0);
+    expected_mean += expected.total_score / 8.0;
+  }
   const auto summary = nlohmann::json::parse(read_text_file(options.run_dir / "summary.json"));
   const double score = summary["final_eval"]["total_score"]["mean"].get<double>();
-  EXPECT_GT(score, 0.0);
-  EXPECT_EQ(summary["final_eval"]["collisions"]["max"].get<double>(), 0.0);
+  EXPECT_NEAR(score, expected_mean, 1e-4);
   EXPECT_NEAR(summary["final_eval"]["return"]["mean"].get<double>(), score, 1e-3);
 }
 

@@ -1,12 +1,13 @@
 // The cbba and planner adapters on uavbs: legal actions through whole episodes, the planner's
 // lower bound ceil(N / M) on the slots to full association, its refusal of the forced-request
-// dual space, and a small comparison with the random learner (printed).
+// dual space, and their figures over 50 layouts against reference values and the random learner.
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <cstdio>
+#include <fmt/format.h>
 
 #include "algorithms/planner/uavbs_support.h"
 #include "framework/core/registry.h"
@@ -67,11 +68,15 @@ TEST(UavbsBaselines, StepTowardMovesAlongTheLargestDifference) {
 
 TEST(UavbsBaselines, CbbaPlaysLegalEpisodesOnEveryGraph) {
   TempDir dir;
+  // Random actions serve 85% of 20 users at -4.4 dB (ComparisonOverThresholdsAndLayouts); CBBA
+  // serves nearly all on every communication graph (a failure to reach consensus would not).
   for (const char* graph : {"full", "ring", "line"}) {
     auto e = uavbs_experiment(dir, "cbba", "users.count = 20");
     const Experiment with_graph = load_experiment(e.source, {std::string("algo.graph=\"") + graph + "\""});
-    const Outcome outcome = play(with_graph, 2);
-    EXPECT_GT(outcome.connection, 0.0) << graph;
+    const Outcome outcome = play(with_graph, 4);
+    std::printf("[uavbs] cbba on the %s graph: connection %.3f, full %d/%d\n", graph, outcome.connection, outcome.full,
+                outcome.episodes);
+    EXPECT_GE(outcome.connection, 0.95) << graph;
   }
 }
 
@@ -83,34 +88,61 @@ TEST(UavbsBaselines, PlannerNeedsToBeAbleToHold) {
   EXPECT_THAT(error_of([&] { learner->attach(*env); }), HasSubstr("allow_hover_in_association"));
 }
 
-// The comparison: N = 20 and 40 users, the three thresholds, 50 layouts each (evaluation
-// seeds 500..549 with users.layout = "per_episode"); cbba and random on the dual space, the
-// planner on the flat space. Prints connection ratio, the share of layouts fully associated and
-// the mean slots to full association, and checks the planner against ceil(N / M).
+// Reference figures over 50 layouts (evaluation seeds 500..549, users.layout = "per_episode"):
+// connection ratio, layouts fully associated, mean slots to full association. They were
+// measured with this test; both baselines are deterministic given the layout, so a change
+// beyond the tolerances below is a change of behaviour (of the adapters, of CBBA or of the
+// scenario) to explain, and then to re-measure here.
+struct Reference {
+  int users;
+  const char* threshold;
+  Outcome planner, cbba;
+};
+const Reference kReferences[] = {
+    {20, "qpsk", {1.000, 6.26, 50, 50}, {0.997, 6.88, 49, 50}},
+    {20, "16qam", {1.000, 7.42, 50, 50}, {0.917, 8.44, 39, 50}},
+    {20, "64qam", {1.000, 8.18, 50, 50}, {0.863, 8.97, 31, 50}},
+    {40, "qpsk", {1.000, 11.60, 50, 50}, {0.998, 12.69, 49, 50}},
+    {40, "16qam", {1.000, 13.34, 50, 50}, {0.947, 15.35, 37, 50}},
+    {40, "64qam", {1.000, 14.54, 50, 50}, {0.812, 16.45, 22, 50}},
+};
+
+void expect_near_reference(const char* name, const Outcome& measured, const Outcome& reference) {
+  EXPECT_NEAR(measured.connection, reference.connection, 0.02) << name;
+  EXPECT_NEAR(measured.full, reference.full, 2) << name;
+  EXPECT_NEAR(measured.steps_to_full, reference.steps_to_full, 0.5) << name;
+}
+
+// N = 20 and 40 users at the three thresholds, 50 layouts each; cbba and random on the dual
+// space, the planner on the flat space. Besides the reference figures: the planner never beats
+// its lower bound ceil(N / M), serves every layout, and CBBA sits between it and random actions.
 TEST(UavbsBaselines, ComparisonOverThresholdsAndLayouts) {
   TempDir dir;
   const int layouts = 50;
-  for (int users : {20, 40})
-    for (const char* threshold : {"qpsk", "16qam", "64qam"}) {
-      const std::string base = "users.count = " + std::to_string(users) + "\nchannel.sinr_threshold = \"" + threshold + "\"";
-      const Outcome planner = play(uavbs_experiment(dir, "planner", base + "\naction_space = \"flat\""), layouts);
-      const Outcome cbba = play(uavbs_experiment(dir, "cbba", base), layouts);
-      const Outcome random = play(uavbs_experiment(dir, "random", base), layouts);
-      const int bound = (users + 3) / 4;  // ceil(N / M), M = 4
-      auto line = [&](const char* name, const Outcome& o) {
-        std::printf("[uavbs] N=%d %-5s %-7s connection %.3f, full %2d/%d, slots to full %5.2f\n", users, threshold, name,
-                    o.connection, o.full, o.episodes, o.full ? o.steps_to_full : NAN);
-      };
-      line("planner", planner);
-      line("cbba", cbba);
-      line("random", random);
-      std::printf("[uavbs] N=%d %-5s planner slots to full %.2f vs the bound ceil(N/M) = %d\n", users, threshold,
-                  planner.full ? planner.steps_to_full : NAN, bound);
-      if (planner.full) {
-        EXPECT_GE(planner.steps_to_full, bound);
-      }
-      EXPECT_GE(planner.connection + 1e-12, random.connection) << users << " " << threshold;
-    }
+  for (const Reference& reference : kReferences) {
+    const int users = reference.users;
+    const char* threshold = reference.threshold;
+    SCOPED_TRACE(fmt::format("N = {}, {}", users, threshold));
+    const std::string base = "users.count = " + std::to_string(users) + "\nchannel.sinr_threshold = \"" + threshold + "\"";
+    const Outcome planner = play(uavbs_experiment(dir, "planner", base + "\naction_space = \"flat\""), layouts);
+    const Outcome cbba = play(uavbs_experiment(dir, "cbba", base), layouts);
+    const Outcome random = play(uavbs_experiment(dir, "random", base), layouts);
+    const int bound = (users + 3) / 4;  // ceil(N / M), M = 4
+    auto line = [&](const char* name, const Outcome& o) {
+      std::printf("[uavbs] N=%d %-5s %-7s connection %.3f, full %2d/%d, slots to full %5.2f\n", users, threshold, name,
+                  o.connection, o.full, o.episodes, o.full ? o.steps_to_full : NAN);
+    };
+    line("planner", planner);
+    line("cbba", cbba);
+    line("random", random);
+    expect_near_reference("planner", planner, reference.planner);
+    expect_near_reference("cbba", cbba, reference.cbba);
+    EXPECT_EQ(planner.full, layouts);
+    EXPECT_GE(planner.steps_to_full, bound);
+    EXPECT_GE(cbba.steps_to_full, planner.steps_to_full);
+    EXPECT_GE(planner.connection, cbba.connection);
+    EXPECT_GE(cbba.connection, random.connection + 0.1);
+  }
 }
 
 }  // namespace

@@ -105,6 +105,105 @@ TEST(DqnLearner, MaskedGreedyActionsAndSeededInitialisation) {
   }
 }
 
+// One update's loss recomputed by hand from the networks, the stored transitions and the
+// minibatch the learner drew: the sum over agents of the importance-weighted batch mean of the
+// squared TD error, whose target follows the rule (DQN: the target network's legal maximum;
+// Double DQN: the online network's legal argmax, valued by the target network). The online and
+// target networks differ and the PER weights are unequal (both checked), so an update that
+// dropped the weights or swapped the networks would give another loss.
+template <typename Rule>
+void expect_update_loss_by_hand(const std::string& rule) {
+  SCOPED_TRACE(rule);
+  EnvSpec spec;
+  spec.name = "test";
+  spec.num_agents = 2;
+  spec.obs_dim = 3;
+  spec.num_actions = 4;
+  spec.horizon = 10;
+  const int M = 2, D = 3, A = 4, batch = 6;
+  const auto params = dqn_params({"network.hidden=[8]", "replay.capacity=32", "replay.warmup=4", "batch_size=6",
+                                  "gamma=0.9", "replay.kind=\"prioritized\"", "replay.priority=\"per_agent\"",
+                                  "target_update=\"hard\"", "hard_update_every=1000", "grad_clip_norm=0",
+                                  "loss=\"mse\"", "target=\"" + rule + "\""});
+  DqnLearner<Rule, PrioritizedSampler> learner(spec, DqnConfig::from_params(params), context_with_seed(5));
+  Rng rng(11);
+  const int stored = 10;
+  for (int t = 0; t < stored; ++t) {
+    std::vector<float> observations(M * D), next_observations(M * D), rewards(M);
+    for (auto& x : observations) x = static_cast<float>(rng.uniform(-1.0, 1.0));
+    for (auto& x : next_observations) x = static_cast<float>(rng.uniform(-1.0, 1.0));
+    for (auto& r : rewards) r = static_cast<float>(rng.uniform(-2.0, 2.0));
+    std::vector<std::uint8_t> masks(M * A, 1), next_masks(M * A, 1);
+    next_masks[t % (M * A)] = 0;  // some next actions illegal
+    if (t == 3) std::fill(next_masks.begin(), next_masks.begin() + A, 0);  // agent 0: none legal
+    const std::vector<int> actions{t % A, (t + 1) % A};
+    learner.observe({observations, masks, {}, actions, rewards, next_observations, next_masks, {}, t % 4 == 1, false});
+  }
+  learner.update();  // priorities from these TD errors: no longer equal
+  {
+    torch::NoGradGuard no_grad;
+    auto parameters = learner.online()->parameters();
+    for (auto& parameter : parameters)
+      parameter.add_(torch::sin(torch::arange(parameter.numel(), torch::kFloat).reshape(parameter.sizes())) * 0.5);
+    // The output bias (the last parameter) tilted towards the higher actions, so that the online
+    // network's argmax differs from the target network's on many next states.
+    parameters.back().add_(torch::arange(A, torch::kFloat) * 0.5);
+  }
+  // Every stored transition under both networks, before the update changes the online one.
+  const ReplayStorage& storage = learner.buffer().storage();
+  ASSERT_EQ(storage.size(), static_cast<std::size_t>(stored));
+  torch::Tensor observations = torch::zeros({M, stored, D}), next_observations = torch::zeros({M, stored, D});
+  for (int slot = 0; slot < stored; ++slot)
+    for (int m = 0; m < M; ++m)
+      for (int d = 0; d < D; ++d) {
+        observations[m][slot][d] = storage.at(slot).observations[m * D + d];
+        next_observations[m][slot][d] = storage.at(slot).next_observations[m * D + d];
+      }
+  const torch::Tensor q = learner.q_values(observations).detach();
+  const torch::Tensor online_next = learner.q_values(next_observations).detach();
+  const torch::Tensor target_next = learner.q_values(next_observations, /*target=*/true).detach();
+  const Stats stats = learner.update();
+  const SampledIndices& sample = learner.last_sample();
+  ASSERT_EQ(sample.batch, static_cast<std::size_t>(batch));
+  double loss = 0.0, lightest = 1.0;
+  int rows_where_the_rules_differ = 0;
+  for (int m = 0; m < M; ++m) {
+    const std::size_t group = sample.groups == 1 ? 0 : static_cast<std::size_t>(m);
+    for (int b = 0; b < batch; ++b) {
+      const std::size_t slot = sample.group_slots(group)[b];
+      const double weight = sample.group_weights(group)[b];
+      lightest = std::min(lightest, weight);
+      const TransitionView transition = storage.at(slot);
+      bool any_legal = false;
+      for (int a = 0; a < A; ++a) any_legal |= transition.next_masks[m * A + a] != 0;
+      int online_best = -1, target_best = -1;
+      for (int a = 0; a < A; ++a) {
+        if (any_legal && transition.next_masks[m * A + a] == 0) continue;
+        if (online_best < 0 || online_next[m][slot][a].item<float>() > online_next[m][slot][online_best].item<float>())
+          online_best = a;
+        if (target_best < 0 || target_next[m][slot][a].item<float>() > target_next[m][slot][target_best].item<float>())
+          target_best = a;
+      }
+      rows_where_the_rules_differ += online_best != target_best;
+      const int chosen = Rule::kUsesOnlineNext ? online_best : target_best;
+      const double next = target_next[m][slot][chosen].item<float>();
+      const double y = transition.rewards[m] + 0.9 * (transition.terminated ? 0.0 : next);
+      const double td = y - q[m][slot][transition.actions[m]].item<float>();
+      loss += weight * td * td / batch;
+    }
+  }
+  ASSERT_LT(lightest, 0.9) << "the importance weights are all (nearly) 1: the test could not see them dropped";
+  if (Rule::kUsesOnlineNext) {
+    ASSERT_GT(rows_where_the_rules_differ, 0) << "online and target argmax agree everywhere";
+  }
+  EXPECT_NEAR(stats.at("loss"), loss, 1e-5 * std::max(1.0, loss));
+}
+
+TEST(DqnLearner, AnUpdatesLossIsTheWeightedTdErrorOfItsMinibatch) {
+  expect_update_loss_by_hand<DqnTarget>("dqn");
+  expect_update_loss_by_hand<DoubleDqnTarget>("double");
+}
+
 TEST(DqnLearner, CheckpointRoundTripRestoresEverything) {
   const ScenarioInfo& info = registries().scenarios.get("matrix_game");
   config::Table scenario;

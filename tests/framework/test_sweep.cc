@@ -188,6 +188,18 @@ TEST(ResultsStore, HoldsEveryFinishedRunAndFeedsTheReport) {
   EXPECT_EQ(run["step_0"]["step_count"], 20);
   EXPECT_EQ(run["step_0"]["return"].size(), 3u);
   EXPECT_EQ(run["absolute_metrics"]["return"], run["step_0"]["return"]);
+
+  // The store is replaced atomically: a rewrite that fails midway (the third run's eval.csv
+  // now holds a value that is no number) names the file and leaves the previous store whole.
+  const fs::path broken = sweep.runs[2].run_dir / "eval.csv";
+  std::string csv = read_text_file(broken);
+  csv.replace(csv.rfind(',') + 1, std::string::npos, "oops\n");
+  write_file_atomically(broken, csv);
+  EXPECT_THAT(error_of([&] { write_results_store(sweep); }),
+              ::testing::AllOf(HasSubstr(broken.string()), HasSubstr("expected a number, got 'oops'")));
+  EXPECT_EQ(read_results_store(sweep.folder / "results.sqlite").size(), results.size());
+  for (const auto& entry : fs::directory_iterator(sweep.folder))
+    EXPECT_THAT(entry.path().filename().string(), ::testing::Not(HasSubstr(".tmp."))) << "a temporary was left behind";
 }
 
 }  // namespace

@@ -10,6 +10,7 @@
 
 #include "framework/core/archive.h"
 #include "framework/core/io.h"
+#include "framework/core/learner.h"
 #include "framework/core/registry.h"
 #include "framework/train/statistics.h"
 #include "framework/train/table_file.h"
@@ -162,6 +163,82 @@ TEST(Trainer, ResumeSkipsACorruptedNewestCheckpoint) {
   interrupted.stop_after_episodes = -1;
   Trainer(load_experiment(config.string(), {}), interrupted).run();
   EXPECT_EQ(without_wall_clock(straight.run_dir / "train.csv"), without_wall_clock(interrupted.run_dir / "train.csv"));
+}
+
+// A checkpoint whose archive is sound but whose learner section breaks off (here in the replay
+// buffer, after the networks, the optimiser and the counters were read) leaves the learner
+// half-loaded: the trainer rebuilds it before it falls back. With no older checkpoint the run
+// starts over, and ends exactly like a run that was never interrupted.
+TEST(Trainer, AHalfLoadedLearnerIsRebuiltBeforeTheRunStartsOver) {
+  TempDir dir;
+  const std::string config = "configs/tests/penalty_dqn.toml";
+  const std::vector<std::string> sets = {"trainer.episodes=60", "trainer.eval_every=20", "trainer.checkpoint_every=30",
+                                         "algo.replay.warmup=16", "algo.replay.capacity=100"};
+  TrainOptions straight;
+  straight.run_dir = dir.path() / "straight";
+  Trainer(load_experiment(config, sets), straight).run();
+  TrainOptions interrupted;
+  interrupted.run_dir = dir.path() / "interrupted";
+  interrupted.stop_after_episodes = 30;
+  Trainer(load_experiment(config, sets), interrupted).run();
+  const fs::path checkpoint = interrupted.run_dir / "checkpoints" / "episode_000000030.ckpt";
+  std::vector<std::uint8_t> payload = read_archive_file(checkpoint);
+  payload.resize(payload.size() - 8);
+  write_archive_file(checkpoint, payload);
+  ASSERT_EQ(std::distance(fs::directory_iterator(checkpoint.parent_path()), fs::directory_iterator()), 1);
+  interrupted.resume = true;
+  interrupted.stop_after_episodes = -1;
+  ::testing::internal::CaptureStderr();
+  Trainer(load_experiment(config, sets), interrupted).run();
+  EXPECT_THAT(::testing::internal::GetCapturedStderr(), HasSubstr("skipping unreadable checkpoint"));
+  EXPECT_EQ(without_wall_clock(straight.run_dir / "train.csv"), without_wall_clock(interrupted.run_dir / "train.csv"));
+  EXPECT_EQ(read_text_file(straight.run_dir / "eval.csv"), read_text_file(interrupted.run_dir / "eval.csv"));
+}
+
+// check_transition_finite, which every learner's observe() calls: each quantity of a
+// transition is checked, and the fault names the quantity, the agent and the entry.
+TEST(ObserveGuard, NamesTheQuantityTheAgentAndTheEntryOfANonFiniteValue) {
+  // Two agents, observations of 3 entries, a global state of 4.
+  std::vector<float> observations(6, 0.5f), next_observations(6, 0.5f), state(4, 1.0f), next_state(4, 1.0f);
+  std::vector<float> rewards{1.0f, 2.0f};
+  const std::vector<std::uint8_t> masks(4, 1);
+  const std::vector<int> actions{0, 1};
+  auto transition = [&] {
+    return TransitionView{observations, masks, state, actions, rewards, next_observations, masks, next_state, false, false};
+  };
+  EXPECT_NO_THROW(check_transition_finite(transition(), 7));
+  auto fault_of = [&]() -> NumericalFault {
+    try {
+      check_transition_finite(transition(), 7);
+    } catch (const NumericalError& error) {
+      return error.fault();
+    }
+    ADD_FAILURE() << "no NumericalError";
+    return {};
+  };
+  const float nan = std::nanf(""), inf = INFINITY;
+  struct Case {
+    std::vector<float>* values;
+    std::size_t index;
+    float value;
+    std::string quantity, name;
+    int agent;
+  };
+  for (const Case& c : std::vector<Case>{{&rewards, 1, nan, "reward", "reward", 1},
+                                         {&observations, 5, inf, "observation", "observation[2]", 1},
+                                         {&next_observations, 1, nan, "next_observation", "next_observation[1]", 0},
+                                         {&state, 3, -inf, "state", "state[3]", -1},
+                                         {&next_state, 0, nan, "next_state", "next_state[0]", -1}}) {
+    const float kept = (*c.values)[c.index];
+    (*c.values)[c.index] = c.value;
+    const NumericalFault fault = fault_of();
+    (*c.values)[c.index] = kept;
+    EXPECT_EQ(fault.quantity, c.quantity);
+    EXPECT_EQ(fault.where, "observe");
+    EXPECT_EQ(fault.agent, c.agent) << c.name;
+    EXPECT_EQ(fault.total_step, 7);
+    EXPECT_EQ(fault.values.count(c.name), 1u) << c.name;
+  }
 }
 
 TEST(Trainer, ResumeRefusesAChangedExperimentButAllowsMoreEpisodes) {

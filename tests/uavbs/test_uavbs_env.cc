@@ -271,8 +271,9 @@ TEST(UavbsEnv, ZeroEnergyGroundsTheUav) {
 
 
 TEST(UavbsEnv, RewardCombinesEveryTerm) {
-  // One UAV, two users: it serves user 0, then observes only user 1.
-  Scene scene("39,20,1\n20,20,1\n", "[[45,20,2.5]]", 1,
+  // One UAV, two users: it serves user 0, then observes only user 1, three floors up: at
+  // -5.0 dB observed (>= -6.4 dB) but no candidate (< -4.4 dB), so the UAV is in movement mode.
+  Scene scene("39,20,1\n20,20,20\n", "[[45,20,2.5]]", 1,
               {"reward.w=[0.5, 2.0, 1.0, 1.0, 0.3]", "reward.time_penalty=0.25"});
   UavbsEnv& env = *scene.env;
   ASSERT_TRUE(env.is_candidate(0, 0));
@@ -284,12 +285,14 @@ TEST(UavbsEnv, RewardCombinesEveryTerm) {
   EXPECT_EQ(terms.common, 1.0);
   EXPECT_DOUBLE_EQ(terms.energy, 1.0);
   EXPECT_NEAR(view.rewards[0], 0.5 * d0 + 2.0 * 1.0 - 0.3 * 1.0 - 0.25, 1e-6);
-  // Next slot: a move; the individual term is the largest D among the observed unserved users
-  // after the move.
-  const StepView next = env.step(std::vector<int>{env.is_candidate(0, 1) ? 8 : 1});
-  if (env.last_served().empty()) {
-    EXPECT_DOUBLE_EQ(env.last_reward_terms()[0].individual, std::clamp(env.snr_db(0, 1) / 60.0, -1.0, 1.0));
-  }
+  // Next slot: a move (+z, towards user 1's floor); the individual term is the largest D among
+  // the observed unserved users after the move, here user 1's.
+  ASSERT_FALSE(env.is_candidate(0, 1));
+  ASSERT_EQ(legal_actions(env, 0).size(), 7u);  // the movements only
+  const StepView next = env.step(std::vector<int>{5});
+  ASSERT_TRUE(env.last_served().empty());
+  EXPECT_DOUBLE_EQ(env.last_reward_terms()[0].individual, std::clamp(env.snr_db(0, 1) / 60.0, -1.0, 1.0));
+  EXPECT_EQ(env.last_reward_terms()[0].common, 0.0);
   EXPECT_NEAR(next.rewards[0],
               0.5 * env.last_reward_terms()[0].individual + 2.0 * env.last_reward_terms()[0].common -
                   0.3 * env.last_reward_terms()[0].energy - 0.25,
@@ -322,14 +325,13 @@ TEST(UavbsEnv, TerminatesWhenAllServedAndTruncatesAtTheHorizon) {
   ASSERT_TRUE(env.is_candidate(0, 0));
   ASSERT_TRUE(env.is_candidate(1, 1));
   const StepView view = env.step(std::vector<int>{7, 8});
-  if (env.last_served().size() == 2) {
-    EXPECT_TRUE(view.terminated);
-    EXPECT_FALSE(view.truncated);
-    const EpisodeMetrics metrics = env.metrics();
-    EXPECT_EQ(metrics.scalars.at("steps_to_full"), 1.0);
-    EXPECT_EQ(metrics.scalars.at("connection_ratio"), 1.0);
-    EXPECT_THROW(env.step(std::vector<int>{0, 0}), Error);
-  }
+  ASSERT_EQ(env.last_served().size(), 2u);
+  EXPECT_TRUE(view.terminated);
+  EXPECT_FALSE(view.truncated);
+  const EpisodeMetrics served = env.metrics();
+  EXPECT_EQ(served.scalars.at("steps_to_full"), 1.0);
+  EXPECT_EQ(served.scalars.at("connection_ratio"), 1.0);
+  EXPECT_THROW(env.step(std::vector<int>{0, 0}), Error);
   // Truncation: nobody can be served at a 60 dB threshold.
   Scene never("20,20,1\n", "[[45,20,2.5]]", 1, {"channel.sinr_threshold_db=60", "episode.max_steps=3"});
   StepView last;
