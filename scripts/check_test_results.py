@@ -38,36 +38,42 @@ def registered_tests(build_dir, label):
     return re.findall(r"^\s*Test\s+#\d+: (\S+)\s*$", listing, flags=re.MULTILINE)
 
 
-def main():
-    if len(sys.argv) < 3:
-        sys.exit(__doc__)
-    build_dir, junit = pathlib.Path(sys.argv[1]), pathlib.Path(sys.argv[2])
+def problems_of(status, tests_per_label):
+    """What is wrong with a run: `status` maps test names to "run" (passed), "fail" or "notrun";
+    `tests_per_label` maps each label checked to the tests registered under it."""
     minimums = read_minimums()
-    labels = sys.argv[3:] or list(minimums)
-    unknown = [label for label in labels if label not in minimums]
+    unknown = [label for label in tests_per_label if label not in minimums]
     if unknown:
-        sys.exit(f"{MINIMUMS}: no minimum for label(s) {', '.join(unknown)} (it has {', '.join(minimums)})")
-    try:
-        cases = ElementTree.parse(junit).getroot().iter("testcase")
-    except (OSError, ElementTree.ParseError) as error:
-        sys.exit(f"{junit}: cannot read ctest's JUnit output: {error}")
-    status = {case.get("name"): case.get("status") for case in cases}
-    problems, counts = [], []
-    for label in labels:
-        tests = registered_tests(build_dir, label)
+        return [f"{MINIMUMS}: no minimum for label(s) {', '.join(unknown)} (it has {', '.join(minimums)})"]
+    problems = []
+    for label, tests in tests_per_label.items():
         missing = [name for name in tests if name not in status]
         not_passed = [f"{name} ({status[name]})" for name in tests if name in status and status[name] != "run"]
         passed = len(tests) - len(missing) - len(not_passed)
-        counts.append(f"{label} {passed}")
+        print(f"check_test_results: label {label}: {passed} of {len(tests)} registered tests passed "
+              f"(minimum {minimums[label]})")
         if missing:
             problems.append(f"label {label}: {len(missing)} registered test(s) did not run: {', '.join(missing[:10])}")
         if not_passed:
             problems.append(f"label {label}: {len(not_passed)} test(s) skipped or not passed: {', '.join(not_passed[:10])}")
         if passed < minimums[label]:
             problems.append(f"label {label}: {passed} test(s) passed, fewer than the {minimums[label]} of {MINIMUMS.name}")
+    return problems
+
+
+def main():
+    if len(sys.argv) < 3:
+        sys.exit(__doc__)
+    build_dir, junit = pathlib.Path(sys.argv[1]), pathlib.Path(sys.argv[2])
+    labels = sys.argv[3:] or list(read_minimums())
+    try:
+        cases = ElementTree.parse(junit).getroot().iter("testcase")
+    except (OSError, ElementTree.ParseError) as error:
+        sys.exit(f"{junit}: cannot read ctest's JUnit output: {error}")
+    status = {case.get("name"): case.get("status") for case in cases}
+    problems = problems_of(status, {label: registered_tests(build_dir, label) for label in labels})
     if problems:
         sys.exit("check_test_results: " + "\ncheck_test_results: ".join(problems))
-    print("check_test_results: tests passed per label: " + ", ".join(counts))
 
 
 if __name__ == "__main__":

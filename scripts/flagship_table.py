@@ -8,12 +8,17 @@ the issue's target holds (every seed full, slots no more than the paper's, withi
 planner). Reads only the standard library.
 
     scripts/flagship_table.py docs/results/flagship_cpu.csv [MORE.csv ...] [--learner proposed_cpu] [--reference planner]
+    scripts/flagship_table.py docs/results/flagship_cpu.csv docs/results/ranking_cpu.csv --ranking
 
 Several files are read as one (for a learner of another sweep on the same seeds and cells).
+With --ranking, every method of the files is ranked per cell instead (cells where more than one
+method ran): by the seeds that reached full association, then the mean connection, then the
+mean slots; the connection's 95% interval is a percentile bootstrap over the training seeds.
 """
 import argparse
 import csv
 import math
+import random
 import sys
 from collections import defaultdict
 
@@ -33,11 +38,43 @@ def number(text):
     return value
 
 
+def bootstrap_interval(values, resamples=2000, seed=0):
+    """95% percentile bootstrap interval of the mean (a fixed seed: the table is reproducible)."""
+    if len(values) < 2:
+        return values[0], values[0]
+    generator = random.Random(seed)
+    means = sorted(sum(generator.choice(values) for _ in values) / len(values) for _ in range(resamples))
+    return means[int(0.025 * resamples)], means[int(0.975 * resamples) - 1]
+
+
+def print_ranking(cells):
+    print("| N | threshold, dB | rank | method | seeds with full association | connection %, mean [95% CI] "
+          "| slots to full (seeds full) |")
+    print("|---|---|---|---|---|---|---|")
+    for cell in sorted(cells):
+        if len(cells[cell]) < 2:
+            continue
+        entries = []
+        for method, runs in cells[cell].items():
+            full = [r for r in runs if number(r["full_association_mean"]) == 1.0]
+            connection = [100.0 * number(r["connection_ratio_mean"]) for r in runs]
+            slots = [number(r["steps_to_full_mean"]) for r in full]
+            mean_slots = sum(slots) / len(slots) if slots else math.nan
+            entries.append((method, len(full), len(runs), sum(connection) / len(connection),
+                            bootstrap_interval(connection), mean_slots))
+        entries.sort(key=lambda e: (-e[1] / e[2], -e[3], e[5] if not math.isnan(e[5]) else math.inf))
+        for rank, (method, full, seeds, connection, (low, high), slots) in enumerate(entries, 1):
+            slots_text = f"{slots:.1f}" if not math.isnan(slots) else "-"
+            print(f"| {cell[0]} | {cell[1]:g} | {rank} | {method} | {full} of {seeds} | "
+                  f"{connection:.1f} [{low:.1f}, {high:.1f}] | {slots_text} |")
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("results", nargs="+", help="sweeps' results.csv files")
     parser.add_argument("--learner", default="proposed_cpu", help="preset (run name prefix) of the learner")
     parser.add_argument("--reference", default="planner", help="preset of the reference for the 1.5x target")
+    parser.add_argument("--ranking", action="store_true", help="rank every method per cell instead")
     args = parser.parse_args()
     needed = ("run", "scenario.users.count", "scenario.channel.sinr_threshold_db", "full_association_mean",
               "steps_to_full_mean", "connection_ratio_mean")
@@ -56,6 +93,9 @@ def main():
     for row in rows:
         cell = (int(row["scenario.users.count"]), float(row["scenario.channel.sinr_threshold_db"]))
         cells[cell][preset_of(row)].append(row)
+    if args.ranking:
+        print_ranking(cells)
+        return
 
     print(f"| N | threshold, dB | seeds with full association | {args.learner} slots | {args.reference} slots "
           "| ratio | paper's slots | connection % | target met |")

@@ -5,8 +5,11 @@ runs, the seed paper's evaluation figures.
     scripts/plot.py RUN_DIR [RUN_DIR ...] [--out DIR]
     scripts/plot.py PARENT_DIR              # every run folder below it (a sweep folder)
 
-Runs whose resolved configs differ only in run.seed/run.name are one group. Figures go to DIR
-(default: <first argument>/plots):
+Runs whose resolved configs differ only in run.seed/run.name are one group. With
+--average-over KEY (repeatable) runs that also differ in KEY are one group, so that each curve is
+averaged over those conditions as well as the seeds, as the paper's Fig. 9 averages its
+learning rates over SINR thresholds and user counts; the per-condition uavbs figures are then
+left out. Figures go to DIR (default: <first argument>/plots):
 
   training_return.png    training return per episode (Fig. 8), band: mean +- one standard error over seeds
   eval_metrics.png       greedy evaluations over training, same band
@@ -75,12 +78,16 @@ IGNORED_KEYS = {"run.name", "run.seed", "run.description", "trainer.progress", "
                 "trainer.threads"}
 
 
-def group_key(config):
+def group_key(config, averaged=()):
     """Runs with equal keys are seeds of one experiment (plotted as one line with a band)."""
     config = json.loads(json.dumps(config))
-    for dotted in IGNORED_KEYS:
-        section, key = dotted.split(".", 1)
-        config.get(section, {}).pop(key, None)
+    for dotted in IGNORED_KEYS | set(averaged):
+        *tables, key = dotted.split(".")
+        table = config
+        for name in tables:
+            table = table.get(name, {}) if isinstance(table, dict) else {}
+        if isinstance(table, dict):
+            table.pop(key, None)
     return json.dumps(config, sort_keys=True)
 
 
@@ -95,16 +102,19 @@ def flatten(table, prefix=""):
     return items
 
 
-def make_labeller(groups):
+def make_labeller(groups, averaged=()):
     """Labels that name each group by its preset and the keys in which the groups differ."""
     flat = {key: flatten(members[0][1]) for key, members in groups.items()}
     differing = set()
     for a in flat.values():
         for b in flat.values():
             differing |= {k for k in set(a) | set(b) if a.get(k) != b.get(k)}
-    differing -= IGNORED_KEYS
-    # Keys that only say which algorithm it is are covered by the preset name.
-    differing = {k for k in differing if not k.startswith("algo.") and not k.startswith("trainer.")}
+    differing -= IGNORED_KEYS | set(averaged)
+    # Keys that only say which algorithm it is are covered by the preset name (when the groups
+    # are of one algorithm, its settings are what tells them apart).
+    algorithms = {members[0][1].get("algo", {}).get("name") for members in groups.values()}
+    if len(algorithms) > 1:
+        differing = {k for k in differing if not k.startswith("algo.") and not k.startswith("trainer.")}
 
     def label(key):
         members = groups[key]
@@ -113,7 +123,8 @@ def make_labeller(groups):
         common = common.split("__")[0]
         extras = [f"{k.split('.')[-1]}={json.loads(flat[key][k]) if k in flat[key] else '-'}" for k in sorted(differing)]
         seeds = len(members)
-        return f"{common} {' '.join(extras)} ({seeds} seed{'s' if seeds > 1 else ''})".replace("  ", " ")
+        unit = "run" if averaged else "seed"
+        return f"{common} {' '.join(extras)} ({seeds} {unit}{'s' if seeds > 1 else ''})".replace("  ", " ")
 
     return label
 
@@ -540,7 +551,13 @@ def main():
     parser.add_argument("--where", action="append", default=[], metavar="KEY=VALUE",
                         help="only runs whose resolved config has this value, e.g. "
                              "scenario.channel.sinr_threshold_db=-4.4 (repeatable)")
+    parser.add_argument("--average-over", action="append", default=[], metavar="KEY",
+                        help="average each curve over the runs that differ in KEY too, e.g. "
+                             "scenario.users.count (repeatable)")
     args = parser.parse_args()
+    unknown = [key for key in args.average_over if "." not in key]
+    if unknown:
+        sys.exit(f"plot.py: --average-over takes a dotted config key such as scenario.users.count, got {unknown[0]}")
     runs = find_runs(args.paths)
     if not runs:
         sys.exit(f"plot.py: no run folder (with config.toml and train.csv) under {' '.join(args.paths)}")
@@ -567,11 +584,14 @@ def main():
         with open(os.path.join(run, "config.toml"), "rb") as handle:
             config = tomllib.load(handle)
         if matches(config):
-            groups.setdefault(group_key(config), []).append((run, config))
+            groups.setdefault(group_key(config, args.average_over), []).append((run, config))
     if not groups:
         sys.exit("plot.py: no run matches " + " ".join(args.where))
+    for key in args.average_over:
+        if not any(key in flatten(config) for members in groups.values() for _, config in members):
+            sys.exit(f"plot.py: --average-over {key}: no run's config.toml has this key")
 
-    group_label = make_labeller(groups)
+    group_label = make_labeller(groups, args.average_over)
     written = []
     # Training return per episode (Fig. 8 style), smoothed, with a band over seeds.
     fig, ax = plt.subplots(figsize=(7, 4.2))
@@ -597,7 +617,8 @@ def main():
     path = os.path.join(out, "training_return.png")
     fig.savefig(path, dpi=120, bbox_inches="tight")
     plt.close(fig)
-    written.append(path)
+    curve_labels = sorted(ax.get_legend_handles_labels()[1])
+    written.append(f"{path} ({len(curve_labels)} curve{'s' if len(curve_labels) != 1 else ''}: {'; '.join(curve_labels)})")
 
     # Greedy evaluation metrics over training.
     metrics = ["return", "connection_ratio", "steps_to_full", "full_association", "avg_power_w", "optimal_rate",
@@ -641,9 +662,10 @@ def main():
         fig.savefig(path, dpi=120, bbox_inches="tight")
         plt.close(fig)
         written.append(path)
-    # The seed paper's evaluation figures, for uavbs runs.
+    # The seed paper's evaluation figures, for uavbs runs (one panel per condition: not for
+    # curves averaged over conditions).
     uavbs = {key: (uavbs_panel(members[0][1]), members) for key, members in groups.items()
-             if members[0][1].get("scenario", {}).get("name") == "uavbs"}
+             if members[0][1].get("scenario", {}).get("name") == "uavbs" and not args.average_over}
     if uavbs:
         label = method_labeller({key: members for key, (_, members) in uavbs.items()})
         plot_cumulative_association(uavbs, label, out, written)

@@ -42,9 +42,12 @@ cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release "-DCMAKE_CXX_FLAGS_RELEASE=-O1
 # Only what the unit tests need (marl_unit_tests depends on every test executable labelled
 # "unit", which depend on the marl binary and the example plugin).
 cmake --build "$build" -j"$(nproc)" --target marl_unit_tests
-# Sanitized tests use 2-3x the memory and time: one test per core, each given 30 minutes.
-# With no extra arguments (CI), every unit test must pass, none skipped (scripts/check_test_results.py).
-junit="$(realpath "$build")/ctest-results.xml"
-ctest --test-dir "$build" -L unit --output-on-failure -j"$(nproc)" --timeout 1800 --no-tests=error \
-  --output-junit "$junit" "$@"
-if [[ $# -eq 0 ]]; then scripts/check_test_results.py "$build" "$junit" unit; fi
+# Sanitized tests use 2-3x the memory and time: one test executable per core. With no extra
+# arguments (CI), each executable runs once for all its unit tests rather than once per test
+# (under ASan every start costs about 3 s of loading libtorch), and every unit test must pass,
+# none skipped (scripts/run_test_executables.py). With arguments, ctest runs them one by one.
+if [[ $# -eq 0 ]]; then
+  scripts/run_test_executables.py "$build" unit --jobs "$(nproc)" --timeout 3600
+else
+  ctest --test-dir "$build" -L unit --output-on-failure -j"$(nproc)" --timeout 1800 --no-tests=error "$@"
+fi

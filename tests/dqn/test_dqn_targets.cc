@@ -69,13 +69,19 @@ config::Params dqn_params(const std::vector<std::string>& sets) {
   return config::validate_section("algo", dqn_schema(), table);
 }
 
-TEST(DqnLearner, MaskedGreedyActionsAndSeededInitialisation) {
+// A scenario's spec as a learner sees it (horizon 10).
+EnvSpec spec_of(int agents, int obs_dim, int actions) {
   EnvSpec spec;
   spec.name = "test";
-  spec.num_agents = 3;
-  spec.obs_dim = 4;
-  spec.num_actions = 5;
+  spec.num_agents = agents;
+  spec.obs_dim = obs_dim;
+  spec.num_actions = actions;
   spec.horizon = 10;
+  return spec;
+}
+
+TEST(DqnLearner, MaskedGreedyActionsAndSeededInitialisation) {
+  const EnvSpec spec = spec_of(3, 4, 5);
   const auto params = dqn_params({"network.hidden=[16]", "replay.capacity=100", "replay.warmup=10"});
   auto a = make_dqn_learner(spec, DqnConfig::from_params(params), context_with_seed(1));
   auto b = make_dqn_learner(spec, DqnConfig::from_params(params), context_with_seed(1));
@@ -114,13 +120,8 @@ TEST(DqnLearner, MaskedGreedyActionsAndSeededInitialisation) {
 template <typename Rule>
 void expect_update_loss_by_hand(const std::string& rule) {
   SCOPED_TRACE(rule);
-  EnvSpec spec;
-  spec.name = "test";
-  spec.num_agents = 2;
-  spec.obs_dim = 3;
-  spec.num_actions = 4;
-  spec.horizon = 10;
   const int M = 2, D = 3, A = 4, batch = 6;
+  const EnvSpec spec = spec_of(M, D, A);
   const auto params = dqn_params({"network.hidden=[8]", "replay.capacity=32", "replay.warmup=4", "batch_size=6",
                                   "gamma=0.9", "replay.kind=\"prioritized\"", "replay.priority=\"per_agent\"",
                                   "target_update=\"hard\"", "hard_update_every=1000", "grad_clip_norm=0",

@@ -263,5 +263,36 @@ TEST(UavbsEval, PlotPyDrawsTheFiguresOfARunFolder) {
   }
 }
 
+// --average-over KEY: runs that differ in KEY (and the seed) are one curve, labelled by what
+// still tells the groups apart; the per-condition uavbs figures are left out. A key no run has
+// is refused.
+TEST(UavbsEval, PlotPyAveragesCurvesOverTheConditionsNamed) {
+  using ::testing::HasSubstr;
+  if (!debian_matplotlib()) GTEST_SKIP() << "python3-matplotlib (Debian) is not installed";
+  TempDir dir;
+  for (const char* users : {"6", "8"})
+    for (const char* threshold : {"-4.4", "10.0"})
+      train_small_run(dir.path() / "runs" / (std::string(users) + "_" + threshold),
+                      {std::string("scenario.users.count=") + users, std::string("scenario.channel.sinr_threshold_db=") + threshold});
+  const fs::path out = dir.path() / "plots";
+  int exit_code = -1;
+  const std::string output = run_command("/usr/bin/python3 scripts/plot.py " + (dir.path() / "runs").string() +
+                                             " --average-over scenario.users.count --out " + out.string(),
+                                         exit_code);
+  ASSERT_EQ(exit_code, 0) << output;
+  std::vector<std::string> pngs;
+  for (const auto& entry : fs::directory_iterator(out)) pngs.push_back(entry.path().filename().string());
+  std::sort(pngs.begin(), pngs.end());
+  EXPECT_EQ(pngs, (std::vector<std::string>{"eval_metrics.png", "training_return.png"})) << output;
+  // Two curves, one per threshold, each over the two user counts.
+  EXPECT_THAT(output, HasSubstr("training_return.png (2 curves: random sinr_threshold_db=-4.4 (2 runs); "
+                                "random sinr_threshold_db=10.0 (2 runs))"));
+  const std::string refused = run_command("/usr/bin/python3 scripts/plot.py " + (dir.path() / "runs").string() +
+                                              " --average-over scenario.no_such_key --out " + out.string(),
+                                          exit_code);
+  EXPECT_NE(exit_code, 0);
+  EXPECT_THAT(refused, HasSubstr("--average-over scenario.no_such_key: no run's config.toml has this key"));
+}
+
 }  // namespace
 }  // namespace marl::uavbs
