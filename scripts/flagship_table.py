@@ -11,7 +11,7 @@ planner). Reads only the standard library.
     scripts/flagship_table.py docs/results/flagship_cpu.csv docs/results/ranking_cpu.csv --ranking
 
 Several files are read as one (for a learner of another sweep on the same seeds and cells).
-With --ranking, every method of the files is ranked per cell instead (cells where more than one
+With --ranking, every method of the files is ranked per cell instead (the cells that every
 method ran): by the seeds that reached full association, then the mean connection, then the
 mean slots; the connection's 95% interval is a percentile bootstrap over the training seeds.
 """
@@ -51,9 +51,10 @@ def print_ranking(cells):
     print("| N | threshold, dB | rank | method | seeds with full association | connection %, mean [95% CI] "
           "| slots to full (seeds full) |")
     print("|---|---|---|---|---|---|---|")
+    methods = max(len(cells[cell]) for cell in cells)
     for cell in sorted(cells):
-        if len(cells[cell]) < 2:
-            continue
+        if len(cells[cell]) < max(2, methods):
+            continue  # a cell that not every method ran
         entries = []
         for method, runs in cells[cell].items():
             full = [r for r in runs if number(r["full_association_mean"]) == 1.0]
