@@ -61,18 +61,23 @@ def plan(tests):
     return executables, others
 
 
+def run_logged(command, working_directory, environment, log, timeout):
+    """The exit code of `command`, its output in `log`; a message when it ran past `timeout`."""
+    with open(log, "w") as output:
+        try:
+            return subprocess.run(command, cwd=working_directory, stdout=output, stderr=subprocess.STDOUT,
+                                  env=environment, timeout=timeout).returncode
+        except subprocess.TimeoutExpired:
+            return f"timed out after {timeout} s"
+
+
 def run_executable(key, names, out_dir, timeout):
     executable, working_directory, environment = key
     stem = pathlib.Path(executable).name
     report, log = out_dir / f"{stem}.xml", out_dir / f"{stem}.log"
     report.unlink(missing_ok=True)
     command = [executable, "--gtest_filter=" + ":".join(names), f"--gtest_output=xml:{report}"]
-    with open(log, "w") as output:
-        try:
-            code = subprocess.run(command, cwd=working_directory, stdout=output, stderr=subprocess.STDOUT,
-                                  env=environment_of({"ENVIRONMENT": list(environment)}), timeout=timeout).returncode
-        except subprocess.TimeoutExpired:
-            code = f"timed out after {timeout} s"
+    code = run_logged(command, working_directory, environment_of({"ENVIRONMENT": list(environment)}), log, timeout)
     status = {}
     if report.exists():
         for case in ElementTree.parse(report).getroot().iter("testcase"):
@@ -86,12 +91,7 @@ def run_executable(key, names, out_dir, timeout):
 def run_other(test, out_dir, timeout):
     properties = properties_of(test)
     log = out_dir / f"{test['name']}.log"
-    with open(log, "w") as output:
-        try:
-            code = subprocess.run(test["command"], cwd=properties.get("WORKING_DIRECTORY", "."), stdout=output,
-                                  stderr=subprocess.STDOUT, env=environment_of(properties), timeout=timeout).returncode
-        except subprocess.TimeoutExpired:
-            code = f"timed out after {timeout} s"
+    code = run_logged(test["command"], properties.get("WORKING_DIRECTORY", "."), environment_of(properties), log, timeout)
     return test["name"], code, log, {test["name"]: "run" if code == 0 else "fail"}
 
 
