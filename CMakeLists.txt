@@ -38,6 +38,7 @@ if(MARL_SANITIZE)
 endif()
 
 list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
+include(GNUInstallDirs)
 include(MarlHelpers)
 
 find_package(Torch REQUIRED)
@@ -52,9 +53,12 @@ find_package(SQLite3 REQUIRED)
 marl_check_blas()
 marl_define_dependency_targets()
 
-# The one library every executable links.
+# The one library every executable links. Headers are included by their path from the source
+# root ("framework/core/plugin.h"), in the build tree and in an installed prefix alike.
 add_library(marl SHARED)
-target_include_directories(marl PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+add_library(marl::marl ALIAS marl)
+target_include_directories(marl PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}>
+                                       $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/marl>)
 target_link_libraries(marl PUBLIC marl_deps)
 
 add_subdirectory(framework)
@@ -66,6 +70,11 @@ set_target_properties(marl_cli PROPERTIES OUTPUT_NAME marl RUNTIME_OUTPUT_DIRECT
 target_link_libraries(marl_cli PRIVATE marl)
 
 add_subdirectory(plugins)
+
+# The SDK: `cmake --install build --prefix PREFIX` installs the headers, libmarl.so, the marl
+# binary, the presets and marlConfig.cmake, so that an out-of-tree plugin writes
+# find_package(marl) and links marl::marl (docs/extending.md; tests/sdk/ builds one).
+include(MarlInstall)
 
 if(MARL_BUILD_TESTS)
   enable_testing()

@@ -3,9 +3,10 @@
 
 usage: scripts/check_doc_tests.py
 
-Reads README.md, docs/*.md and every README.md under the source folders, collects each
+Reads README.md, docs/*.md and every README.md and MODEL.md under the source folders, collects each
 `Suite.Name` and `Suite.*` written in backticks, and looks for TEST(Suite, Name) (or TEST_F,
-TEST_P, TYPED_TEST) in tests/ and the component folders. Exits 1 listing the citations that
+TEST_P, TYPED_TEST) in tests/ and the component folders, or add_test(NAME Suite.Name) in
+their CMakeLists.txt. Exits 1 listing the citations that
 name no test (file:line); prints how many it checked otherwise. Runs as the unit test
 Docs.CitedTestsExist.
 """
@@ -17,12 +18,15 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 SOURCE_FOLDERS = ["algorithms", "framework", "plugins", "scenarios", "tests", "benchmarks", "python", "docs"]
 CITATION = re.compile(r"`([A-Z][A-Za-z0-9]*)\.([A-Z][A-Za-z0-9]*|\*)`")
 DEFINITION = re.compile(r"\b(?:TEST|TEST_F|TEST_P|TYPED_TEST)\(\s*([A-Za-z0-9_]+)\s*,\s*([A-Za-z0-9_]+)\s*\)")
+# Tests that are not GoogleTest ones: add_test(NAME Suite.Name ...) in a CMakeLists.txt.
+CMAKE_TEST = re.compile(r"\badd_test\(\s*NAME\s+([A-Za-z0-9_]+)\.([A-Za-z0-9_]+)")
 
 
 def documents():
     found = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
     for folder in SOURCE_FOLDERS:
-        found += sorted((ROOT / folder).rglob("README.md")) if (ROOT / folder).is_dir() else []
+        if (ROOT / folder).is_dir():
+            found += sorted([*(ROOT / folder).rglob("README.md"), *(ROOT / folder).rglob("MODEL.md")])
     return [path for path in dict.fromkeys(found) if path.is_file()]
 
 
@@ -33,6 +37,8 @@ def defined_tests():
             continue
         for path in (ROOT / folder).rglob("*.cc"):
             tests.update(DEFINITION.findall(path.read_text(errors="replace")))
+        for path in (ROOT / folder).rglob("CMakeLists.txt"):
+            tests.update(CMAKE_TEST.findall(path.read_text(errors="replace")))
     return tests
 
 

@@ -5,7 +5,9 @@ set -euo pipefail
 export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-PASSIVE}"
 cd "$(dirname "$0")/.."
 scripts/install_deps.sh
-scripts/build.sh
+# Tests and benchmarks are switched on explicitly: scripts/run.sh configures the same build/ without
+# them, and CMake would otherwise keep its cached choice.
+scripts/build.sh -DMARL_BUILD_TESTS=ON -DMARL_BUILD_BENCHMARKS=ON
 # Every test of the labels unit, learning and mpi, one process per test executable rather than
 # per test (scripts/run_test_executables.py: ctest's per-test processes each load libtorch).
 # It fails unless every registered test passed, none was skipped, and each label reached its

@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "framework/config/bound_schema.h"
 #include "framework/config/params.h"
 #include "framework/core/schedule.h"
 #include "framework/nn/mlp_shape.h"
@@ -18,6 +19,7 @@ enum class ReplayKind { Uniform, Prioritized };
 enum class LossKind { Mse, Huber };
 enum class ScheduleUnit { Episode, Step };
 
+// Each member's initial value is its parameter's default (dqn_parameters() binds them).
 struct DqnConfig {
   TargetRuleKind target = TargetRuleKind::Double;
   ReplayKind replay = ReplayKind::Prioritized;
@@ -37,9 +39,9 @@ struct DqnConfig {
   bool soft_target_update = true;
   double tau = 0.01;
   int hard_update_every = 1000;  // updates between hard copies when soft_target_update = false
-  Schedule epsilon;
+  Schedule epsilon{.kind = Schedule::Kind::LinearRate, .start = 0.7, .end = 0.01, .duration = 1000, .rate = 0.00035};
   ScheduleUnit epsilon_unit = ScheduleUnit::Episode;
-  PrioritizedConfig per;
+  PrioritizedConfig per{.alpha = 0.6, .epsilon = 1e-6, .mode = PriorityMode::kPerAgent};
   double beta_start = 0.4;  // annealed linearly to beta_end over the planned training episodes
   double beta_end = 1.0;
   std::string device = "cpu";
@@ -47,6 +49,8 @@ struct DqnConfig {
   static DqnConfig from_params(const config::Params& params);
 };
 
+// Every [algo] parameter of dqn, bound to the DqnConfig member it fills.
+const config::BoundSchema<DqnConfig>& dqn_parameters();
 const config::Schema& dqn_schema();
 
 }  // namespace marl::algorithms

@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "framework/config/bound_schema.h"
 #include "framework/config/params.h"
 #include "framework/nn/mlp_shape.h"
 
@@ -15,6 +16,7 @@ namespace marl::algorithms {
 
 enum class ReturnKind { Episode, NStep };
 
+// Each member's initial value is its parameter's default (iac_parameters() binds them).
 struct IacConfig {
   std::vector<int> actor_hidden{1024, 1024, 1024, 1024};
   std::vector<int> critic_hidden{512, 512};
@@ -34,6 +36,7 @@ struct IacConfig {
   static IacConfig from_params(const config::Params& params);
 };
 
+const config::BoundSchema<IacConfig>& iac_parameters();
 const config::Schema& iac_schema();
 
 }  // namespace marl::algorithms

@@ -8,12 +8,14 @@
 #include <string>
 #include <vector>
 
+#include "framework/config/bound_schema.h"
 #include "framework/config/params.h"
 #include "framework/core/schedule.h"
 #include "framework/nn/mlp_shape.h"
 
 namespace marl::algorithms {
 
+// Each member's initial value is its parameter's default (maddpg_parameters() binds them).
 struct MaddpgConfig {
   std::vector<int> actor_hidden{1024, 1024, 1024, 1024};
   std::vector<int> critic_hidden{512, 512};
@@ -31,12 +33,14 @@ struct MaddpgConfig {
   int updates_per_step = 1;
   double grad_clip_norm = 0.5;  // per agent's actor and critic (MADDPG's code: 0.5); 0 disables
   bool target_sample = true;    // target actions: Gumbel samples (true, as MADDPG) or the masked argmax
-  Schedule epsilon;             // optional extra uniform exploration over legal actions (default off)
+  // Optional extra uniform exploration over legal actions, linear over episodes (default off).
+  Schedule epsilon{.kind = Schedule::Kind::Linear, .start = 0.0, .end = 0.0, .duration = 1000};
   std::string device = "cpu";
 
   static MaddpgConfig from_params(const config::Params& params);
 };
 
+const config::BoundSchema<MaddpgConfig>& maddpg_parameters();
 const config::Schema& maddpg_schema();
 
 }  // namespace marl::algorithms

@@ -1,10 +1,1 @@
-# The uavbs adapter is built only when the uavbs scenario is.
-set(planner_sources joint_search.cc planner_learner.cc)
-if(NOT "uavbs" IN_LIST MARL_EXCLUDE AND EXISTS ${PROJECT_SOURCE_DIR}/scenarios/uavbs/uavbs_env.h)
-  list(APPEND planner_sources planner_uavbs.cc uavbs_support.cc)
-  set(planner_with_uavbs ON)
-endif()
-marl_add_component(marl_algorithm_planner SOURCES ${planner_sources})
-if(planner_with_uavbs)
-  target_compile_definitions(marl_algorithm_planner PRIVATE MARL_WITH_UAVBS=1)
-endif()
+marl_add_component(marl_algorithm_planner SOURCES joint_search.cc planner_learner.cc)

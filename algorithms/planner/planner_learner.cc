@@ -1,71 +1,57 @@
 // The `planner` algorithm: a centralised full-information planner that runs through the trainer
 // like any learner (update() does nothing). Each step it searches the joint assignment of the
-// agents' top-K candidates exhaustively (search_joint_association). Scenarios: uavbs
-// (planner_uavbs.cc) and task_allocation,
-// where the candidates are each agent's free tasks by marginal score and a joint assignment's
-// score is the sum of the marginal scores (every assignment without duplicates is feasible).
+// agents' top-K candidates exhaustively (search_joint_association). It plans on any scenario
+// whose environment offers a TaskUtilityView (framework/core/task_utility_view.h): the candidates
+// are each agent's legal tasks by marginal score, and a joint assignment's score is the sum of
+// the marginal scores (every assignment without duplicates is feasible). A scenario without that
+// view may register a planner adapter beside it (uavbs does: scenarios/uavbs/baselines/).
 
 #include <algorithm>
 
 #include "algorithms/planner/joint_search.h"
-#ifdef MARL_WITH_UAVBS
-#include "algorithms/planner/planner_uavbs.h"
-#endif
+#include "algorithms/planner/planner_params.h"
 #include "framework/core/archive.h"
 #include "framework/core/error.h"
 #include "framework/core/registry.h"
-#include "scenarios/task_allocation/task_allocation.h"
+#include "framework/core/task_utility_view.h"
 
 namespace marl::algorithms {
 namespace {
 
-const config::Schema& planner_schema() {
-  using namespace config;
-  static const Schema schema = {
-      param_int("top_k", 4, "K: candidates per agent in the exhaustive joint search").range(1, 64),
-      param_int("max_nodes", 0, "search nodes per step before taking the best so far (0: no limit)").at_least(0),
-  };
-  return schema;
-}
-
 class PlannerLearner final : public Learner {
  public:
   PlannerLearner(const EnvSpec& spec, const config::Params& params)
-      : spec_(spec),
-        top_k_(static_cast<int>(params.get_int("top_k"))),
-        max_nodes_(params.get_int("max_nodes")) {}
+      : spec_(spec), params_(planner::planner_parameters().make(params)) {}
 
   void attach(const MultiAgentEnv& env) override {
-    task_env_ = dynamic_cast<const scenarios::TaskAllocationEnv*>(&env);
-    if (!task_env_)
-      throw Error("planner: scenario '" + env.spec().name +
-                  "' exposes no full-information view for the planner (supported: task_allocation)");
+    task_env_ = dynamic_cast<const TaskUtilityView*>(&env);
+    if (!task_env_) throw Error(unsupported_scenario_message("planner", env.spec().name, "TaskUtilityView"));
   }
 
   void act(const StepView& view, ActMode, Rng&, std::span<int> actions) override {
     if (!task_env_) throw Error("planner: act() before attach(): the trainer attaches the environment first");
-    const auto& instance = task_env_->instance();
-    const auto& bundles = task_env_->bundles();
-    const int agents = instance.agents, tasks = instance.tasks;
+    const TaskUtilityView& view_of_tasks = *task_env_;
+    const int agents = spec_.num_agents, tasks = view_of_tasks.task_count();
     std::vector<std::vector<planner::Candidate>> candidates(agents);
     std::vector<double> gains(tasks);
     std::vector<std::vector<double>> gain_table(agents, std::vector<double>(tasks, 0.0));
     for (int agent = 0; agent < agents; ++agent) {
-      const double base = instance.bundle_score(agent, bundles[agent]);
-      std::vector<int> with = bundles[agent];
+      const auto held = view_of_tasks.held_tasks(agent);
+      const double base = view_of_tasks.bundle_score(agent, held);
+      std::vector<int> with(held.begin(), held.end());
       with.push_back(0);
       for (int task = 0; task < tasks; ++task) {
         const bool legal = view.action_masks[static_cast<std::size_t>(agent) * spec_.num_actions + task] != 0;
         with.back() = task;
-        gains[task] = legal ? instance.bundle_score(agent, with) - base : 0.0;
+        gains[task] = legal ? view_of_tasks.bundle_score(agent, with) - base : 0.0;
         gain_table[agent][task] = gains[task];
       }
-      candidates[agent] = planner::top_k(gains, top_k_, 0.0);
+      candidates[agent] = planner::top_k(gains, params_.top_k, 0.0);
     }
     planner::SearchOptions options;
     options.monotone = true;
     options.scores_are_bounds = true;
-    options.max_nodes = max_nodes_;
+    options.max_nodes = params_.max_nodes;
     const auto evaluate = [&](std::span<const int> assignment) -> std::optional<double> {
       double total = 0.0;
       for (int agent = 0; agent < agents; ++agent)
@@ -74,7 +60,7 @@ class PlannerLearner final : public Learner {
     };
     last_ = planner::search_joint_association(candidates, evaluate, options);
     for (int agent = 0; agent < agents; ++agent)
-      actions[agent] = last_.assignment[agent] == planner::kNone ? task_env_->none_action() : last_.assignment[agent];
+      actions[agent] = last_.assignment[agent] == planner::kNone ? task_env_->idle_action() : last_.assignment[agent];
   }
 
   Stats diagnostics() const override {
@@ -86,9 +72,8 @@ class PlannerLearner final : public Learner {
 
  private:
   EnvSpec spec_;
-  int top_k_;
-  std::int64_t max_nodes_;
-  const scenarios::TaskAllocationEnv* task_env_ = nullptr;
+  planner::LearnerParams params_;
+  const TaskUtilityView* task_env_ = nullptr;
   planner::SearchResult last_;
 };
 
@@ -96,13 +81,8 @@ AlgorithmInfo planner_info() {
   AlgorithmInfo info;
   info.name = "planner";
   info.description = "centralised full-information planner: exhaustive joint search over each agent's top-K candidates";
-  info.params = planner_schema();
+  info.params = planner::planner_parameters().schema();
   info.make = [](const EnvSpec& spec, const config::Params& params, const LearnerContext&) -> std::unique_ptr<Learner> {
-#ifdef MARL_WITH_UAVBS
-    if (spec.name == "uavbs") return planner::make_uavbs_planner(spec, params);
-#endif
-    if (spec.name != "task_allocation")
-      throw Error("planner: no adapter for scenario '" + spec.name + "' (supported: task_allocation, uavbs)");
     return std::make_unique<PlannerLearner>(spec, params);
   };
   return info;

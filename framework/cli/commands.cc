@@ -4,9 +4,11 @@
 
 #include <link.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <optional>
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
@@ -123,6 +125,10 @@ const CommandRegistrar list_command({"list", "list scenarios, algorithms and pre
           std::printf("\n  %s — %s%s\n", name.c_str(), info.description.c_str(),
                       info.origin == "built-in" ? "" : (" [plugin " + info.origin + "]").c_str());
           print_schema(info.params, "    ");
+          for (const auto& [key, adapter] : r.adapters.entries())
+            if (adapter.algorithm == name)
+              std::printf("    on %s: %s%s\n", adapter.scenario.c_str(), adapter.description.c_str(),
+                          adapter.origin == "built-in" ? "" : (" [plugin " + adapter.origin + "]").c_str());
         }
       }
       if (only->empty()) {
@@ -191,7 +197,7 @@ const CommandRegistrar eval_command({"eval", "evaluate a trained run greedily on
       context.seed = derive_seed(e.seed, 0x1EA4);
       context.total_episodes = e.trainer.episodes;
       context.threads = e.trainer.threads;
-      auto learner = e.algorithm->make(env->spec(), e.algo_params, context);
+      auto learner = make_learner(*e.algorithm, env->spec(), e.algo_params, context);
       const std::int64_t episodes_trained = load_latest_checkpoint(o->run_dir, *learner);
       const int episodes = o->episodes > 0 ? o->episodes : static_cast<int>(e.trainer.eval_episodes);
       const std::uint64_t seed = o->seed >= 0 ? static_cast<std::uint64_t>(o->seed) : e.trainer.eval_seed;
@@ -274,6 +280,19 @@ const CommandRegistrar sweep_command({"sweep", "run a grid of runs from a sweep 
     };
   }});
 
+// What makes a run folder's method: its config.toml without the keys that only say which
+// repeat it is or how it was displayed (the [run] table: name, seed, out_dir, description; the
+// trainer's progress, threads and tensorboard). Empty when the folder has no config.toml.
+std::string method_of_run(const fs::path& run_dir) {
+  const fs::path path = run_dir / "config.toml";
+  if (!fs::exists(path)) return "";
+  config::Table table = config::parse_toml_file(path.string());
+  table.erase("run");
+  if (auto trainer = table.find("trainer"); trainer != table.end() && trainer->second.is_table())
+    for (const char* key : {"progress", "progress_interval_s", "threads", "tensorboard"}) trainer->second.as_table().erase(key);
+  return config::format_toml_document(table);
+}
+
 const CommandRegistrar compare_command({"compare", "compare the final greedy evaluations of runs side by side",
   [](CLI::App& command) -> std::function<int()> {
     struct Options {
@@ -294,19 +313,40 @@ const CommandRegistrar compare_command({"compare", "compare the final greedy eva
           for (const auto& [metric, stats] : summaries.back()["final_eval"].items())
             if (std::find(metrics.begin(), metrics.end(), metric) == metrics.end()) metrics.push_back(metric);
       }
-      // With several runs (training seeds: with users.layout = "fixed" each has its own layout),
-      // a last column aggregates over them: the mean of the runs' means and its 95% bootstrap CI.
-      const bool aggregate = summaries.size() > 1;
+      // Runs whose configs differ only in their seed are repeats of one method (with
+      // users.layout = "fixed" each seed has its own layout); a last column per such method pools
+      // them: the mean of the runs' means and its 95% bootstrap CI. Different methods are never
+      // pooled into one interval.
+      std::vector<std::string> method_keys;
+      std::vector<std::vector<std::size_t>> methods;  // run indices, in order of first appearance
+      for (std::size_t i = 0; i < o->runs.size(); ++i) {
+        const std::string key = method_of_run(o->runs[i]);
+        const auto found = std::find(method_keys.begin(), method_keys.end(), key);
+        if (found == method_keys.end() || key.empty()) {
+          method_keys.push_back(key);
+          methods.push_back({i});
+        } else {
+          methods[static_cast<std::size_t>(found - method_keys.begin())].push_back(i);
+        }
+      }
+      std::vector<std::size_t> pooled;  // indices into methods, those with two runs or more
+      for (std::size_t m = 0; m < methods.size(); ++m)
+        if (methods[m].size() > 1) pooled.push_back(m);
+      const auto method_label = [&](std::size_t m) {
+        return summaries[methods[m].front()].value("algorithm", std::string("?")) + " x" +
+               std::to_string(methods[m].size()) + ": mean [95% CI] (n)";
+      };
       std::printf("%-26s", "metric (greedy mean)");
       for (const auto& summary : summaries) std::printf(" %22s", summary.value("run", std::string("?")).c_str());
-      if (aggregate) std::printf(" %30s", "over runs: mean [95% CI] (n)");
+      for (const std::size_t m : pooled) std::printf(" %34s", method_label(m).c_str());
       std::printf("\n");
       for (const auto& metric : metrics) {
         std::printf("%-26s", metric.c_str());
-        std::vector<double> run_means;
+        std::vector<std::optional<double>> run_means;
         for (const auto& summary : summaries) {
           const auto& stats = summary["final_eval"];
           if (!stats.contains(metric) || stats[metric]["mean"].is_null()) {
+            run_means.push_back(std::nullopt);
             std::printf(" %22s", "-");
             continue;
           }
@@ -315,14 +355,19 @@ const CommandRegistrar compare_command({"compare", "compare the final greedy eva
           std::printf(" %22s", (fmt::format("{:.3f}", stats[metric]["mean"].get<double>()) +
                                 (defined < 1.0 ? fmt::format(" ({:.0f}%)", 100 * defined) : "")).c_str());
         }
-        if (aggregate) {
-          const ConfidenceInterval ci = bootstrap_mean_ci(run_means, 0.95, 10000);
-          std::printf(" %30s", run_means.empty() ? "-"
-                                                 : fmt::format("{:.3f} [{:.3f}, {:.3f}] ({})", ci.mean, ci.low, ci.high,
-                                                               ci.count).c_str());
+        for (const std::size_t m : pooled) {
+          std::vector<double> means;
+          for (const std::size_t run : methods[m])
+            if (run_means[run]) means.push_back(*run_means[run]);
+          const ConfidenceInterval ci = bootstrap_mean_ci(means, 0.95, 10000);
+          std::printf(" %34s", means.empty() ? "-"
+                                             : fmt::format("{:.3f} [{:.3f}, {:.3f}] ({})", ci.mean, ci.low, ci.high,
+                                                           ci.count).c_str());
         }
         std::printf("\n");
       }
+      if (summaries.size() > 1 && pooled.empty())
+        std::printf("(the runs differ in more than their seed: no interval pools them)\n");
       return 0;
     };
   }});
@@ -361,6 +406,25 @@ int main(int argc, char** argv) {
   for (const auto& info : commands()) {
     CLI::App* sub = app.add_subcommand(info.name, info.help);
     runners.emplace_back(sub, info.setup(*sub));
+  }
+  // CLI11 would answer a mistyped command with "The following arguments were not expected";
+  // the first word that is not an option must name a command.
+  std::vector<std::string> names;
+  for (const auto& info : commands()) names.push_back(info.name);
+  for (int i = 1; i < argc; ++i) {
+    const std::string word = argv[i];
+    if (word == "--plugin") {
+      ++i;
+      continue;
+    }
+    if (word.rfind("-", 0) == 0) continue;
+    if (std::find(names.begin(), names.end(), word) != names.end()) break;
+    std::string list;
+    for (const auto& name : names) list += (list.empty() ? "" : ", ") + name;
+    const auto guess = config::closest_match(word, names);
+    std::fprintf(stderr, "marl: error: unknown command '%s'%s (commands: %s; marl --help describes them)\n",
+                 word.c_str(), guess ? (", did you mean '" + *guess + "'?").c_str() : "", list.c_str());
+    return 2;
   }
   try {
     app.parse(argc, argv);

@@ -138,15 +138,20 @@ ParamSpec param_table_list(std::string key, std::vector<ParamSpec> fields, std::
 }
 
 std::optional<std::string> closest_match(const std::string& word, const std::vector<std::string>& candidates) {
+  // Edit distance with adjacent transpositions (optimal string alignment): "trian" is one
+  // edit from "train", as a typist sees it.
   auto distance = [](const std::string& a, const std::string& b) {
-    std::vector<std::size_t> previous(b.size() + 1), current(b.size() + 1);
+    std::vector<std::size_t> before(b.size() + 1), previous(b.size() + 1), current(b.size() + 1);
     for (std::size_t j = 0; j <= b.size(); ++j) previous[j] = j;
     for (std::size_t i = 1; i <= a.size(); ++i) {
       current[0] = i;
       for (std::size_t j = 1; j <= b.size(); ++j) {
         const std::size_t substitution = previous[j - 1] + (a[i - 1] == b[j - 1] ? 0 : 1);
         current[j] = std::min({previous[j] + 1, current[j - 1] + 1, substitution});
+        if (i > 1 && j > 1 && a[i - 1] == b[j - 2] && a[i - 2] == b[j - 1])
+          current[j] = std::min(current[j], before[j - 2] + 1);
       }
+      std::swap(before, previous);
       std::swap(previous, current);
     }
     return previous[b.size()];

@@ -1,5 +1,10 @@
 #include "framework/config/value.h"
 
+#include <algorithm>
+#include <cctype>
+#include <charconv>
+#include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <sstream>
 #include <toml++/toml.h>
@@ -56,47 +61,113 @@ Value from_toml(const toml::node& node, const std::string& source) {
   return value;
 }
 
-void to_toml_node(const Value& value, toml::array& parent);
-void to_toml_node(const Value& value, toml::table& parent, const std::string& key);
-
-toml::table to_toml_table(const Table& table) {
-  toml::table result;
-  for (const auto& [key, value] : table) to_toml_node(value, result, key);
-  return result;
+// The writer is marl's own rather than toml++'s formatter, which prints every real with 17
+// significant digits (0.1 as 0.10000000000000001): reals here are written in their shortest
+// form that reads back exactly (std::to_chars), so `marl list` and config.toml show what the
+// user would have typed.
+std::string real_text(double number) {
+  if (std::isnan(number)) return "nan";
+  if (std::isinf(number)) return number > 0 ? "inf" : "-inf";
+  char buffer[64];
+  const auto result = std::to_chars(buffer, buffer + sizeof buffer, number);
+  std::string text(buffer, result.ptr);
+  // TOML needs a fraction or an exponent to read a float back as one.
+  if (text.find_first_of(".e") == std::string::npos) text += ".0";
+  return text;
 }
 
-toml::array to_toml_array(const Array& array) {
-  toml::array result;
-  for (const auto& element : array) to_toml_node(element, result);
-  return result;
+std::string quoted(const std::string& text) {
+  std::string out = "\"";
+  for (const char c : text) {
+    switch (c) {
+      case '"': out += "\\\""; break;
+      case '\\': out += "\\\\"; break;
+      case '\b': out += "\\b"; break;
+      case '\t': out += "\\t"; break;
+      case '\n': out += "\\n"; break;
+      case '\f': out += "\\f"; break;
+      case '\r': out += "\\r"; break;
+      default:
+        if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) {
+          char escape[8];
+          std::snprintf(escape, sizeof escape, "\\u%04x", static_cast<unsigned>(static_cast<unsigned char>(c)));
+          out += escape;
+        } else {
+          out += c;
+        }
+    }
+  }
+  return out + "\"";
 }
 
-void to_toml_node(const Value& value, toml::array& parent) {
-  if (value.is_bool()) parent.push_back(value.as_bool());
-  else if (value.is_int()) parent.push_back(value.as_int());
-  else if (value.is_real()) parent.push_back(std::get<double>(value.data));
-  else if (value.is_string()) parent.push_back(value.as_string());
-  else if (value.is_array()) parent.push_back(to_toml_array(value.as_array()));
-  else parent.push_back(to_toml_table(value.as_table()));
+std::string key_text(const std::string& key) {
+  const bool bare = !key.empty() && std::all_of(key.begin(), key.end(), [](char c) {
+    return std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-';
+  });
+  return bare ? key : quoted(key);
 }
 
-void to_toml_node(const Value& value, toml::table& parent, const std::string& key) {
-  if (value.is_bool()) parent.insert(key, value.as_bool());
-  else if (value.is_int()) parent.insert(key, value.as_int());
-  else if (value.is_real()) parent.insert(key, std::get<double>(value.data));
-  else if (value.is_string()) parent.insert(key, value.as_string());
-  else if (value.is_array()) parent.insert(key, to_toml_array(value.as_array()));
-  else parent.insert(key, to_toml_table(value.as_table()));
+// The inline form: scalars, [a, b] arrays and { k = v } tables.
+void write_inline(const Value& value, std::string& out) {
+  if (value.is_bool()) {
+    out += value.as_bool() ? "true" : "false";
+  } else if (value.is_int()) {
+    out += std::to_string(value.as_int());
+  } else if (value.is_real()) {
+    out += real_text(std::get<double>(value.data));
+  } else if (value.is_string()) {
+    out += quoted(value.as_string());
+  } else if (value.is_array()) {
+    out += '[';
+    bool first = true;
+    for (const auto& element : value.as_array()) {
+      out += first ? "" : ", ";
+      first = false;
+      write_inline(element, out);
+    }
+    out += ']';
+  } else {
+    const auto& table = value.as_table();
+    if (table.empty()) {
+      out += "{}";
+      return;
+    }
+    out += "{ ";
+    bool first = true;
+    for (const auto& [key, element] : table) {
+      out += first ? "" : ", ";
+      first = false;
+      out += key_text(key) + " = ";
+      write_inline(element, out);
+    }
+    out += " }";
+  }
+}
+
+// A table as a document section: its non-table entries as `key = value` lines, then each
+// sub-table under its own [dotted.header].
+void write_section(const Table& table, const std::string& header, std::string& out) {
+  for (const auto& [key, value] : table) {
+    if (value.is_table()) continue;
+    out += key_text(key) + " = ";
+    write_inline(value, out);
+    out += '\n';
+  }
+  for (const auto& [key, value] : table) {
+    if (!value.is_table()) continue;
+    const std::string child = header.empty() ? key_text(key) : header + "." + key_text(key);
+    if (!out.empty()) out += '\n';
+    out += "[" + child + "]\n";
+    write_section(value.as_table(), child, out);
+  }
 }
 
 }  // namespace
 
 std::string Value::to_toml() const {
-  toml::array wrapper;
-  to_toml_node(*this, wrapper);
-  std::ostringstream out;
-  out << toml::toml_formatter(*wrapper.get(0), toml::format_flags::none);
-  return out.str();
+  std::string out;
+  write_inline(*this, out);
+  return out;
 }
 
 Table parse_toml_text(const std::string& text, const std::string& source_name) {
@@ -123,9 +194,9 @@ Table parse_toml_file(const std::string& path) {
 }
 
 std::string format_toml_document(const Table& table) {
-  std::ostringstream out;
-  out << toml::toml_formatter(to_toml_table(table), toml::format_flags::none) << "\n";
-  return out.str();
+  std::string out;
+  write_section(table, "", out);
+  return out;
 }
 
 void merge_into(Table& base, const Table& overlay) {

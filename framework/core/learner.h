@@ -57,7 +57,9 @@ class Learner {
 
   // The environment the next episode runs in, given before its reset. Learners ignore it; the
   // non-learning baselines (CBBA, planners) that the paper grants full information use it to
-  // reach the scenario's full-information view (e.g. dynamic_cast to uavbs::UavbsEnv).
+  // reach the scenario's full-information view through a capability interface (e.g.
+  // dynamic_cast to TaskUtilityView, framework/core/task_utility_view.h); adapters registered
+  // beside a scenario (registry.h) may cast to the scenario's own environment type.
   virtual void attach(const MultiAgentEnv& env) {}
 
   // A training transition (never called during evaluation).

@@ -40,22 +40,24 @@ void load_plugin(const std::string& path, Registries& target) {
   } catch (const std::exception& e) {
     throw Error("--plugin " + path + ": registration failed: " + e.what());
   }
-  for (const auto& [name, info] : scratch.scenarios.entries())
-    if (target.scenarios.contains(name))
-      throw Error("--plugin " + path + ": scenario '" + name + "' is already registered (from " +
-                  target.scenarios.get(name).origin + ")");
-  for (const auto& [name, info] : scratch.algorithms.entries())
-    if (target.algorithms.contains(name))
-      throw Error("--plugin " + path + ": algorithm '" + name + "' is already registered (from " +
-                  target.algorithms.get(name).origin + ")");
-  for (auto [name, info] : scratch.scenarios.entries()) {
-    info.origin = path;
-    target.scenarios.add(std::move(info));
-  }
-  for (auto [name, info] : scratch.algorithms.entries()) {
-    info.origin = path;
-    target.algorithms.add(std::move(info));
-  }
+  const auto check_new = [&](const auto& added, const auto& existing) {
+    for (const auto& [name, info] : added.entries())
+      if (existing.contains(name))
+        throw Error("--plugin " + path + ": " + existing.kind() + " '" + name + "' is already registered (from " +
+                    existing.get(name).origin + ")");
+  };
+  check_new(scratch.scenarios, target.scenarios);
+  check_new(scratch.algorithms, target.algorithms);
+  check_new(scratch.adapters, target.adapters);
+  const auto move_in = [&](const auto& added, auto& existing) {
+    for (auto [name, info] : added.entries()) {
+      info.origin = path;
+      existing.add(std::move(info));
+    }
+  };
+  move_in(scratch.scenarios, target.scenarios);
+  move_in(scratch.algorithms, target.algorithms);
+  move_in(scratch.adapters, target.adapters);
   loaded_plugins().push_back(std::move(library));
 }
 

@@ -1,5 +1,5 @@
 #pragma once
-// Plugins: a shared library that registers scenarios or algorithms at run time.
+// Plugins: a shared library that registers scenarios, algorithms or adapters at run time.
 //
 //   // my_plugin.cc, linked against libmarl.so
 //   #include "framework/core/plugin.h"
@@ -14,8 +14,8 @@
 namespace marl {
 
 // Bumped whenever the interfaces a plugin sees change incompatibly (2: MultiAgentEnv gained
-// the virtual trace_record_json(), which changes its vtable).
-inline constexpr int kPluginApiVersion = 2;
+// the virtual trace_record_json(), which changes its vtable; 3: Registries gained the adapters).
+inline constexpr int kPluginApiVersion = 3;
 
 // Loads a plugin (kept loaded for the rest of the process) and runs its entry point; components
 // it registers carry the path as their origin. Errors name the path and what went wrong.

@@ -36,6 +36,39 @@ std::vector<std::string> Registry<Info>::names() const {
 
 template class Registry<ScenarioInfo>;
 template class Registry<AlgorithmInfo>;
+template class Registry<AdapterInfo>;
+
+std::string adapter_name(const std::string& algorithm, const std::string& scenario) {
+  return algorithm + "@" + scenario;
+}
+
+void Registries::add_adapter(AdapterInfo info) {
+  if (info.algorithm.empty() || info.scenario.empty())
+    throw Error("cannot register an adapter without both its algorithm and its scenario (got '" + info.algorithm +
+                "' and '" + info.scenario + "')");
+  info.name = adapter_name(info.algorithm, info.scenario);
+  adapters.add(std::move(info));
+}
+
+const AdapterInfo* Registries::find_adapter(const std::string& algorithm, const std::string& scenario) const {
+  const auto found = adapters.entries().find(adapter_name(algorithm, scenario));
+  return found == adapters.entries().end() ? nullptr : &found->second;
+}
+
+std::string unsupported_scenario_message(const std::string& algorithm, const std::string& scenario,
+                                         const std::string& view, const Registries& from) {
+  std::string adapted;
+  for (const auto& [name, info] : from.adapters.entries())
+    if (info.algorithm == algorithm) adapted += (adapted.empty() ? "" : ", ") + info.scenario;
+  return algorithm + ": scenario '" + scenario + "' offers no " + view + " and no " + algorithm +
+         " adapter is registered for it (scenarios with an adapter: " + (adapted.empty() ? "none" : adapted) + ")";
+}
+
+std::unique_ptr<Learner> make_learner(const AlgorithmInfo& algorithm, const EnvSpec& spec, const config::Params& params,
+                                      const LearnerContext& context, const Registries& from) {
+  if (const AdapterInfo* adapter = from.find_adapter(algorithm.name, spec.name)) return adapter->make(spec, params, context);
+  return algorithm.make(spec, params, context);
+}
 
 Registries& registries() {
   static Registries instance;

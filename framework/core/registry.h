@@ -1,7 +1,8 @@
 #pragma once
 // The registry: scenarios and algorithms by name, each with its parameter declarations and a
-// factory. Built-in components register themselves with MARL_REGISTER_SCENARIO /
-// MARL_REGISTER_ALGORITHM; plugins register through their entry point (see plugin.h).
+// factory, and the adapters that fit an algorithm to one scenario. Built-in components register
+// themselves with MARL_REGISTER_SCENARIO / MARL_REGISTER_ALGORITHM / MARL_REGISTER_ADAPTER;
+// plugins register through their entry point (see plugin.h).
 
 #include <functional>
 #include <map>
@@ -35,6 +36,25 @@ struct AlgorithmInfo {
   std::string origin = "built-in";
 };
 
+// One algorithm fitted to one scenario, registered beside the scenario (for example
+// scenarios/uavbs/baselines/) when the algorithm's generic form does not fit it: the generic
+// cbba bids on the tasks of a TaskUtilityView, the paper's CBBA baseline on uavbs bids on users
+// with the scenario's channel model. An adapter takes the algorithm's parameters ([algo],
+// validated by the algorithm's schema); make_learner prefers it to the algorithm's own factory.
+struct AdapterInfo {
+  std::string algorithm;
+  std::string scenario;
+  std::string description;
+  std::function<std::unique_ptr<Learner>(const EnvSpec& spec, const config::Params& params,
+                                         const LearnerContext& context)>
+      make;
+  std::string origin = "built-in";
+  std::string name;  // its registry key, adapter_name(algorithm, scenario); Registries::add_adapter sets it
+};
+
+// "cbba@uavbs": the registry key of an adapter.
+std::string adapter_name(const std::string& algorithm, const std::string& scenario);
+
 // Name -> entry, for one kind of component.
 template <typename Info>
 class Registry {
@@ -57,10 +77,26 @@ class Registry {
 struct Registries {
   Registry<ScenarioInfo> scenarios{"scenario"};
   Registry<AlgorithmInfo> algorithms{"algorithm"};
+  Registry<AdapterInfo> adapters{"adapter"};
+
+  // Adds an adapter under adapter_name(info.algorithm, info.scenario).
+  void add_adapter(AdapterInfo info);
+  // The adapter of `algorithm` for `scenario`, or nullptr.
+  const AdapterInfo* find_adapter(const std::string& algorithm, const std::string& scenario) const;
 };
 
 // The process-wide registries that built-in components and plugins register into.
 Registries& registries();
+
+// Builds the learner of `algorithm` for the environment `spec` describes: the adapter registered
+// for that algorithm and scenario if there is one, else the algorithm's own factory.
+std::unique_ptr<Learner> make_learner(const AlgorithmInfo& algorithm, const EnvSpec& spec, const config::Params& params,
+                                      const LearnerContext& context, const Registries& from = registries());
+
+// The error of a generic full-information baseline attached to a scenario that offers neither
+// the capability view it plans with nor an adapter for it; names the adapters that exist.
+std::string unsupported_scenario_message(const std::string& algorithm, const std::string& scenario,
+                                         const std::string& view, const Registries& from = registries());
 
 namespace detail {
 struct Registrar {
@@ -80,3 +116,7 @@ struct Registrar {
 #define MARL_REGISTER_ALGORITHM(make_info)                                                  \
   static const ::marl::detail::Registrar MARL_DETAIL_CONCAT(marl_registrar_, __COUNTER__)( \
       [](::marl::Registries& r) { r.algorithms.add(make_info()); })
+// MARL_REGISTER_ADAPTER(make_info) where make_info() returns an AdapterInfo.
+#define MARL_REGISTER_ADAPTER(make_info)                                                    \
+  static const ::marl::detail::Registrar MARL_DETAIL_CONCAT(marl_registrar_, __COUNTER__)( \
+      [](::marl::Registries& r) { r.add_adapter(make_info()); })

@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 #include "framework/core/error.h"
@@ -12,6 +13,12 @@
 namespace marl::nn {
 
 enum class Activation { kRelu, kTanh, kElu, kLeakyRelu };
+
+// The names a config writes (network.activation), for BoundSchema::bind_choice.
+inline std::vector<std::pair<std::string, Activation>> activation_choices() {
+  return {{"relu", Activation::kRelu}, {"tanh", Activation::kTanh}, {"elu", Activation::kElu},
+          {"leaky_relu", Activation::kLeakyRelu}};
+}
 
 // "relu", "tanh", "elu", "leaky_relu".
 inline Activation parse_activation(std::string_view name) {

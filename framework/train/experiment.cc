@@ -10,32 +10,52 @@ namespace marl {
 
 using namespace config;
 
+const BoundSchema<RunSettings>& run_parameters() {
+  using C = RunSettings;
+  static const BoundSchema<C> bound = [] {
+    BoundSchema<C> s;
+    s.bind("name", &C::name, "run name; the run folder is <out_dir>/<name> (default: the config file's stem)");
+    s.bind("seed", &C::seed, "run seed: every random stream of the run derives from it").at_least(0);
+    s.bind("out_dir", &C::out_dir, "folder that holds run folders");
+    s.bind("description", &C::description, "free text kept with the run");
+    return s;
+  }();
+  return bound;
+}
+
+const BoundSchema<TrainerSettings>& trainer_parameters() {
+  using C = TrainerSettings;
+  static const BoundSchema<C> bound = [] {
+    BoundSchema<C> s;
+    s.bind("episodes", &C::episodes, "training episodes").at_least(1);
+    s.bind("eval_every", &C::eval_every, "episodes between greedy evaluations (0: only at the end)").at_least(0);
+    s.bind("eval_episodes", &C::eval_episodes, "greedy episodes per evaluation").at_least(1);
+    s.bind("eval_seed", &C::eval_seed,
+           "evaluation episode i uses seed eval_seed + i (no training episode uses these seeds)")
+        .at_least(0);
+    s.bind("eval_at_start", &C::eval_at_start,
+           "also evaluate the untrained policy before the first episode (train_episode 0)");
+    s.bind("checkpoint_every", &C::checkpoint_every, "episodes between checkpoints (0: only at the end)").at_least(0);
+    s.bind("keep_checkpoints", &C::keep_checkpoints, "checkpoints kept on disk (the newest)").at_least(1);
+    s.bind("threads", &C::threads_requested, "compute threads for the learner's tensors (\"auto\": every core)")
+        .at_least(1);
+    s.bind("progress", &C::progress, "progress display: a bar on a terminal, lines otherwise (auto)")
+        .one_of({"auto", "bar", "lines", "none"});
+    s.bind("progress_interval_s", &C::progress_interval_s, "seconds between progress lines (progress = \"lines\")")
+        .above(0);
+    s.bind("tensorboard", &C::tensorboard, "also write TensorBoard event files (scalars) to <run>/tensorboard");
+    return s;
+  }();
+  return bound;
+}
+
 const Schema& run_schema() {
-  static const Schema schema = {
-      param_string("name", "", "run name; the run folder is <out_dir>/<name> (default: the config file's stem)"),
-      param_int("seed", 1, "run seed: every random stream of the run derives from it").at_least(0),
-      param_string("out_dir", "runs", "folder that holds run folders"),
-      param_string("description", "", "free text kept with the run"),
-  };
+  static const Schema schema = run_parameters().schema();
   return schema;
 }
 
 const Schema& trainer_schema() {
-  static const Schema schema = {
-      param_int("episodes", 1000, "training episodes").at_least(1),
-      param_int("eval_every", 100, "episodes between greedy evaluations (0: only at the end)").at_least(0),
-      param_int("eval_episodes", 10, "greedy episodes per evaluation").at_least(1),
-      param_int("eval_seed", 1000000,
-                "evaluation episode i uses seed eval_seed + i (no training episode uses these seeds)").at_least(0),
-      param_bool("eval_at_start", false, "also evaluate the untrained policy before the first episode (train_episode 0)"),
-      param_int("checkpoint_every", 100, "episodes between checkpoints (0: only at the end)").at_least(0),
-      param_int("keep_checkpoints", 3, "checkpoints kept on disk (the newest)").at_least(1),
-      param_int_or_auto("threads", "compute threads for the learner's tensors (\"auto\": every core)").at_least(1),
-      param_string("progress", "auto", "progress display: a bar on a terminal, lines otherwise (auto)")
-          .one_of({"auto", "bar", "lines", "none"}),
-      param_real("progress_interval_s", 10.0, "seconds between progress lines (progress = \"lines\")").above(0),
-      param_bool("tensorboard", true, "also write TensorBoard event files (scalars) to <run>/tensorboard"),
-  };
+  static const Schema schema = trainer_parameters().schema();
   return schema;
 }
 
@@ -124,26 +144,18 @@ Experiment experiment_from_tree(const Table& tree, const std::string& source, co
   experiment.scenario_params = validate_scenario_table(*experiment.scenario, scenario_table);
   experiment.algo_params = validate_section("algo", experiment.algorithm->params, algo_table, {"name"});
 
-  experiment.run_name = run.get_string("name");
+  const RunSettings run_settings = run_parameters().make(run);
+  experiment.run_name = run_settings.name;
   if (experiment.run_name.empty()) experiment.run_name = std::filesystem::path(source).stem().string();
   if (experiment.run_name.find('/') != std::string::npos || experiment.run_name == "." || experiment.run_name == "..")
     run.fail("name", "a run name cannot contain '/' or be '.' or '..'");
-  experiment.seed = static_cast<std::uint64_t>(run.get_int("seed"));
-  experiment.out_root = run.get_string("out_dir");
+  experiment.seed = run_settings.seed;
+  experiment.out_root = run_settings.out_dir;
 
   TrainerSettings& settings = experiment.trainer;
-  settings.episodes = trainer.get_int("episodes");
-  settings.eval_every = trainer.get_int("eval_every");
-  settings.eval_episodes = trainer.get_int("eval_episodes");
-  settings.eval_seed = static_cast<std::uint64_t>(trainer.get_int("eval_seed"));
-  settings.eval_at_start = trainer.get_bool("eval_at_start");
-  settings.checkpoint_every = trainer.get_int("checkpoint_every");
-  settings.keep_checkpoints = trainer.get_int("keep_checkpoints");
-  const auto cores = static_cast<std::int64_t>(std::max(1u, std::thread::hardware_concurrency()));
-  settings.threads = static_cast<int>(trainer.get_int_or_auto("threads", cores));
-  settings.progress = trainer.get_string("progress");
-  settings.progress_interval_s = trainer.get_real("progress_interval_s");
-  settings.tensorboard = trainer.get_bool("tensorboard");
+  settings = trainer_parameters().make(trainer);
+  const int cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  settings.threads = settings.threads_requested.value_or(cores);
 
   Table run_values = run.values();
   run_values["name"].data = experiment.run_name;

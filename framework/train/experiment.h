@@ -7,23 +7,36 @@
 #include <string>
 #include <vector>
 
+#include <optional>
+
+#include "framework/config/bound_schema.h"
 #include "framework/config/params.h"
 #include "framework/core/registry.h"
 
 namespace marl {
 
+// [run]. Each member's initial value is its parameter's default (run_parameters() binds them).
+struct RunSettings {
+  std::string name;          // "": the config file's stem
+  std::uint64_t seed = 1;
+  std::string out_dir = "runs";
+  std::string description;
+};
+
+// [trainer]. Each member's initial value is its parameter's default (trainer_parameters()).
 struct TrainerSettings {
-  std::int64_t episodes = 0;
-  std::int64_t eval_every = 0;        // episodes between evaluations (0: only at the end)
-  std::int64_t eval_episodes = 0;
-  std::uint64_t eval_seed = 0;        // evaluation episode i uses seed eval_seed + i
-  bool eval_at_start = false;         // also evaluate the untrained policy (train_episode 0)
-  std::int64_t checkpoint_every = 0;  // episodes between checkpoints (0: only at the end)
-  std::int64_t keep_checkpoints = 0;
-  int threads = 1;
-  std::string progress;               // auto, bar, lines, none
-  double progress_interval_s = 0;
-  bool tensorboard = true;            // also write TensorBoard event files (scalars)
+  std::int64_t episodes = 1000;
+  std::int64_t eval_every = 100;        // episodes between evaluations (0: only at the end)
+  std::int64_t eval_episodes = 10;
+  std::uint64_t eval_seed = 1000000;    // evaluation episode i uses seed eval_seed + i
+  bool eval_at_start = false;           // also evaluate the untrained policy (train_episode 0)
+  std::int64_t checkpoint_every = 100;  // episodes between checkpoints (0: only at the end)
+  std::int64_t keep_checkpoints = 3;
+  std::optional<int> threads_requested; // "auto" (nullopt): every core
+  int threads = 1;                      // what threads_requested resolved to
+  std::string progress = "auto";        // auto, bar, lines, none
+  double progress_interval_s = 10.0;
+  bool tensorboard = true;              // also write TensorBoard event files (scalars)
 };
 
 struct Experiment {
@@ -40,6 +53,8 @@ struct Experiment {
 };
 
 // The declared keys of [run] and [trainer].
+const config::BoundSchema<RunSettings>& run_parameters();
+const config::BoundSchema<TrainerSettings>& trainer_parameters();
 const config::Schema& run_schema();
 const config::Schema& trainer_schema();
 

@@ -655,7 +655,7 @@ Trainer::Trainer(Experiment experiment, TrainOptions options) : state_(std::make
   context.seed = derive_seed(e.seed, 0x1EA4);
   context.total_episodes = e.trainer.episodes;
   context.threads = e.trainer.threads;
-  s.learner = e.algorithm->make(s.train_env->spec(), e.algo_params, context);
+  s.learner = make_learner(*e.algorithm, s.train_env->spec(), e.algo_params, context);
   s.explore_rng.seed(derive_seed(e.seed, 0xE8B1));
   s.eval_series_table = State::make_series_table(s.series_length());
 
@@ -677,7 +677,7 @@ Trainer::Trainer(Experiment experiment, TrainOptions options) : state_(std::make
       } catch (const Error& error) {
         std::fprintf(stderr, "warning: skipping unreadable checkpoint: %s\n", error.what());
         // The learner may be half-loaded: rebuild it before trying an older checkpoint.
-        s.learner = e.algorithm->make(s.train_env->spec(), e.algo_params, context);
+        s.learner = make_learner(*e.algorithm, s.train_env->spec(), e.algo_params, context);
       }
     }
     if (loaded) {

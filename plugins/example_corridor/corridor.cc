@@ -8,6 +8,7 @@
 
 #include <algorithm>
 
+#include "framework/config/bound_schema.h"
 #include "framework/core/error.h"
 #include "framework/core/plugin.h"
 #include "framework/core/rng.h"
@@ -115,22 +116,20 @@ ScenarioInfo corridor_info() {
   ScenarioInfo info;
   info.name = "corridor";
   info.description = "example plugin: agents walk a corridor to its last cell";
-  info.params = {
-      param_int("agents", 2, "number of agents").range(1, 64),
-      param_int("length", 6, "cells in the corridor").range(2, 1000),
-      param_int("horizon", 30, "steps before truncation").range(1, 100000),
-      param_real("step_cost", 0.05, "cost of each step for an agent still on its way").at_least(0),
-      param_real("goal_reward", 1.0, "reward for arriving"),
-  };
-  info.make = [](const Params& params, std::uint64_t) {
-    CorridorConfig config;
-    config.agents = static_cast<int>(params.get_int("agents"));
-    config.length = static_cast<int>(params.get_int("length"));
-    config.horizon = static_cast<int>(params.get_int("horizon"));
-    config.step_cost = params.get_real("step_cost");
-    config.goal_reward = params.get_real("goal_reward");
-    return std::make_unique<Corridor>(config);
-  };
+  // One line per parameter: its key, the member it fills (whose initial value is the default),
+  // its help and its allowed values (framework/config/bound_schema.h).
+  using C = CorridorConfig;
+  static const BoundSchema<C> bound = [] {
+    BoundSchema<C> s;
+    s.bind("agents", &C::agents, "number of agents").range(1, 64);
+    s.bind("length", &C::length, "cells in the corridor").range(2, 1000);
+    s.bind("horizon", &C::horizon, "steps before truncation").range(1, 100000);
+    s.bind("step_cost", &C::step_cost, "cost of each step for an agent still on its way").at_least(0);
+    s.bind("goal_reward", &C::goal_reward, "reward for arriving");
+    return s;
+  }();
+  info.params = bound.schema();
+  info.make = [](const Params& params, std::uint64_t) { return std::make_unique<Corridor>(bound.make(params)); };
   return info;
 }
 

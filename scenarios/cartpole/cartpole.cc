@@ -2,6 +2,7 @@
 
 #include <cmath>
 
+#include "framework/config/bound_schema.h"
 #include "framework/core/error.h"
 #include "framework/core/registry.h"
 #include "framework/core/rng.h"
@@ -96,10 +97,16 @@ ScenarioInfo cartpole_info() {
   ScenarioInfo info;
   info.name = "cartpole";
   info.description = "CartPole-v1 (Gymnasium's dynamics, thresholds and 500-step truncation); one agent";
-  info.params = {param_int("max_steps", 500, "truncation horizon (CartPole-v1: 500)").range(1, 100000)};
-  info.make = [](const Params& params, std::uint64_t) {
-    return std::make_unique<CartPole>(static_cast<int>(params.get_int("max_steps")));
+  struct Settings {
+    int max_steps = 500;
   };
+  static const BoundSchema<Settings> bound = [] {
+    BoundSchema<Settings> s;
+    s.bind("max_steps", &Settings::max_steps, "truncation horizon (CartPole-v1: 500)").range(1, 100000);
+    return s;
+  }();
+  info.params = bound.schema();
+  info.make = [](const Params& params, std::uint64_t) { return std::make_unique<CartPole>(bound.make(params).max_steps); };
   return info;
 }
 

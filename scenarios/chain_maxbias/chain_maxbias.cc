@@ -9,6 +9,7 @@
 #include <cmath>
 
 #include "framework/core/error.h"
+#include "framework/config/bound_schema.h"
 #include "framework/core/registry.h"
 #include "framework/core/rng.h"
 
@@ -102,18 +103,16 @@ ScenarioInfo chain_info() {
   ScenarioInfo info;
   info.name = "chain_maxbias";
   info.description = "maximisation-bias MDP (Sutton & Barto, Example 6.7): Double DQN goes left less than DQN";
-  info.params = {
-      param_int("b_actions", 10, "actions in state B").range(1, 1000),
-      param_real("mean", -0.1, "mean reward of B's actions"),
-      param_real("stddev", 1.0, "standard deviation of B's rewards").at_least(0),
-  };
-  info.make = [](const Params& params, std::uint64_t) {
-    ChainConfig config;
-    config.b_actions = static_cast<int>(params.get_int("b_actions"));
-    config.mean = params.get_real("mean");
-    config.stddev = params.get_real("stddev");
-    return std::make_unique<ChainMaxBias>(config);
-  };
+  using C = ChainConfig;
+  static const BoundSchema<C> bound = [] {
+    BoundSchema<C> s;
+    s.bind("b_actions", &C::b_actions, "actions in state B").range(1, 1000);
+    s.bind("mean", &C::mean, "mean reward of B's actions");
+    s.bind("stddev", &C::stddev, "standard deviation of B's rewards").at_least(0);
+    return s;
+  }();
+  info.params = bound.schema();
+  info.make = [](const Params& params, std::uint64_t) { return std::make_unique<ChainMaxBias>(bound.make(params)); };
   return info;
 }
 

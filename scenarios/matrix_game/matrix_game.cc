@@ -8,30 +8,31 @@
 
 namespace marl::scenarios {
 
-// Claus & Boutilier's climbing game; the optimum (0, 0) is surrounded by heavy penalties.
-static const std::vector<std::vector<double>> kClimbingGame = {{11, -30, 0}, {-30, 7, 6}, {0, 0, 5}};
+const config::BoundSchema<MatrixGameConfig>& matrix_game_parameters() {
+  using C = MatrixGameConfig;
+  static const config::BoundSchema<C> bound = [] {
+    config::BoundSchema<C> s;
+    s.bind("payoff", &C::payoff,
+           "payoff[row][col] shared by both agents; agent 0 picks the row, agent 1 the column (default: the climbing "
+           "game)");
+    s.bind("steps", &C::steps, "one-shot games per episode (the horizon)").range(1, 100000);
+    s.bind("noise_std", &C::noise_std, "standard deviation of Gaussian noise added to each payoff").at_least(0);
+    return s;
+  }();
+  return bound;
+}
 
 const config::Schema& matrix_game_schema() {
-  using namespace config;
-  static const Schema schema = {
-      param_real_matrix("payoff", kClimbingGame,
-                        "payoff[row][col] shared by both agents; agent 0 picks the row, agent 1 the column "
-                        "(default: the climbing game)"),
-      param_int("steps", 1, "one-shot games per episode (the horizon)").range(1, 100000),
-      param_real("noise_std", 0.0, "standard deviation of Gaussian noise added to each payoff").at_least(0),
-  };
+  static const config::Schema schema = matrix_game_parameters().schema();
   return schema;
 }
 
 MatrixGameConfig MatrixGameConfig::from_params(const config::Params& params) {
-  MatrixGameConfig config;
-  config.payoff = params.get_real_matrix("payoff");
+  MatrixGameConfig config = matrix_game_parameters().make(params);
   if (config.payoff.empty()) params.fail("payoff", "needs at least one row");
   for (const auto& row : config.payoff)
     if (row.size() != config.payoff.front().size() || row.empty())
       params.fail("payoff", "every row needs the same, non-zero number of columns");
-  config.steps = static_cast<int>(params.get_int("steps"));
-  config.noise_std = params.get_real("noise_std");
   return config;
 }
 

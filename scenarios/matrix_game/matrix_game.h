@@ -7,20 +7,25 @@
 #include <cstdint>
 #include <vector>
 
+#include "framework/config/bound_schema.h"
 #include "framework/config/params.h"
 #include "framework/core/env.h"
 #include "framework/core/rng.h"
 
 namespace marl::scenarios {
 
+// Each member's initial value is its parameter's default (matrix_game_parameters() binds them).
 struct MatrixGameConfig {
-  std::vector<std::vector<double>> payoff;  // rows x cols
+  // rows x cols; Claus & Boutilier's climbing game, whose optimum (0, 0) is surrounded by heavy
+  // penalties.
+  std::vector<std::vector<double>> payoff = {{11, -30, 0}, {-30, 7, 6}, {0, 0, 5}};
   int steps = 1;                            // one-shot games per episode
   double noise_std = 0.0;                   // stddev of Gaussian noise added to the payoff
 
   static MatrixGameConfig from_params(const config::Params& params);
 };
 
+const config::BoundSchema<MatrixGameConfig>& matrix_game_parameters();
 const config::Schema& matrix_game_schema();
 
 class MatrixGame final : public MultiAgentEnv {

@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "framework/core/error.h"
+#include "framework/config/bound_schema.h"
 #include "framework/core/registry.h"
 #include "framework/core/rng.h"
 
@@ -189,28 +190,21 @@ ScenarioInfo spread_info() {
   ScenarioInfo info;
   info.name = "spread";
   info.description = "multi-agent particle \"simple spread\": N agents cover N landmarks, shared reward, 5 moves";
-  info.params = {
-      param_int("agents", 3, "number of agents (and of landmarks)").range(1, 64),
-      param_int("max_steps", 25, "truncation horizon (MPE: 25)").range(1, 100000),
-      param_real("damping", 0.25, "velocity damping per step (MPE: 0.25)").range(0, 1),
-      param_real("dt", 0.1, "integration time step (MPE: 0.1)").above(0),
-      param_real("sensitivity", 5.0, "force per unit action (MPE: 5)").above(0),
-      param_real("agent_radius", 0.15, "agent radius; pairs closer than two radii collide (MPE: 0.15)").above(0),
-      param_real("collision_penalty", 1.0, "reward subtracted per colliding pair (MPE: 1)").at_least(0),
-      param_bool("contact_forces", true, "MPE's soft contact forces between overlapping agents"),
-  };
-  info.make = [](const Params& p, std::uint64_t) {
-    SpreadConfig c;
-    c.agents = static_cast<int>(p.get_int("agents"));
-    c.max_steps = static_cast<int>(p.get_int("max_steps"));
-    c.damping = p.get_real("damping");
-    c.dt = p.get_real("dt");
-    c.sensitivity = p.get_real("sensitivity");
-    c.agent_radius = p.get_real("agent_radius");
-    c.collision_penalty = p.get_real("collision_penalty");
-    c.contact_forces = p.get_bool("contact_forces");
-    return std::make_unique<SpreadEnv>(c);
-  };
+  using C = SpreadConfig;
+  static const BoundSchema<C> bound = [] {
+    BoundSchema<C> s;
+    s.bind("agents", &C::agents, "number of agents (and of landmarks)").range(1, 64);
+    s.bind("max_steps", &C::max_steps, "truncation horizon (MPE: 25)").range(1, 100000);
+    s.bind("damping", &C::damping, "velocity damping per step (MPE: 0.25)").range(0, 1);
+    s.bind("dt", &C::dt, "integration time step (MPE: 0.1)").above(0);
+    s.bind("sensitivity", &C::sensitivity, "force per unit action (MPE: 5)").above(0);
+    s.bind("agent_radius", &C::agent_radius, "agent radius; pairs closer than two radii collide (MPE: 0.15)").above(0);
+    s.bind("collision_penalty", &C::collision_penalty, "reward subtracted per colliding pair (MPE: 1)").at_least(0);
+    s.bind("contact_forces", &C::contact_forces, "MPE's soft contact forces between overlapping agents");
+    return s;
+  }();
+  info.params = bound.schema();
+  info.make = [](const Params& p, std::uint64_t) { return std::make_unique<SpreadEnv>(bound.make(p)); };
   return info;
 }
 

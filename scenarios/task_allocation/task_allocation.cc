@@ -8,31 +8,31 @@
 
 namespace marl::scenarios {
 
+const config::BoundSchema<TaskAllocationConfig>& task_allocation_parameters() {
+  using C = TaskAllocationConfig;
+  static const config::BoundSchema<C> bound = [] {
+    config::BoundSchema<C> s;
+    s.bind("agents", &C::agents, "number of agents").range(1, 64);
+    s.bind("tasks", &C::tasks, "number of tasks").range(1, 256);
+    s.bind("bundle_size", &C::bundle_size, "L: the most tasks one agent takes (also the episode's steps)").range(1, 32);
+    s.bind("discount", &C::discount, "score discount per position in an agent's path (DMG holds for any value)")
+        .above(0)
+        .at_most(1);
+    s.bind("length_scale", &C::length_scale, "base score c_ij = v_j * exp(-distance / length_scale)").above(0);
+    s.bind("value_min", &C::value_min, "smallest task value (values are uniform in [value_min, value_max])").above(0);
+    s.bind("value_max", &C::value_max, "largest task value").above(0);
+    return s;
+  }();
+  return bound;
+}
+
 const config::Schema& task_allocation_schema() {
-  using namespace config;
-  static const Schema schema = {
-      param_int("agents", 4, "number of agents").range(1, 64),
-      param_int("tasks", 12, "number of tasks").range(1, 256),
-      param_int("bundle_size", 3, "L: the most tasks one agent takes (also the episode's steps)").range(1, 32),
-      param_real("discount", 0.8, "score discount per position in an agent's path (DMG holds for any value)")
-          .above(0)
-          .at_most(1),
-      param_real("length_scale", 0.5, "base score c_ij = v_j * exp(-distance / length_scale)").above(0),
-      param_real("value_min", 1.0, "smallest task value (values are uniform in [value_min, value_max])").above(0),
-      param_real("value_max", 10.0, "largest task value").above(0),
-  };
+  static const config::Schema schema = task_allocation_parameters().schema();
   return schema;
 }
 
 TaskAllocationConfig TaskAllocationConfig::from_params(const config::Params& params) {
-  TaskAllocationConfig config;
-  config.agents = static_cast<int>(params.get_int("agents"));
-  config.tasks = static_cast<int>(params.get_int("tasks"));
-  config.bundle_size = static_cast<int>(params.get_int("bundle_size"));
-  config.discount = params.get_real("discount");
-  config.length_scale = params.get_real("length_scale");
-  config.value_min = params.get_real("value_min");
-  config.value_max = params.get_real("value_max");
+  TaskAllocationConfig config = task_allocation_parameters().make(params);
   if (config.value_max < config.value_min) params.fail("value_max", "must be at least value_min");
   return config;
 }

@@ -25,12 +25,15 @@
 #include <span>
 #include <vector>
 
+#include "framework/config/bound_schema.h"
 #include "framework/config/params.h"
 #include "framework/core/env.h"
 #include "framework/core/rng.h"
+#include "framework/core/task_utility_view.h"
 
 namespace marl::scenarios {
 
+// Each member's initial value is its parameter's default (task_allocation_parameters() binds them).
 struct TaskAllocationConfig {
   int agents = 4;
   int tasks = 12;
@@ -42,6 +45,7 @@ struct TaskAllocationConfig {
   static TaskAllocationConfig from_params(const config::Params& params);
 };
 
+const config::BoundSchema<TaskAllocationConfig>& task_allocation_parameters();
 const config::Schema& task_allocation_schema();
 
 // One random instance: positions, values and the base scores. Usable without an environment.
@@ -63,7 +67,8 @@ struct TaskAllocationInstance {
   double assignment_score(std::span<const int> task_owner) const;
 };
 
-class TaskAllocationEnv final : public MultiAgentEnv {
+// It offers its utilities to the allocation baselines (cbba, planner) as a TaskUtilityView.
+class TaskAllocationEnv final : public MultiAgentEnv, public TaskUtilityView {
  public:
   explicit TaskAllocationEnv(TaskAllocationConfig config);
 
@@ -78,6 +83,16 @@ class TaskAllocationEnv final : public MultiAgentEnv {
   const std::vector<int>& task_owner() const { return owner_; }             // per task, -1: free
   const std::vector<std::vector<int>>& bundles() const { return bundles_; }  // per agent, in pick order
   int none_action() const { return config_.tasks; }
+
+  // TaskUtilityView
+  int task_count() const override { return instance_.tasks; }
+  int max_bundle_size() const override { return instance_.bundle_size; }
+  double path_score(int agent, std::span<const int> path) const override { return instance_.path_score(agent, path); }
+  double bundle_score(int agent, std::span<const int> bundle) const override {
+    return instance_.bundle_score(agent, bundle);
+  }
+  std::span<const int> held_tasks(int agent) const override { return bundles_[agent]; }
+  int idle_action() const override { return none_action(); }
 
  private:
   StepView view() const;

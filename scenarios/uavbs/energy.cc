@@ -22,18 +22,18 @@ void require_positive(double value, const char* name) {
 }  // namespace
 
 void validate_rotorcraft_params(const RotorcraftParams& params) {
-  require_positive(params.profile_drag_coefficient, "uav.profile_drag_coefficient");
-  require_positive(params.air_density_kg_m3, "uav.air_density_kg_m3");
-  require_positive(params.rotor_solidity, "uav.rotor_solidity");
-  require_positive(params.rotor_disc_area_m2, "uav.rotor_disc_area_m2");
-  require_positive(params.blade_angular_velocity_rad_s, "uav.blade_angular_velocity_rad_s");
-  require_positive(params.rotor_radius_m, "uav.rotor_radius_m");
-  require_positive(params.tip_speed_m_s, "uav.tip_speed_m_s");
-  require_positive(params.fuselage_drag_ratio, "uav.fuselage_drag_ratio");
-  require_positive(params.mean_induced_velocity_m_s, "uav.mean_induced_velocity_m_s");
-  require_positive(params.mass_kg, "uav.mass_kg");
+  require_positive(params.profile_drag_coefficient, "energy.profile_drag_coefficient");
+  require_positive(params.air_density_kg_m3, "energy.air_density_kg_m3");
+  require_positive(params.rotor_solidity, "energy.rotor_solidity");
+  require_positive(params.rotor_disc_area_m2, "energy.rotor_disc_area_m2");
+  require_positive(params.blade_angular_velocity_rad_s, "energy.blade_angular_velocity_rad_s");
+  require_positive(params.rotor_radius_m, "energy.rotor_radius_m");
+  require_positive(params.tip_speed_m_s, "energy.tip_speed_m_s");
+  require_positive(params.fuselage_drag_ratio, "energy.fuselage_drag_ratio");
+  require_positive(params.mean_induced_velocity_m_s, "energy.mean_induced_velocity_m_s");
+  require_positive(params.mass_kg, "energy.mass_kg");
   if (!(params.induced_power_correction >= 0.0)) {
-    throw Error("uav.induced_power_correction: must be >= 0");
+    throw Error("energy.induced_power_correction: must be >= 0");
   }
 }
 

@@ -1,5 +1,5 @@
 #pragma once
-// Geometry of the uavbs scenario (docs: shared/docs/uavbs-scenario.md, sections 1 and 2): the
+// Geometry of the uavbs scenario (docs: scenarios/uavbs/MODEL.md, sections 1 and 2): the
 // building box and its floors, the point where a user's uplink leaves the box (P_int, paper
 // eq. 7 generalised to every face), interior walls, the UAVs' operational regions (constraint
 // C5) and the random layout of users and UAV start positions.
@@ -29,13 +29,15 @@ using Vec3 = Eigen::Vector3d;
 enum class WallAxis { x, y };
 
 // A vertical rectangle inside the building ("Scenario 2: with walls"; `[[building.walls]]`).
+// The initial values are the defaults of a [[building.walls]] entry: a full-height wall across
+// the default building at x = 20 m.
 struct InteriorWall {
   WallAxis axis = WallAxis::x;
-  double at_m = 0.0;    // the wall's coordinate on `axis`
+  double at_m = 20.0;   // the wall's coordinate on `axis`
   double from_m = 0.0;  // extent along the other horizontal axis, from_m <= to_m
-  double to_m = 0.0;
+  double to_m = 40.0;
   double z_from_m = 0.0;  // vertical extent, z_from_m <= z_to_m
-  double z_to_m = 0.0;
+  double z_to_m = 50.0;
 };
 
 struct Building {

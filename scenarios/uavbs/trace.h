@@ -1,5 +1,5 @@
 #pragma once
-// The uavbs trace records of shared/docs/uavbs-scenario.md section 10, shared by `marl rollout`
+// The uavbs trace records of scenarios/uavbs/MODEL.md section 10, shared by `marl rollout`
 // (one record per JSON Lines line) and by UavbsEnv::trace_record_json (the trainer's
 // <run>/eval_trace.json, read by scripts/plot.py for the trajectory and action-timeline figures).
 //

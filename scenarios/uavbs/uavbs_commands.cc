@@ -1,5 +1,5 @@
 // `marl probe uavbs` (the channel and energy models on JSON Lines) and `marl rollout` (a scripted
-// uavbs episode, written as the JSON Lines trace of shared/docs/uavbs-scenario.md section 10).
+// uavbs episode, written as the JSON Lines trace of scenarios/uavbs/MODEL.md section 10).
 
 #include <cmath>
 #include <cstdio>

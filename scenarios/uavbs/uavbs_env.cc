@@ -13,117 +13,191 @@
 
 namespace marl::uavbs {
 
+}  // namespace marl::uavbs
+
+// 3-vectors ([x, y, z]) and lists of them ([[x, y, z], ...]) as config values.
+namespace marl::config {
+
+template <>
+struct ParamTraits<uavbs::Vec3> {
+  static ParamSpec declare(std::string key, const uavbs::Vec3& value, std::string help) {
+    return param_real_list(std::move(key), {value.x(), value.y(), value.z()}, std::move(help)).with_length(3);
+  }
+  static uavbs::Vec3 read(const Params& params, const std::string& key) {
+    const auto v = params.get_real_list(key);
+    return uavbs::Vec3(v[0], v[1], v[2]);
+  }
+};
+
+template <>
+struct ParamTraits<std::vector<uavbs::Vec3>> {
+  static ParamSpec declare(std::string key, const std::vector<uavbs::Vec3>& value, std::string help) {
+    std::vector<std::vector<double>> rows;
+    for (const auto& v : value) rows.push_back({v.x(), v.y(), v.z()});
+    return param_real_matrix(std::move(key), rows, std::move(help)).with_length(3);
+  }
+  static std::vector<uavbs::Vec3> read(const Params& params, const std::string& key) {
+    std::vector<uavbs::Vec3> result;
+    for (const auto& row : params.get_real_matrix(key)) result.emplace_back(row[0], row[1], row[2]);
+    return result;
+  }
+};
+
+}  // namespace marl::config
+
+namespace marl::uavbs {
+
 // ---------------------------------------------------------------------------------------------
-// Parameters
+// Parameters: one line each, bound to the UavbsConfig member it fills, whose initial value is its
+// default (framework/config/bound_schema.h). scenarios/uavbs/MODEL.md explains each one.
+
+const config::BoundSchema<UavbsConfig>& uavbs_parameters() {
+  using C = UavbsConfig;
+  static const config::BoundSchema<C> bound = [] {
+    config::BoundSchema<C> s;
+    // building
+    s.bind("building.size_m", [](C& c) -> auto& { return c.building.size_m; }, "building box [xb, yb, zb] in metres")
+        .above(0);
+    s.bind("building.floors", [](C& c) -> auto& { return c.building.floors; },
+           "number of floors (floor height = zb / floors)")
+        .range(1, 1000);
+    config::BoundSchema<InteriorWall> wall;
+    wall.bind_choice("axis", &InteriorWall::axis, {{"x", WallAxis::x}, {"y", WallAxis::y}},
+                     "the plane of the wall: \"x\" (x = at_m) or \"y\" (y = at_m)");
+    wall.bind("at_m", &InteriorWall::at_m, "the wall's coordinate on its axis (m)");
+    wall.bind("from_m", &InteriorWall::from_m, "extent along the other horizontal axis: start (m)");
+    wall.bind("to_m", &InteriorWall::to_m, "extent along the other horizontal axis: end (m)");
+    wall.bind("z_from_m", &InteriorWall::z_from_m, "vertical extent: bottom (m)");
+    wall.bind("z_to_m", &InteriorWall::z_to_m, "vertical extent: top (m)");
+    s.bind_table_list("building.walls", [](C& c) -> auto& { return c.building.walls; }, wall,
+                      "interior walls ([[building.walls]]), each adds channel.interior_wall_loss_db");
+    // users
+    s.bind("users.count", [](C& c) -> auto& { return c.users.count; },
+           "number of indoor users N (a layout file gives its own count)")
+        .range(1, 100000);
+    s.bind("users.max_count", &C::max_users, "N_max: user slots of the observation and the action space")
+        .range(1, 100000);
+    s.bind("users.margin_m", [](C& c) -> auto& { return c.users.margin_m; }, "distance of users from the outer walls (m)")
+        .above(0);
+    s.bind("users.height_m", [](C& c) -> auto& { return c.users.height_m; }, "user height above its floor (m)").above(0);
+    s.bind_choice("users.layout", &C::layout, {{"fixed", LayoutMode::fixed}, {"per_episode", LayoutMode::per_episode}},
+                  "\"fixed\": one layout from the run seed for every episode; \"per_episode\": from each reset seed");
+    s.bind("users.layout_file", &C::layout_file,
+           "CSV of users (header x,y,z, one user per row); \"\": drawn at random");
+    // uav
+    s.bind("uav.count", &C::uav_count, "number of UAV-BSs M (one per side: east, north, west, south)").range(1, 4);
+    s.bind("uav.grid_step_m", [](C& c) -> auto& { return c.region.grid_step_m; },
+           "grid step g of the operational regions and of one move (m)")
+        .above(0);
+    s.bind("uav.min_offset_m", [](C& c) -> auto& { return c.region.min_offset_m; },
+           "closest distance of a UAV to its facade (m)")
+        .above(0);
+    s.bind("uav.max_offset_m", [](C& c) -> auto& { return c.region.max_offset_m; },
+           "farthest distance of a UAV from its facade (m)")
+        .above(0);
+    s.bind("uav.z_min_m", [](C& c) -> auto& { return c.region.z_min_m; }, "lowest UAV height (m)").at_least(0);
+    s.bind("uav.z_max_m", [](C& c) -> auto& { return c.region.z_max_m; }, "highest UAV height (m)").at_least(0);
+    s.bind("uav.start_offset_m", [](C& c) -> auto& { return c.region.start_offset_m; },
+           "distance from the facade of the start positions (the paper's h)")
+        .above(0);
+    s.bind("uav.start_positions", &C::start_positions_m,
+           "start positions [[x, y, z], ...], one per UAV in side order; []: drawn with the layout");
+    s.bind("uav.battery_mah", &C::battery_mah, "battery capacity (mAh); 0: every UAV is grounded from the start")
+        .at_least(0);
+    s.bind("uav.battery_v", &C::battery_v, "battery voltage (V)").above(0);
+    s.bind("uav.mask_out_of_region", &C::mask_out_of_region, "mask moves leaving the region (default: stay and pay zeta1)");
+    s.bind("uav.speed_mps", &C::speed_mps, "flight speed V (m/s) of the propulsion power").above(0);
+    // channel
+    const auto channel = [](auto member) {
+      return [member](C& c) -> auto& { return c.channel.*member; };
+    };
+    s.bind("channel.carrier_ghz", channel(&ChannelParams::carrier_ghz), "carrier frequency f (GHz), eq. 3").above(0);
+    s.bind("channel.g1", channel(&ChannelParams::g1), "g1 (dB), eqs. 4-5").at_least(0);
+    s.bind("channel.g2", channel(&ChannelParams::g2), "g2 (dB), eqs. 4-5").at_least(0);
+    s.bind("channel.g3", channel(&ChannelParams::g3), "g3 (dB per indoor metre), eq. 6").at_least(0);
+    s.bind("channel.interior_wall_loss_db", channel(&ChannelParams::interior_wall_loss_db),
+           "loss per interior wall crossed (dB)")
+        .at_least(0);
+    s.bind("channel.user_tx_dbm", channel(&ChannelParams::user_tx_dbm), "user transmit power P_I (dBm)").range(-100, 100);
+    s.bind("channel.noise_dbm", channel(&ChannelParams::noise_dbm), "noise power sigma^2 (dBm)").range(-300, 100);
+    s.bind("channel.bandwidth_mhz", channel(&ChannelParams::bandwidth_mhz), "bandwidth (MHz)").above(0);
+    s.bind("channel.sinr_threshold_db", channel(&ChannelParams::sinr_threshold_db),
+           "association threshold Gamma (dB), constraint C3")
+        .range(-100, 100);
+    s.bind("channel.sinr_threshold", &C::sinr_threshold_name,
+           "named threshold overriding sinr_threshold_db: \"qpsk\" -4.4, \"16qam\" 4.2, \"64qam\" 10.0")
+        .one_of({"", "qpsk", "16qam", "64qam"});
+    s.bind("channel.sensing_snr_db", channel(&ChannelParams::sensing_snr_db),
+           "a UAV observes an unserved user whose SNR is at least this (dB)")
+        .range(-100, 100);
+    s.bind_choice("channel.floor_loss", channel(&ChannelParams::floor_loss),
+                  {{"paper", FloorLossModel::paper}, {"winner_a1", FloorLossModel::winner_a1}},
+                  "floor penetration: \"paper\" (eq. 5) or \"winner_a1\"");
+    // energy
+    s.bind_choice("energy.move_model", &C::move_model,
+                  {{"paper", MoveEnergyModel::paper}, {"physical", MoveEnergyModel::physical}},
+                  "\"paper\": P_p(V) for the whole slot of a move; \"physical\": P_p for g / V, P_h for the rest");
+    const auto rotor = [](auto member) {
+      return [member](C& c) -> auto& { return c.rotorcraft.*member; };
+    };
+    s.bind("energy.profile_drag_coefficient", rotor(&RotorcraftParams::profile_drag_coefficient), "delta (Table IV)")
+        .above(0);
+    s.bind("energy.air_density_kg_m3", rotor(&RotorcraftParams::air_density_kg_m3), "rho (Table IV)").above(0);
+    s.bind("energy.rotor_solidity", rotor(&RotorcraftParams::rotor_solidity), "s (Table IV)").above(0);
+    s.bind("energy.rotor_disc_area_m2", rotor(&RotorcraftParams::rotor_disc_area_m2), "A (Table IV)").above(0);
+    s.bind("energy.blade_angular_velocity_rad_s", rotor(&RotorcraftParams::blade_angular_velocity_rad_s),
+           "Omega (Table IV)")
+        .above(0);
+    s.bind("energy.rotor_radius_m", rotor(&RotorcraftParams::rotor_radius_m), "R (Table IV)").above(0);
+    s.bind("energy.tip_speed_m_s", rotor(&RotorcraftParams::tip_speed_m_s), "V_tip (Table IV)").above(0);
+    s.bind("energy.fuselage_drag_ratio", rotor(&RotorcraftParams::fuselage_drag_ratio), "d0 (Table IV)").above(0);
+    s.bind("energy.mean_induced_velocity_m_s", rotor(&RotorcraftParams::mean_induced_velocity_m_s), "V_i (Table IV)")
+        .above(0);
+    s.bind("energy.induced_power_correction", rotor(&RotorcraftParams::induced_power_correction), "k (Table IV)")
+        .at_least(0);
+    s.bind("energy.mass_kg", rotor(&RotorcraftParams::mass_kg), "aircraft mass (kg; W = mass * 9.80665 N)").above(0);
+    // episode
+    s.bind("episode.max_steps", &C::max_steps, "horizon T (slots)").range(1, 1000000);
+    s.bind("episode.slot_s", &C::slot_s, "slot length delta_t (s)").above(0);
+    // actions, association
+    s.bind_choice("action_space", &C::action_space, {{"dual", ActionSpace::dual}, {"flat", ActionSpace::flat}},
+                  "\"dual\": the paper's dual-mode masks; \"flat\": everything, zeta2 for wrong modes");
+    s.bind("dual.allow_hover_in_association", &C::allow_hover_in_association,
+           "dual space: also allow hover in association mode");
+    s.bind_choice("dual.association_mode", &C::mode_rule,
+                  {{"per_uav", AssociationModeRule::per_uav}, {"all_uavs", AssociationModeRule::all_uavs}},
+                  "dual space: \"per_uav\": each UAV with a candidate associates; \"all_uavs\": all flying UAVs "
+                  "associate when each has a candidate, else all move (the paper's Section III)");
+    s.bind("dual.repeat_failed_requests", &C::repeat_failed_requests,
+           "dual space: false masks the users a UAV requested without serving since it last served or moved (until "
+           "they cover its candidate set)");
+    s.bind_choice("association.rule", &C::association,
+                  {{"joint", AssociationRule::joint}, {"per_link", AssociationRule::per_link}},
+                  "\"joint\": all requests succeed or none (C3); \"per_link\"");
+    // reward
+    s.bind_choice("reward.shaping", &C::shaping, {{"paper", RewardShaping::paper}, {"potential", RewardShaping::potential}},
+                  "\"paper\": r_m = max observed D (eq. 31); \"potential\": gamma Phi(s') - Phi(s)");
+    s.bind("reward.w", &C::w, "weights w1..w5 of eq. 33");
+    s.bind("reward.zeta1", &C::zeta1, "value of the out-of-region term (weighted by w3)").at_least(0);
+    s.bind("reward.zeta2", &C::zeta2, "value of the wrong-mode term (weighted by w4, flat space)").at_least(0);
+    s.bind_choice("reward.common", &C::common_reward, {{"team", CommonReward::team}, {"difference", CommonReward::difference}},
+                  "common term: \"team\": users served this slot (eq. 32); \"difference\": that minus the users the "
+                  "slot would serve without this UAV's request (0 for a UAV that does not request)");
+    s.bind("reward.time_penalty", &C::time_penalty, "w6: subtracted from every agent's reward each slot");
+    s.bind("reward.gamma", &C::gamma, "discount of the potential shaping").range(0, 1);
+    s.bind("observation.snr_scale_db", &C::snr_scale_db, "SNR normalisation: D = clip(SNR_dB / scale, -1, 1)").above(0);
+    s.bind("observation.leakage", &C::observe_leakage,
+           "append per user slot D of the user's largest SNR at any other flying UAV (0 when served)");
+    s.bind("observation.request_history", &C::observe_request_history,
+           "append per user slot two bits: another UAV requested it in the previous slot; this agent requested it "
+           "without serving since it last served or moved");
+    return s;
+  }();
+  return bound;
+}
 
 const config::Schema& uavbs_schema() {
-  using namespace config;
-  static const Schema schema = {
-      // building
-      param_real_list("building.size_m", {40.0, 40.0, 50.0}, "building box [xb, yb, zb] in metres")
-          .with_length(3).above(0),
-      param_int("building.floors", 10, "number of floors (floor height = zb / floors)").range(1, 1000),
-      param_table_list("building.walls",
-                       {param_string("axis", "x", "the plane of the wall: \"x\" (x = at_m) or \"y\" (y = at_m)")
-                            .one_of({"x", "y"}),
-                        param_real("at_m", 20.0, "the wall's coordinate on its axis (m)"),
-                        param_real("from_m", 0.0, "extent along the other horizontal axis: start (m)"),
-                        param_real("to_m", 40.0, "extent along the other horizontal axis: end (m)"),
-                        param_real("z_from_m", 0.0, "vertical extent: bottom (m)"),
-                        param_real("z_to_m", 50.0, "vertical extent: top (m)")},
-                       "interior walls ([[building.walls]]), each adds channel.interior_wall_loss_db"),
-      // users
-      param_int("users.count", 40, "number of indoor users N (a layout file gives its own count)").range(1, 100000),
-      param_int("users.max_count", 40, "N_max: user slots of the observation and the action space").range(1, 100000),
-      param_real("users.margin_m", 0.5, "distance of users from the outer walls (m)").at_least(0),
-      param_real("users.height_m", 1.0, "user height above its floor (m)").above(0),
-      param_string("users.layout", "fixed",
-                   "\"fixed\": one layout from the run seed for every episode; \"per_episode\": from each reset seed")
-          .one_of({"fixed", "per_episode"}),
-      param_string("users.layout_file", "", "CSV of users (header x,y,z, one user per row); \"\": drawn at random"),
-      // uav
-      param_int("uav.count", 4, "number of UAV-BSs M (one per side: east, north, west, south)").range(1, 4),
-      param_real("uav.grid_step_m", 5.0, "grid step g of the operational regions and of one move (m)").above(0),
-      param_real("uav.min_offset_m", 5.0, "closest distance of a UAV to its facade (m)").above(0),
-      param_real("uav.max_offset_m", 20.0, "farthest distance of a UAV from its facade (m)").above(0),
-      param_real("uav.z_min_m", 2.5, "lowest UAV height (m)").at_least(0),
-      param_real("uav.z_max_m", 47.5, "highest UAV height (m)").at_least(0),
-      param_real("uav.start_offset_m", 10.0, "distance from the facade of the start positions (the paper's h)").above(0),
-      param_real_matrix("uav.start_positions", {},
-                        "start positions [[x, y, z], ...], one per UAV in side order; []: drawn with the layout")
-          .with_length(3),
-      param_real("uav.battery_mah", 5870.0, "battery capacity (mAh); 0: every UAV is grounded from the start").at_least(0),
-      param_real("uav.battery_v", 15.2, "battery voltage (V)").above(0),
-      param_bool("uav.mask_out_of_region", false, "mask moves leaving the region (default: stay and pay zeta1)"),
-      param_real("uav.speed_mps", 20.0, "flight speed V (m/s) of the propulsion power").above(0),
-      // channel
-      param_real("channel.carrier_ghz", 2.0, "carrier frequency f (GHz), eq. 3").above(0),
-      param_real("channel.g1", 14.0, "g1 (dB), eqs. 4-5").at_least(0),
-      param_real("channel.g2", 15.0, "g2 (dB), eqs. 4-5").at_least(0),
-      param_real("channel.g3", 0.5, "g3 (dB per indoor metre), eq. 6").at_least(0),
-      param_real("channel.interior_wall_loss_db", 5.0, "loss per interior wall crossed (dB)").at_least(0),
-      param_real("channel.user_tx_dbm", 20.0, "user transmit power P_I (dBm)").range(-100, 100),
-      param_real("channel.noise_dbm", -120.0, "noise power sigma^2 (dBm)").range(-300, 100),
-      param_real("channel.bandwidth_mhz", 20.0, "bandwidth (MHz)").above(0),
-      param_real("channel.sinr_threshold_db", -4.4, "association threshold Gamma (dB), constraint C3").range(-100, 100),
-      param_string("channel.sinr_threshold", "",
-                   "named threshold overriding sinr_threshold_db: \"qpsk\" -4.4, \"16qam\" 4.2, \"64qam\" 10.0")
-          .one_of({"", "qpsk", "16qam", "64qam"}),
-      param_real("channel.sensing_snr_db", -6.4, "a UAV observes an unserved user whose SNR is at least this (dB)")
-          .range(-100, 100),
-      param_string("channel.floor_loss", "paper", "floor penetration: \"paper\" (eq. 5) or \"winner_a1\"")
-          .one_of({"paper", "winner_a1"}),
-      // energy
-      param_string("energy.move_model", "paper",
-                   "\"paper\": P_p(V) for the whole slot of a move; \"physical\": P_p for g / V, P_h for the rest")
-          .one_of({"paper", "physical"}),
-      param_real("energy.profile_drag_coefficient", 0.012, "delta (Table IV)").above(0),
-      param_real("energy.air_density_kg_m3", 1.225, "rho (Table IV)").above(0),
-      param_real("energy.rotor_solidity", 0.05, "s (Table IV)").above(0),
-      param_real("energy.rotor_disc_area_m2", 0.503, "A (Table IV)").above(0),
-      param_real("energy.blade_angular_velocity_rad_s", 300.0, "Omega (Table IV)").above(0),
-      param_real("energy.rotor_radius_m", 0.4, "R (Table IV)").above(0),
-      param_real("energy.tip_speed_m_s", 120.0, "V_tip (Table IV)").above(0),
-      param_real("energy.fuselage_drag_ratio", 0.6, "d0 (Table IV)").above(0),
-      param_real("energy.mean_induced_velocity_m_s", 4.03, "V_i (Table IV)").above(0),
-      param_real("energy.induced_power_correction", 0.1, "k (Table IV)").at_least(0),
-      param_real("energy.mass_kg", 1.375, "aircraft mass (kg; W = mass * 9.80665 N)").above(0),
-      // episode
-      param_int("episode.max_steps", 60, "horizon T (slots)").range(1, 1000000),
-      param_real("episode.slot_s", 30.0, "slot length delta_t (s)").above(0),
-      // actions, association
-      param_string("action_space", "dual", "\"dual\": the paper's dual-mode masks; \"flat\": everything, zeta2 for wrong modes")
-          .one_of({"dual", "flat"}),
-      param_bool("dual.allow_hover_in_association", false, "dual space: also allow hover in association mode"),
-      param_string("dual.association_mode", "per_uav",
-                   "dual space: \"per_uav\": each UAV with a candidate associates; \"all_uavs\": all flying UAVs "
-                   "associate when each has a candidate, else all move (the paper's Section III)")
-          .one_of({"per_uav", "all_uavs"}),
-      param_bool("dual.repeat_failed_requests", true,
-                 "dual space: false masks the users a UAV requested without serving since it last served or moved "
-                 "(until they cover its candidate set)"),
-      param_string("association.rule", "joint", "\"joint\": all requests succeed or none (C3); \"per_link\"")
-          .one_of({"joint", "per_link"}),
-      // reward
-      param_string("reward.shaping", "paper",
-                   "\"paper\": r_m = max observed D (eq. 31); \"potential\": gamma Phi(s') - Phi(s)")
-          .one_of({"paper", "potential"}),
-      param_real_list("reward.w", {1.0, 1.0, 1.0, 1.0, 0.1}, "weights w1..w5 of eq. 33").with_length(5),
-      param_real("reward.zeta1", 1.0, "value of the out-of-region term (weighted by w3)").at_least(0),
-      param_real("reward.zeta2", 1.0, "value of the wrong-mode term (weighted by w4, flat space)").at_least(0),
-      param_string("reward.common", "team",
-                   "common term: \"team\": users served this slot (eq. 32); \"difference\": that minus the users "
-                   "the slot would serve without this UAV's request (0 for a UAV that does not request)")
-          .one_of({"team", "difference"}),
-      param_real("reward.time_penalty", 0.0, "w6: subtracted from every agent's reward each slot"),
-      param_real("reward.gamma", 0.99, "discount of the potential shaping").range(0, 1),
-      param_real("observation.snr_scale_db", 60.0, "SNR normalisation: D = clip(SNR_dB / scale, -1, 1)").above(0),
-      param_bool("observation.leakage", false,
-                 "append per user slot D of the user's largest SNR at any other flying UAV (0 when served)"),
-      param_bool("observation.request_history", false,
-                 "append per user slot two bits: another UAV requested it in the previous slot; this agent "
-                 "requested it without serving since it last served or moved"),
-  };
+  static const config::Schema schema = uavbs_parameters().schema();
   return schema;
 }
 
@@ -207,31 +281,13 @@ std::vector<Vec3> read_layout_file(const std::string& path) {
 }
 
 UavbsConfig UavbsConfig::from_params(const config::Params& params) {
-  UavbsConfig c;
-  const auto size = params.get_real_list("building.size_m");
-  c.building.size_m = Vec3(size[0], size[1], size[2]);
-  c.building.floors = static_cast<int>(params.get_int("building.floors"));
-  for (const auto& wall : params.get_table_list("building.walls")) {
-    InteriorWall w;
-    w.axis = wall.get_string("axis") == "x" ? WallAxis::x : WallAxis::y;
-    w.at_m = wall.get_real("at_m");
-    w.from_m = wall.get_real("from_m");
-    w.to_m = wall.get_real("to_m");
-    w.z_from_m = wall.get_real("z_from_m");
-    w.z_to_m = wall.get_real("z_to_m");
-    c.building.walls.push_back(w);
-  }
+  UavbsConfig c = uavbs_parameters().make(params);
   guard(params, c.building.walls.empty() ? "building.size_m" : "building.walls",
         [&] { validate_building(c.building); });
 
-  c.users.count = static_cast<int>(params.get_int("users.count"));
-  c.max_users = static_cast<int>(params.get_int("users.max_count"));
-  c.users.margin_m = params.get_real("users.margin_m");
-  c.users.height_m = params.get_real("users.height_m");
-  c.layout = params.get_string("users.layout") == "fixed" ? LayoutMode::fixed : LayoutMode::per_episode;
   guard(params, "users.margin_m", [&] { validate_user_layout_params(c.building, c.users); });
-  if (!params.get_string("users.layout_file").empty()) {
-    c.layout_file = resolve_layout_path(params, params.get_string("users.layout_file"));
+  if (!c.layout_file.empty()) {
+    c.layout_file = resolve_layout_path(params, c.layout_file);
     guard(params, "users.layout_file", [&] { c.file_users_m = read_layout_file(c.layout_file); });
     for (std::size_t i = 0; i < c.file_users_m.size(); ++i)
       if (!strictly_inside(c.building, c.file_users_m[i]))
@@ -246,16 +302,8 @@ UavbsConfig UavbsConfig::from_params(const config::Params& params) {
     params.fail(c.layout_file.empty() ? "users.count" : "users.layout_file",
                 fmt::format("{} users exceed users.max_count = {}", c.users.count, c.max_users));
 
-  c.uav_count = static_cast<int>(params.get_int("uav.count"));
-  c.region.grid_step_m = params.get_real("uav.grid_step_m");
-  c.region.min_offset_m = params.get_real("uav.min_offset_m");
-  c.region.max_offset_m = params.get_real("uav.max_offset_m");
-  c.region.z_min_m = params.get_real("uav.z_min_m");
-  c.region.z_max_m = params.get_real("uav.z_max_m");
-  c.region.start_offset_m = params.get_real("uav.start_offset_m");
   guard(params, "uav.min_offset_m", [&] { validate_region_params(c.region); });
   const auto regions = operational_regions(c.building, c.region, c.uav_count);
-  for (const auto& row : params.get_real_matrix("uav.start_positions")) c.start_positions_m.emplace_back(row[0], row[1], row[2]);
   if (!c.start_positions_m.empty()) {
     if (static_cast<int>(c.start_positions_m.size()) != c.uav_count)
       params.fail("uav.start_positions", fmt::format("has {} positions for uav.count = {} UAVs",
@@ -273,71 +321,22 @@ UavbsConfig UavbsConfig::from_params(const config::Params& params) {
                                 side_name(region.side), vec_text(p), vec_text(region.lower_m), region.grid_step_m));
     }
   }
-  c.battery_mah = params.get_real("uav.battery_mah");
-  c.battery_v = params.get_real("uav.battery_v");
-  c.mask_out_of_region = params.get_bool("uav.mask_out_of_region");
-  c.speed_mps = params.get_real("uav.speed_mps");
-
-  c.channel.carrier_ghz = params.get_real("channel.carrier_ghz");
-  c.channel.g1 = params.get_real("channel.g1");
-  c.channel.g2 = params.get_real("channel.g2");
-  c.channel.g3 = params.get_real("channel.g3");
-  c.channel.interior_wall_loss_db = params.get_real("channel.interior_wall_loss_db");
-  c.channel.user_tx_dbm = params.get_real("channel.user_tx_dbm");
-  c.channel.noise_dbm = params.get_real("channel.noise_dbm");
-  c.channel.bandwidth_mhz = params.get_real("channel.bandwidth_mhz");
-  c.channel.sinr_threshold_db = params.get_real("channel.sinr_threshold_db");
-  if (const std::string& preset = params.get_string("channel.sinr_threshold"); !preset.empty())
-    c.channel.sinr_threshold_db = *sinr_threshold_preset_db(preset);
-  c.channel.sensing_snr_db = params.get_real("channel.sensing_snr_db");
-  c.channel.floor_loss = *parse_floor_loss_model(params.get_string("channel.floor_loss"));
+  if (!c.sinr_threshold_name.empty()) c.channel.sinr_threshold_db = *sinr_threshold_preset_db(c.sinr_threshold_name);
   guard(params, "channel.carrier_ghz", [&] { validate_channel_params(c.channel); });
   if (c.channel.sinr_threshold_db < c.channel.sensing_snr_db)
-    params.fail(params.get_string("channel.sinr_threshold").empty() ? "channel.sinr_threshold_db" : "channel.sinr_threshold",
+    params.fail(c.sinr_threshold_name.empty() ? "channel.sinr_threshold_db" : "channel.sinr_threshold",
                 fmt::format("the association threshold {} dB is below channel.sensing_snr_db = {} dB: a candidate "
                             "must be observable", c.channel.sinr_threshold_db, c.channel.sensing_snr_db));
 
-  c.move_model = *parse_move_energy_model(params.get_string("energy.move_model"));
-  c.rotorcraft.profile_drag_coefficient = params.get_real("energy.profile_drag_coefficient");
-  c.rotorcraft.air_density_kg_m3 = params.get_real("energy.air_density_kg_m3");
-  c.rotorcraft.rotor_solidity = params.get_real("energy.rotor_solidity");
-  c.rotorcraft.rotor_disc_area_m2 = params.get_real("energy.rotor_disc_area_m2");
-  c.rotorcraft.blade_angular_velocity_rad_s = params.get_real("energy.blade_angular_velocity_rad_s");
-  c.rotorcraft.rotor_radius_m = params.get_real("energy.rotor_radius_m");
-  c.rotorcraft.tip_speed_m_s = params.get_real("energy.tip_speed_m_s");
-  c.rotorcraft.fuselage_drag_ratio = params.get_real("energy.fuselage_drag_ratio");
-  c.rotorcraft.mean_induced_velocity_m_s = params.get_real("energy.mean_induced_velocity_m_s");
-  c.rotorcraft.induced_power_correction = params.get_real("energy.induced_power_correction");
-  c.rotorcraft.mass_kg = params.get_real("energy.mass_kg");
   guard(params, "energy.mass_kg", [&] { validate_rotorcraft_params(c.rotorcraft); });
-
-  c.max_steps = static_cast<int>(params.get_int("episode.max_steps"));
-  c.slot_s = params.get_real("episode.slot_s");
   if (c.move_model == MoveEnergyModel::physical && c.region.grid_step_m / c.speed_mps > c.slot_s)
     params.fail("energy.move_model", fmt::format("\"physical\": one grid step ({} m at {} m/s) takes longer than a slot ({} s)",
                                                  c.region.grid_step_m, c.speed_mps, c.slot_s));
 
-  c.action_space = params.get_string("action_space") == "dual" ? ActionSpace::dual : ActionSpace::flat;
-  c.allow_hover_in_association = params.get_bool("dual.allow_hover_in_association");
-  c.mode_rule = params.get_string("dual.association_mode") == "per_uav" ? AssociationModeRule::per_uav
-                                                                        : AssociationModeRule::all_uavs;
-  c.repeat_failed_requests = params.get_bool("dual.repeat_failed_requests");
   if (c.action_space == ActionSpace::flat && !c.repeat_failed_requests)
     params.fail("dual.repeat_failed_requests", "applies to action_space = \"dual\" only; the flat space masks no request");
   if (c.action_space == ActionSpace::flat && c.mode_rule != AssociationModeRule::per_uav)
     params.fail("dual.association_mode", "applies to action_space = \"dual\" only; the flat space has no modes");
-  c.association = params.get_string("association.rule") == "joint" ? AssociationRule::joint : AssociationRule::per_link;
-  c.shaping = params.get_string("reward.shaping") == "paper" ? RewardShaping::paper : RewardShaping::potential;
-  const auto w = params.get_real_list("reward.w");
-  std::copy(w.begin(), w.end(), c.w.begin());
-  c.zeta1 = params.get_real("reward.zeta1");
-  c.zeta2 = params.get_real("reward.zeta2");
-  c.common_reward = params.get_string("reward.common") == "team" ? CommonReward::team : CommonReward::difference;
-  c.time_penalty = params.get_real("reward.time_penalty");
-  c.gamma = params.get_real("reward.gamma");
-  c.snr_scale_db = params.get_real("observation.snr_scale_db");
-  c.observe_leakage = params.get_bool("observation.leakage");
-  c.observe_request_history = params.get_bool("observation.request_history");
   return c;
 }
 
@@ -886,7 +885,7 @@ ScenarioInfo uavbs_info() {
   info.name = "uavbs";
   info.description =
       "UAV base stations serving indoor users: floor-aware channel, joint SINR association, dual "
-      "movement/association actions (shared/docs/uavbs-scenario.md)";
+      "movement/association actions (scenarios/uavbs/MODEL.md)";
   info.params = uavbs_schema();
   info.make = [](const config::Params& params, std::uint64_t seed) -> std::unique_ptr<MultiAgentEnv> {
     return std::make_unique<UavbsEnv>(UavbsConfig::from_params(params), seed);

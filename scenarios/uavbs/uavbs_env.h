@@ -1,5 +1,5 @@
 #pragma once
-// The uavbs environment (shared/docs/uavbs-scenario.md, sections 1 and 4-8): M UAV base stations
+// The uavbs environment (scenarios/uavbs/MODEL.md, sections 1 and 4-8): M UAV base stations
 // around a building serve N indoor users with the dual movement/association action space of the
 // seed paper. The physics (geometry, path loss, SINR, MCS, energy) lives in the files beside
 // this one; this file composes them into episodes.
@@ -18,9 +18,10 @@
 // (cleared as well once that covers its whole candidate set).
 // state = the M observations concatenated.
 //
-// Full-information view for non-learning baselines (CBBA, planners): dynamic_cast the
-// MultiAgentEnv to UavbsEnv and use the const accessors below. They describe the state after the
-// latest reset()/step() and stay valid until the next call.
+// Full-information view for the non-learning baselines fitted to uavbs (baselines/: the cbba and
+// planner adapters): they dynamic_cast the MultiAgentEnv to UavbsEnv and use the const accessors
+// below, which describe the state after the latest reset()/step() and stay valid until the next
+// call.
 
 #include <array>
 #include <cstdint>
@@ -29,6 +30,7 @@
 #include <string>
 #include <vector>
 
+#include "framework/config/bound_schema.h"
 #include "framework/config/params.h"
 #include "framework/core/env.h"
 #include "framework/core/rng.h"
@@ -60,7 +62,9 @@ inline constexpr int kMoveActionCount = 7;  // hover + 6 moves; association slot
 inline constexpr std::array<const char*, kMoveActionCount> kMoveActionNames = {"hover", "+x", "-x", "+y",
                                                                                "-y", "+z", "-z"};
 
-// Every parameter of the scenario, resolved and validated (the [scenario] table).
+// Every parameter of the scenario, resolved and validated (the [scenario] table). Each member's
+// initial value (and those of the physics structs it holds) is its parameter's default:
+// uavbs_parameters() binds every key to its member.
 struct UavbsConfig {
   Building building;
   UserLayoutParams users;          // users.count, users.margin_m, users.height_m
@@ -78,6 +82,7 @@ struct UavbsConfig {
   double speed_mps = 20.0;         // uav.speed_mps
 
   ChannelParams channel;           // channel.* (sinr_threshold_db already resolved from presets)
+  std::string sinr_threshold_name; // channel.sinr_threshold: "" or a named threshold (MCS presets)
   RotorcraftParams rotorcraft;     // energy.* (Table IV)
   MoveEnergyModel move_model = MoveEnergyModel::paper;  // energy.move_model
 
@@ -114,6 +119,7 @@ struct UavbsConfig {
   static UavbsConfig from_params(const config::Params& params);
 };
 
+const config::BoundSchema<UavbsConfig>& uavbs_parameters();
 const config::Schema& uavbs_schema();
 
 // Reads a layout CSV (header "x,y,z", one user per row); errors name the file and line.

@@ -36,7 +36,7 @@ Built build(const std::string& config, const std::vector<std::string>& sets) {
   LearnerContext context;
   context.seed = b.experiment.seed;
   context.total_episodes = b.experiment.trainer.episodes;
-  b.learner = b.experiment.algorithm->make(b.env->spec(), b.experiment.algo_params, context);
+  b.learner = make_learner(*b.experiment.algorithm, b.env->spec(), b.experiment.algo_params, context);
   return b;
 }
 

@@ -99,15 +99,15 @@ TEST(TaskAllocation, TheBestClaimWinsACollisionAndRewardsSumToTheScore) {
   EXPECT_EQ(metrics.scalars.at("tasks_assigned"), 4.0);
 }
 
-std::unique_ptr<Learner> make_learner(const Experiment& e, const MultiAgentEnv& env) {
-  return e.algorithm->make(env.spec(), e.algo_params, LearnerContext{});
+std::unique_ptr<Learner> make_task_learner(const Experiment& e, const MultiAgentEnv& env) {
+  return make_learner(*e.algorithm, env.spec(), e.algo_params, LearnerContext{});
 }
 
 TEST(CbbaLearner, RunsEpisodesWithTheCbbaAssignmentOnEveryGraph) {
   for (const char* graph : {"full", "ring", "line"}) {
     const Experiment e = load_experiment(kCbbaPreset, {std::string("algo.graph=\"") + graph + "\""});
     auto env = e.scenario->make(e.scenario_params, e.seed);
-    auto learner = make_learner(e, *env);
+    auto learner = make_task_learner(e, *env);
     Rng rng(1);
     for (std::uint64_t seed = 0; seed < 10; ++seed) {
       const EpisodeResult result = run_episode(*env, *learner, ActMode::Greedy, rng, seed, false);
@@ -182,13 +182,18 @@ TEST(PlannerLearner, RunsThroughTheTrainerAndBeatsRandom) {
   EXPECT_GT(planner_score, random_score);
 }
 
+// On a scenario without a TaskUtilityView or an adapter, the generic baselines refuse to run at
+// attach (before the first episode) and say what is missing.
 TEST(CbbaLearner, RefusesScenariosWithoutAnAdapter) {
-  const Experiment e = load_experiment(kCbbaPreset, {});
-  EnvSpec spec;
-  spec.name = "matrix_game";
-  for (const char* name : {"cbba", "planner"})
-    EXPECT_THAT(error_of([&] { registries().algorithms.get(name).make(spec, e.algo_params, LearnerContext{}); }),
-                HasSubstr("no adapter for scenario 'matrix_game'"));
+  const ScenarioInfo& matrix_game = registries().scenarios.get("matrix_game");
+  const auto env = matrix_game.make(validate_scenario_table(matrix_game, {}), 1);
+  for (const auto& [name, preset] : {std::pair{"cbba", kCbbaPreset}, std::pair{"planner", kPlannerPreset}}) {
+    const Experiment e = load_experiment(preset, {});
+    const auto learner = make_learner(*e.algorithm, env->spec(), e.algo_params, LearnerContext{});
+    EXPECT_THAT(error_of([&] { learner->attach(*env); }),
+                HasSubstr(std::string(name) + ": scenario 'matrix_game' offers no TaskUtilityView and no " + name +
+                          " adapter is registered for it (scenarios with an adapter: uavbs)"));
+  }
 }
 
 }  // namespace

@@ -105,7 +105,7 @@ TEST_F(DqnGuards, AnOverflowingLossStopsTrainingAndKeepsTheLastGoodCheckpoint) {
   auto env = experiment.scenario->make(experiment.scenario_params, experiment.seed);
   LearnerContext context;
   context.seed = 1;
-  auto learner = experiment.algorithm->make(env->spec(), experiment.algo_params, context);
+  auto learner = make_learner(*experiment.algorithm, env->spec(), experiment.algo_params, context);
   EXPECT_EQ(load_latest_checkpoint(run, *learner), checkpoints.back());
   for (const auto& result : evaluate(*env, *learner, 1000, 2)) EXPECT_TRUE(std::isfinite(result.return_mean));
 }

@@ -13,6 +13,7 @@
 namespace marl {
 namespace {
 
+using ::testing::ContainsRegex;
 using ::testing::HasSubstr;
 using ::testing::Not;
 using marl::testing::TempDir;
@@ -41,6 +42,8 @@ TEST(Cli, ListShowsBuiltinsAndPluginScenarios) {
   EXPECT_THAT(plain.output, HasSubstr("random"));
   EXPECT_THAT(plain.output, HasSubstr("trainer.episodes"));
   EXPECT_THAT(plain.output, Not(HasSubstr("corridor —")));
+  // Reals in their shortest exact form: no default prints as 0.10000000000000001.
+  EXPECT_THAT(plain.output, Not(ContainsRegex("[0-9]\\.[0-9]{15,}")));
   const Result with_plugin = run_marl(std::string("--plugin ") + MARL_EXAMPLE_PLUGIN_PATH + " list scenarios");
   EXPECT_EQ(with_plugin.exit_code, 0) << with_plugin.output;
   EXPECT_THAT(with_plugin.output, HasSubstr("corridor"));
@@ -64,6 +67,28 @@ TEST(Cli, TrainWritesARunFolderAndEvalReadsIt) {
   EXPECT_THAT(again.output, HasSubstr("already holds a run"));
 }
 
+// `marl compare` pools runs into an interval only when they differ in nothing but their seed:
+// two seeds of one method share a column, a run with another payoff is not pooled with them.
+TEST(Cli, CompareBandsOnlyRunsThatDifferInTheirSeed) {
+  TempDir dir;
+  const std::string base = "train configs/matrix_game/climbing.toml --set trainer.episodes=20 --set trainer.eval_every=0 "
+                           "--set trainer.progress=none ";
+  const std::string a = (dir.path() / "seed1").string(), b = (dir.path() / "seed2").string(),
+                    c = (dir.path() / "other").string();
+  ASSERT_EQ(run_marl(base + "--set run.seed=1 --out " + a).exit_code, 0);
+  ASSERT_EQ(run_marl(base + "--set run.seed=2 --set trainer.threads=1 --out " + b).exit_code, 0);
+  ASSERT_EQ(run_marl(base + "--set scenario.steps=2 --out " + c).exit_code, 0);
+  const Result three = run_marl("compare " + a + " " + b + " " + c + " --metrics return");
+  ASSERT_EQ(three.exit_code, 0) << three.output;
+  EXPECT_THAT(three.output, HasSubstr("random x2: mean [95% CI] (n)"));
+  EXPECT_THAT(three.output, Not(HasSubstr("x3")));
+  EXPECT_THAT(three.output, ContainsRegex("return .* \\(2\\)"));
+  const Result different = run_marl("compare " + a + " " + c + " --metrics return");
+  ASSERT_EQ(different.exit_code, 0) << different.output;
+  EXPECT_THAT(different.output, Not(HasSubstr("95% CI")));
+  EXPECT_THAT(different.output, HasSubstr("differ in more than their seed"));
+}
+
 TEST(Cli, BadConfigsExitNonZeroWithOneMessage) {
   TempDir dir;
   const auto typo = dir.write("typo.toml", "extends = \"" + std::filesystem::absolute("configs/matrix_game/climbing.toml").string() +
@@ -81,6 +106,10 @@ TEST(Cli, BadConfigsExitNonZeroWithOneMessage) {
   EXPECT_THAT(missing.output, HasSubstr("config file not found"));
   const Result no_command = run_marl("frobnicate");
   EXPECT_NE(no_command.exit_code, 0);
+  EXPECT_THAT(no_command.output, HasSubstr("unknown command 'frobnicate'"));
+  const Result typo_command = run_marl("--plugin " + std::string(MARL_EXAMPLE_PLUGIN_PATH) + " trian configs/x.toml");
+  EXPECT_NE(typo_command.exit_code, 0);
+  EXPECT_THAT(typo_command.output, HasSubstr("unknown command 'trian', did you mean 'train'?"));
 }
 
 TEST(Cli, CheckEnvPassesForBuiltinAndPlugin) {

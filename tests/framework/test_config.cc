@@ -1,9 +1,12 @@
 // Config parsing, validation and composition: every error path names the file, the line, the
 // key and what is allowed.
 
+#include <cmath>
+
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "framework/config/bound_schema.h"
 #include "framework/config/loader.h"
 #include "framework/config/params.h"
 #include "framework/train/experiment.h"
@@ -196,9 +199,33 @@ TEST(Config, ResolvedTreeRoundTripsThroughToml) {
   EXPECT_DOUBLE_EQ(again.get_real("channel.g1"), 2.5);
 }
 
+// `marl list` and every run's config.toml show reals as a user writes them (not
+// -0.10000000000000001), and the text still reads back to the same double.
+TEST(Config, RealsAreWrittenInTheirShortestExactForm) {
+  EXPECT_EQ(Value{-0.1}.to_toml(), "-0.1");
+  EXPECT_EQ(Value{2.5e-4}.to_toml(), "0.00025");
+  EXPECT_EQ(Value{3.0}.to_toml(), "3.0");
+  EXPECT_EQ(Value{1e300}.to_toml(), "1e+300");
+  const Value list{Array{Value{0.3}, Value{std::int64_t{2}}}};
+  EXPECT_EQ(list.to_toml(), "[0.3, 2]");
+  const double awkward = 0.1 + 0.2;  // 0.30000000000000004: needs all 17 digits
+  Table table;
+  table["a"] = Value{awkward};
+  table["nested"] = Value{Table{{"x y", Value{std::string("say \"hi\"\n")}}, {"z", Value{-0.0}}}};
+  const std::string text = format_toml_document(table);
+  EXPECT_EQ(text, "a = 0.30000000000000004\n\n[nested]\n\"x y\" = \"say \\\"hi\\\"\\n\"\nz = -0.0\n");
+  const Table again = parse_toml_text(text, "shortest.toml");
+  EXPECT_EQ(std::get<double>(again.at("a").data), awkward);
+  EXPECT_EQ(again.at("nested").as_table().at("x y").as_string(), "say \"hi\"\n");
+  EXPECT_TRUE(std::signbit(std::get<double>(again.at("nested").as_table().at("z").data)));
+}
+
 TEST(Config, ClosestMatch) {
   EXPECT_EQ(closest_match("episods", {"episodes", "eval_every"}), "episodes");
   EXPECT_EQ(closest_match("zzzzzz", {"episodes", "eval_every"}), std::nullopt);
+  // Two swapped letters are one typo.
+  EXPECT_EQ(closest_match("trian", {"train", "eval", "list"}), "train");
+  EXPECT_EQ(closest_match("gmama", {"gamma", "tau"}), "gamma");
 }
 
 TEST(Experiment, ValidatesEveryTable) {
@@ -220,6 +247,92 @@ TEST(Experiment, ValidatesEveryTable) {
   const auto no_algo = dir.write("no_algo.toml", "[scenario]\nname = \"matrix_game\"\n");
   EXPECT_THAT(error_of([&] { load_experiment(no_algo.string(), {}); }), HasSubstr("missing [algo] table"));
   EXPECT_THAT(error_of([&] { load_experiment(good.string(), {"algo.lr=3"}); }), HasSubstr("[algo] takes no parameters"));
+}
+
+// A BoundSchema declares each parameter once: the default comes from the member's initial
+// value, the allowed values from the declaration, and make() fills every member, nested ones,
+// enumerations, "auto" integers and lists of tables included.
+struct Inner {
+  double rate = 0.25;
+};
+enum class Shape { round, square };
+struct Entry {
+  std::string label = "a";
+  int weight = 2;
+};
+struct Bound {
+  int count = 3;
+  Inner inner;
+  Shape shape = Shape::square;
+  std::optional<int> threads;
+  std::array<double, 2> pair = {1.5, -0.1};
+  std::vector<Entry> entries;
+};
+
+const BoundSchema<Bound>& bound_example() {
+  static const BoundSchema<Bound> bound = [] {
+    BoundSchema<Bound> s;
+    s.bind("count", &Bound::count, "how many").range(1, 10);
+    s.bind("inner.rate", [](Bound& b) -> auto& { return b.inner.rate; }, "a nested member").range(0, 1);
+    s.bind_choice("shape", &Bound::shape, {{"round", Shape::round}, {"square", Shape::square}}, "an enumeration");
+    s.bind("threads", &Bound::threads, "an integer or auto").at_least(1);
+    s.bind("pair", &Bound::pair, "a fixed-length list");
+    BoundSchema<Entry> entry;
+    entry.bind("label", &Entry::label, "the entry's label");
+    entry.bind("weight", &Entry::weight, "the entry's weight").at_least(0);
+    s.bind_table_list("entries", &Bound::entries, entry, "[[entries]]");
+    return s;
+  }();
+  return bound;
+}
+
+TEST(BoundSchema, DefaultsComeFromTheMembersAndMakeFillsEveryOne) {
+  const Schema schema = bound_example().schema();
+  ASSERT_EQ(schema.size(), 6u);
+  EXPECT_EQ(schema[0].key, "count");
+  EXPECT_EQ(schema[0].default_value.as_int(), 3);
+  EXPECT_EQ(schema[0].max, 10.0);
+  EXPECT_EQ(schema[1].default_value.to_toml(), "0.25");
+  EXPECT_EQ(schema[2].default_value.as_string(), "square");
+  EXPECT_EQ(schema[2].choices, (std::vector<std::string>{"round", "square"}));
+  EXPECT_EQ(schema[3].type, ParamType::IntOrAuto);
+  EXPECT_EQ(schema[3].default_value.as_string(), "auto");
+  EXPECT_EQ(schema[4].length, 2u);
+  EXPECT_EQ(schema[4].default_value.to_toml(), "[1.5, -0.1]");
+  EXPECT_EQ(schema[5].type, ParamType::TableList);
+  ASSERT_EQ(schema[5].fields.size(), 2u);
+  EXPECT_EQ(schema[5].fields[1].default_value.as_int(), 2);
+
+  const Bound defaults = bound_example().make(validate_text("", schema));
+  EXPECT_EQ(defaults.count, 3);
+  EXPECT_EQ(defaults.shape, Shape::square);
+  EXPECT_FALSE(defaults.threads.has_value());
+  EXPECT_TRUE(defaults.entries.empty());
+
+  const Bound set = bound_example().make(validate_text(
+      "count = 7\ninner.rate = 1.0\nshape = \"round\"\nthreads = 4\npair = [2.0, 3.0]\n"
+      "[[entries]]\nlabel = \"b\"\n[[entries]]\nweight = 9\n",
+      schema));
+  EXPECT_EQ(set.count, 7);
+  EXPECT_EQ(set.inner.rate, 1.0);
+  EXPECT_EQ(set.shape, Shape::round);
+  EXPECT_EQ(set.threads, 4);
+  EXPECT_EQ(set.pair, (std::array<double, 2>{2.0, 3.0}));
+  ASSERT_EQ(set.entries.size(), 2u);
+  EXPECT_EQ(set.entries[0].label, "b");
+  EXPECT_EQ(set.entries[0].weight, 2);
+  EXPECT_EQ(set.entries[1].label, "a");
+  EXPECT_EQ(set.entries[1].weight, 9);
+
+  // The declaration's allowed values hold: a bound key is validated like any other.
+  EXPECT_THAT(error_of([&] { validate_text("count = 11\n", schema); }), HasSubstr("count: expected an integer in [1, 10]"));
+  EXPECT_THAT(error_of([&] { validate_text("shape = \"oval\"\n", schema); }), HasSubstr("one of \"round\", \"square\""));
+  EXPECT_THAT(error_of([&] { validate_text("pair = [1.0]\n", schema); }), HasSubstr("pair"));
+}
+
+TEST(BoundSchema, AnEnumerationWhoseInitialValueIsNoChoiceIsRefused) {
+  BoundSchema<Bound> s;
+  EXPECT_THROW(s.bind_choice("shape", &Bound::shape, {{"round", Shape::round}}, "square is missing"), std::logic_error);
 }
 
 }  // namespace

@@ -112,7 +112,7 @@ TEST(ParserRegressions, CheckpointMustHoldTheEpisodesItsNameSays) {
   const auto folder = options.run_dir / "checkpoints";
   const Experiment experiment = load_experiment("configs/matrix_game/climbing.toml", sets);
   const auto env = experiment.scenario->make(experiment.scenario_params, experiment.seed);
-  const auto learner = experiment.algorithm->make(env->spec(), experiment.algo_params, LearnerContext{});
+  const auto learner = make_learner(*experiment.algorithm, env->spec(), experiment.algo_params, LearnerContext{});
   EXPECT_EQ(load_latest_checkpoint(options.run_dir, *learner), 4);
   std::filesystem::rename(folder / "episode_000000004.ckpt", folder / "episode_000000009.ckpt");
   EXPECT_THAT(error_of([&] { load_latest_checkpoint(options.run_dir, *learner); }),

@@ -136,7 +136,7 @@ TEST(Trainer, ReadsCheckpointsOfTheOlderFormatVersion) {
   fs::copy_file(seed_checkpoint, dir.path() / "run" / "checkpoints" / "episode_000000004.ckpt");
   const Experiment experiment = load_experiment("configs/matrix_game/climbing.toml", {});
   auto env = experiment.scenario->make(experiment.scenario_params, experiment.seed);
-  auto learner = experiment.algorithm->make(env->spec(), experiment.algo_params, LearnerContext{});
+  auto learner = make_learner(*experiment.algorithm, env->spec(), experiment.algo_params, LearnerContext{});
   EXPECT_EQ(load_latest_checkpoint(dir.path() / "run", *learner), 4);
   // A version this build does not know is refused with both versions named.
   std::string newer = bytes;
@@ -260,7 +260,7 @@ TEST(Trainer, EvaluationIsReproducibleAndIndependentOfTraining) {
   const auto config = dir.write("noisy.toml", noisy_config(10));
   const Experiment e = load_experiment(config.string(), {});
   auto env = e.scenario->make(e.scenario_params, e.seed);
-  auto learner = e.algorithm->make(env->spec(), e.algo_params, LearnerContext{});
+  auto learner = make_learner(*e.algorithm, env->spec(), e.algo_params, LearnerContext{});
   const auto first = evaluate(*env, *learner, 100, 5);
   Rng rng(1);
   run_episode(*env, *learner, ActMode::Explore, rng, 77, true);

@@ -9,7 +9,7 @@ namespace marl::fuzz {
 CheckpointReader::CheckpointReader() {
   const Experiment experiment = load_experiment(MARL_SOURCE_DIR "/configs/matrix_game/climbing.toml", {});
   env = experiment.scenario->make(experiment.scenario_params, experiment.seed);
-  learner = experiment.algorithm->make(env->spec(), experiment.algo_params, LearnerContext{});
+  learner = make_learner(*experiment.algorithm, env->spec(), experiment.algo_params, LearnerContext{});
   run_dir = scratch_dir() / "run";
   file = run_dir / "checkpoints" / "episode_000000004.ckpt";
 }

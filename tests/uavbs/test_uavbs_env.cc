@@ -1,5 +1,5 @@
 // The uavbs environment: slot resolution, masks, regions, energy, rewards, episodes, layouts,
-// observations, metrics and the environment contract (shared/docs/uavbs-scenario.md 1, 4-8).
+// observations, metrics and the environment contract (scenarios/uavbs/MODEL.md 1, 4-8).
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 

@@ -196,7 +196,7 @@ TEST(UavbsEval, CompareAndTheMarlEvalExportAggregateOverTrainingSeeds) {
   const std::string output = run_command(std::string(MARL_BINARY_PATH) + " compare " + a.string() + " " + b.string() +
                                              " --metrics connection_ratio,avg_power_w", exit_code);
   ASSERT_EQ(exit_code, 0) << output;
-  EXPECT_THAT(output, ::testing::HasSubstr("over runs: mean [95% CI] (n)"));
+  EXPECT_THAT(output, ::testing::HasSubstr("random x2: mean [95% CI] (n)"));
   const auto mean_of = [](const fs::path& run, const char* metric) {
     return json::parse(read_text_file(run / "summary.json"))["final_eval"][metric]["mean"].get<double>();
   };

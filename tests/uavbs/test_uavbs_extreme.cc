@@ -2,7 +2,7 @@
 // any reachable SINR, a horizon of one slot and a zero-energy battery, each trained and evaluated
 // through the trainer with the dqn cpu preset (proposed_cpu, a few episodes) and the random, cbba
 // and planner baselines. Every run finishes and its metrics are the ones the scenario's
-// definitions imply (shared/docs/uavbs-scenario.md section 8, scenarios/uavbs/README.md).
+// definitions imply (scenarios/uavbs/MODEL.md section 8, scenarios/uavbs/README.md).
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>

@@ -1,6 +1,6 @@
 // Tests of the uavbs physics: geometry, path loss (paper eqs. 2-11), link budget, SINR (eq. 17),
 // MCS (Table III) and energy (eqs. 18-20). Reference values are those of
-// shared/docs/uavbs-scenario.md, checked to the precision printed there.
+// scenarios/uavbs/MODEL.md, checked to the precision printed there.
 
 #include <gtest/gtest.h>
 

@@ -1,8 +1,8 @@
 #pragma once
-// Helpers of the full-information baselines (cbba, planner) on uavbs: the SNR from every grid
-// point of each UAV's region to every user (computed once per episode layout with the
-// scenario's own channel model), the region positions that baselines move toward, one grid step
-// toward such a position, and the joint SINR of a set of links.
+// What the full-information baselines on uavbs (cbba_on_uavbs.cc, planner_on_uavbs.cc) share:
+// the SNR from every grid point of each UAV's region to every user (computed once per episode
+// layout with the scenario's own channel model), the region positions that baselines move
+// toward, one grid step toward such a position, and the joint SINR of a set of links.
 
 #include <array>
 #include <span>
@@ -10,7 +10,7 @@
 
 #include "scenarios/uavbs/uavbs_env.h"
 
-namespace marl::planner {
+namespace marl::uavbs::baselines {
 
 class RegionSnrTable {
  public:
@@ -44,4 +44,4 @@ int step_toward(const std::array<int, 3>& from, const std::array<int, 3>& to);
 // Joint SINR in dB of `links` (each (uav, user)), with the env's received powers and noise.
 std::vector<double> joint_sinr_db(const uavbs::UavbsEnv& env, std::span<const uavbs::Link> links);
 
-}  // namespace marl::planner
+}  // namespace marl::uavbs::baselines

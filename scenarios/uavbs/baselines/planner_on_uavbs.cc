@@ -7,22 +7,24 @@
 // It needs the flat action space, or the dual space with hover allowed in association mode, so
 // that it can keep a UAV from requesting.
 
-#include "algorithms/planner/planner_uavbs.h"
-
 #include <cmath>
+#include <limits>
 
 #include "algorithms/planner/joint_search.h"
-#include "algorithms/planner/uavbs_support.h"
+#include "algorithms/planner/planner_params.h"
 #include "framework/core/archive.h"
 #include "framework/core/error.h"
+#include "framework/core/registry.h"
+#include "scenarios/uavbs/baselines/region_snr_table.h"
+#include "scenarios/uavbs/uavbs_env.h"
 
-namespace marl::planner {
+namespace marl::uavbs::baselines {
 namespace {
 
 class UavbsPlanner final : public Learner {
  public:
   UavbsPlanner(const EnvSpec& spec, const config::Params& params)
-      : spec_(spec), top_k_(static_cast<int>(params.get_int("top_k"))), max_nodes_(params.get_int("max_nodes")) {}
+      : spec_(spec), params_(planner::planner_parameters().make(params)) {}
 
   void attach(const MultiAgentEnv& env) override {
     env_ = dynamic_cast<const uavbs::UavbsEnv*>(&env);
@@ -38,20 +40,20 @@ class UavbsPlanner final : public Learner {
     if (!table_.built_for(*env_)) table_.build(*env_);
     const int M = env_->uav_count(), N = env_->user_count();
     const double threshold = env_->channel_params().sinr_threshold_db;
-    std::vector<std::vector<Candidate>> candidates(M);
+    std::vector<std::vector<planner::Candidate>> candidates(M);
     std::vector<double> scores(N);
     for (int m = 0; m < M; ++m) {
       if (env_->grounded()[m]) continue;
       for (int n = 0; n < N; ++n)
         scores[n] = env_->is_candidate(m, n) ? std::log2(1.0 + std::pow(10.0, env_->snr_db(m, n) / 10.0))
                                              : -std::numeric_limits<double>::infinity();
-      candidates[m] = top_k(scores, top_k_, -std::numeric_limits<double>::infinity());
+      candidates[m] = planner::top_k(scores, params_.top_k, -std::numeric_limits<double>::infinity());
     }
     std::vector<uavbs::Link> links;
-    const JointEvaluator evaluate = [&](std::span<const int> assignment) -> std::optional<double> {
+    const planner::JointEvaluator evaluate = [&](std::span<const int> assignment) -> std::optional<double> {
       links.clear();
       for (int m = 0; m < M; ++m)
-        if (assignment[m] != kNone) links.push_back({m, assignment[m]});
+        if (assignment[m] != planner::kNone) links.push_back({m, assignment[m]});
       double total = 0.0;
       const auto sinr = joint_sinr_db(*env_, links);
       for (double s : sinr) {
@@ -60,14 +62,14 @@ class UavbsPlanner final : public Learner {
       }
       return total;
     };
-    SearchOptions options;
+    planner::SearchOptions options;
     options.monotone = true;            // a further link only adds interference
     options.scores_are_bounds = true;   // SINR <= SNR
-    options.max_nodes = max_nodes_;
-    last_ = search_joint_association(candidates, evaluate, options);
+    options.max_nodes = params_.max_nodes;
+    last_ = planner::search_joint_association(candidates, evaluate, options);
     for (int m = 0; m < M; ++m) {
       const auto mask = view.action_masks.subspan(static_cast<std::size_t>(m) * spec_.num_actions, spec_.num_actions);
-      if (last_.assignment[m] != kNone) {
+      if (last_.assignment[m] != planner::kNone) {
         actions[m] = uavbs::kMoveActionCount + last_.assignment[m];
         continue;
       }
@@ -85,17 +87,25 @@ class UavbsPlanner final : public Learner {
 
  private:
   EnvSpec spec_;
-  int top_k_;
-  std::int64_t max_nodes_;
+  planner::LearnerParams params_;
   const uavbs::UavbsEnv* env_ = nullptr;
   RegionSnrTable table_;
-  SearchResult last_;
+  planner::SearchResult last_;
 };
+
+AdapterInfo planner_on_uavbs_info() {
+  AdapterInfo info;
+  info.algorithm = "planner";
+  info.scenario = "uavbs";
+  info.description = "each slot, the joint association of the UAVs' top-K users that serves the most under the SINR rule";
+  info.make = [](const EnvSpec& spec, const config::Params& params, const LearnerContext&) -> std::unique_ptr<Learner> {
+    return std::make_unique<UavbsPlanner>(spec, params);
+  };
+  return info;
+}
 
 }  // namespace
 
-std::unique_ptr<Learner> make_uavbs_planner(const EnvSpec& spec, const config::Params& params) {
-  return std::make_unique<UavbsPlanner>(spec, params);
-}
+MARL_REGISTER_ADAPTER(planner_on_uavbs_info);
 
-}  // namespace marl::planner
+}  // namespace marl::uavbs::baselines

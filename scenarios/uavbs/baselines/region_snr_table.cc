@@ -1,10 +1,10 @@
-#include "algorithms/planner/uavbs_support.h"
+#include "scenarios/uavbs/baselines/region_snr_table.h"
 
 #include <cmath>
 #include <cstdlib>
 #include <limits>
 
-namespace marl::planner {
+namespace marl::uavbs::baselines {
 
 bool RegionSnrTable::built_for(const uavbs::UavbsEnv& env) const {
   if (env_ != &env || users_ != env.user_count()) return false;
@@ -102,4 +102,4 @@ std::vector<double> joint_sinr_db(const uavbs::UavbsEnv& env, std::span<const ua
   return sinr;
 }
 
-}  // namespace marl::planner
+}  // namespace marl::uavbs::baselines

@@ -1,4 +1,4 @@
-// The cbba and planner adapters on uavbs: legal actions through whole episodes, the planner's
+// The cbba and planner adapters on uavbs (scenarios/uavbs/baselines/): legal actions through whole episodes, the planner's
 // lower bound ceil(N / M) on the slots to full association, its refusal of the forced-request
 // dual space, and their figures over 50 layouts against reference values and the random learner.
 
@@ -9,7 +9,7 @@
 #include <cstdio>
 #include <fmt/format.h>
 
-#include "algorithms/planner/uavbs_support.h"
+#include "scenarios/uavbs/baselines/region_snr_table.h"
 #include "framework/core/registry.h"
 #include "framework/train/experiment.h"
 #include "framework/train/trainer.h"
@@ -37,7 +37,7 @@ struct Outcome {
 
 Outcome play(const Experiment& e, int episodes) {
   auto env = e.scenario->make(e.scenario_params, e.seed);
-  auto learner = e.algorithm->make(env->spec(), e.algo_params, LearnerContext{});
+  auto learner = make_learner(*e.algorithm, env->spec(), e.algo_params, LearnerContext{});
   Outcome outcome;
   const auto results = evaluate(*env, *learner, 500, episodes);
   for (const auto& result : results) {
@@ -55,7 +55,7 @@ Outcome play(const Experiment& e, int episodes) {
 }
 
 TEST(UavbsBaselines, StepTowardMovesAlongTheLargestDifference) {
-  using planner::step_toward;
+  using uavbs::baselines::step_toward;
   EXPECT_EQ(step_toward({0, 0, 0}, {3, 1, 0}), 1);   // +x
   EXPECT_EQ(step_toward({3, 0, 0}, {0, 1, 0}), 2);   // -x
   EXPECT_EQ(step_toward({0, 0, 0}, {1, 4, 2}), 3);   // +y
@@ -84,7 +84,7 @@ TEST(UavbsBaselines, PlannerNeedsToBeAbleToHold) {
   TempDir dir;
   const Experiment e = uavbs_experiment(dir, "planner", "users.count = 20");
   auto env = e.scenario->make(e.scenario_params, e.seed);
-  auto learner = e.algorithm->make(env->spec(), e.algo_params, LearnerContext{});
+  auto learner = make_learner(*e.algorithm, env->spec(), e.algo_params, LearnerContext{});
   EXPECT_THAT(error_of([&] { learner->attach(*env); }), HasSubstr("allow_hover_in_association"));
 }
 

@@ -13,27 +13,25 @@
 // accepted links, else its own user, else its best candidate.
 // The scores use the full-information view the paper grants CBBA (the channel to every user).
 
-#include "algorithms/cbba/cbba_uavbs.h"
-
 #include <algorithm>
 #include <cmath>
 #include <limits>
 
 #include "algorithms/cbba/cbba.h"
-#include "algorithms/planner/uavbs_support.h"
+#include "algorithms/cbba/cbba_params.h"
 #include "framework/core/archive.h"
 #include "framework/core/error.h"
+#include "framework/core/registry.h"
+#include "scenarios/uavbs/baselines/region_snr_table.h"
+#include "scenarios/uavbs/uavbs_env.h"
 
-namespace marl::cbba {
+namespace marl::uavbs::baselines {
 namespace {
 
 class UavbsCbba final : public Learner {
  public:
   UavbsCbba(const EnvSpec& spec, const config::Params& params)
-      : spec_(spec),
-        graph_(parse_graph_kind(params.get_string("graph"))),
-        max_rounds_(static_cast<int>(params.get_int("max_rounds"))),
-        warp_bids_(params.get_bool("warp_bids")) {}
+      : spec_(spec), params_(cbba::cbba_parameters().make(params)) {}
 
   void attach(const MultiAgentEnv& env) override {
     env_ = dynamic_cast<const uavbs::UavbsEnv*>(&env);
@@ -52,7 +50,7 @@ class UavbsCbba final : public Learner {
       for (int n = 0; n < N; ++n)
         if (env_->is_candidate(m, n) && (best[m] < 0 || env_->snr_db(m, n) > env_->snr_db(m, best[m]))) best[m] = n;
     std::vector<uavbs::Link> links;
-    const PathScore score = [&](int m, std::span<const int> path) -> double {
+    const cbba::PathScore score = [&](int m, std::span<const int> path) -> double {
       if (path.empty()) return 0.0;
       const int user = path[0];
       if (path.size() > 1 || !env_->is_candidate(m, user)) return 0.0;
@@ -61,11 +59,11 @@ class UavbsCbba final : public Learner {
         if (k != m && best[k] >= 0 && best[k] != user) links.push_back({k, best[k]});
       return uavbs::link_sinr_linear(received, links, 0, env_->noise_mw());
     };
-    Options options;
+    cbba::Options options;
     options.bundle_size = 1;
-    options.max_rounds = max_rounds_;
-    options.warp_bids = warp_bids_;
-    last_ = solve(M, N, score, CommGraph::make(graph_, M), options);
+    options.max_rounds = params_.max_rounds;
+    options.warp_bids = params_.warp_bids;
+    last_ = cbba::solve(M, N, score, cbba::CommGraph::make(params_.graph, M), options);
 
     // The assigned links that the joint SINR rule accepts together: drop the weakest link while
     // any falls below the threshold.
@@ -76,7 +74,7 @@ class UavbsCbba final : public Learner {
     for (int m = 0; m < M; ++m)
       if (assigned[m] >= 0) kept.push_back({m, assigned[m]});
     while (!kept.empty()) {
-      const auto sinr = planner::joint_sinr_db(*env_, kept);
+      const auto sinr = joint_sinr_db(*env_, kept);
       const auto weakest = std::min_element(sinr.begin(), sinr.end()) - sinr.begin();
       if (sinr[weakest] >= threshold) break;
       kept.erase(kept.begin() + weakest);
@@ -91,7 +89,7 @@ class UavbsCbba final : public Learner {
         actions[m] = associate(request[m]);
         continue;
       }
-      const int move = planner::step_toward(env_->uav_grid_indices()[m], table_.best_snr_point(*env_, m));
+      const int move = step_toward(env_->uav_grid_indices()[m], table_.best_snr_point(*env_, m));
       if (move != uavbs::kHover && mask[move]) {
         actions[m] = move;
         continue;
@@ -118,7 +116,7 @@ class UavbsCbba final : public Learner {
       if (!legal(n) || std::any_of(kept.begin(), kept.end(), [&](const uavbs::Link& l) { return l.user == n; })) continue;
       auto links = kept;
       links.push_back({m, n});
-      const auto sinr = planner::joint_sinr_db(*env_, links);
+      const auto sinr = joint_sinr_db(*env_, links);
       if (*std::min_element(sinr.begin(), sinr.end()) >= threshold && sinr.back() > best_sinr) {
         best_sinr = sinr.back();
         best_user = n;
@@ -137,7 +135,7 @@ class UavbsCbba final : public Learner {
       if (link.uav == m || !legal(link.user)) continue;
       const uavbs::Link original = link;
       link.uav = m;
-      const auto sinr = planner::joint_sinr_db(*env_, kept);
+      const auto sinr = joint_sinr_db(*env_, kept);
       if (*std::min_element(sinr.begin(), sinr.end()) >= threshold) return link.user;
       link = original;
     }
@@ -158,18 +156,25 @@ class UavbsCbba final : public Learner {
 
  private:
   EnvSpec spec_;
-  GraphKind graph_;
-  int max_rounds_;
-  bool warp_bids_;
+  cbba::LearnerParams params_;  // bundle_size is 1 here: at most one user per UAV per slot
   const uavbs::UavbsEnv* env_ = nullptr;
-  planner::RegionSnrTable table_;
-  Result last_;
+  RegionSnrTable table_;
+  cbba::Result last_;
 };
+
+AdapterInfo cbba_on_uavbs_info() {
+  AdapterInfo info;
+  info.algorithm = "cbba";
+  info.scenario = "uavbs";
+  info.description = "the seed paper's CBBA baseline: each slot, bundle size 1 over the unserved users, scored by SINR";
+  info.make = [](const EnvSpec& spec, const config::Params& params, const LearnerContext&) -> std::unique_ptr<Learner> {
+    return std::make_unique<UavbsCbba>(spec, params);
+  };
+  return info;
+}
 
 }  // namespace
 
-std::unique_ptr<Learner> make_uavbs_cbba(const EnvSpec& spec, const config::Params& params) {
-  return std::make_unique<UavbsCbba>(spec, params);
-}
+MARL_REGISTER_ADAPTER(cbba_on_uavbs_info);
 
-}  // namespace marl::cbba
+}  // namespace marl::uavbs::baselines
