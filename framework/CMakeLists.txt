@@ -2,13 +2,14 @@ marl_add_component(marl_framework_core SOURCES
   core/env.cc core/io.cc core/registry.cc core/plugin.cc
   config/value.cc config/params.cc config/loader.cc
   io/tensorboard.cc
-  train/experiment.cc train/table_file.cc train/progress.cc train/trainer.cc train/statistics.cc train/sweep.cc train/results_store.cc train/report.cc train/marl_eval_export.cc
+  train/experiment.cc train/table_file.cc train/progress.cc train/trainer.cc train/statistics.cc
+  experiments/sweep.cc experiments/results_store.cc experiments/report.cc experiments/marl_eval_export.cc
   cli/commands.cc cli/check_env.cc)
 add_subdirectory(replay)
 add_subdirectory(nn)
 
-# Sweeps across MPI ranks (`mpirun -np K marl sweep ...`, train/sweep_mpi.h), through the MPI C
-# API, when CMake finds an MPI (Debian: openmpi-bin libopenmpi-dev). Only train/sweep_mpi.cc
+# Sweeps across MPI ranks (`mpirun -np K marl sweep ...`, experiments/sweep_mpi.h), through the MPI C
+# API, when CMake finds an MPI (Debian: openmpi-bin libopenmpi-dev). Only experiments/sweep_mpi.cc
 # includes <mpi.h>; the sweep command and sweep.cc learn of it through MARL_HAVE_MPI.
 # -DCMAKE_DISABLE_FIND_PACKAGE_MPI=ON builds without it. FindMPI's C component checks its
 # compiler wrapper with a C test program, so C is enabled (no marl source is C).
@@ -20,8 +21,8 @@ if(CMAKE_C_COMPILER)
 endif()
 if(MPI_C_FOUND)
   message(STATUS "marl: MPI sweeps enabled (MPI ${MPI_C_VERSION}, ${MPIEXEC_EXECUTABLE})")
-  marl_add_component(marl_sweep_mpi SOURCES train/sweep_mpi.cc DEPENDS MPI::MPI_C)
-  set_source_files_properties(cli/commands.cc train/sweep.cc PROPERTIES COMPILE_DEFINITIONS MARL_HAVE_MPI)
+  marl_add_component(marl_sweep_mpi SOURCES experiments/sweep_mpi.cc DEPENDS MPI::MPI_C)
+  set_source_files_properties(cli/commands.cc experiments/sweep.cc PROPERTIES COMPILE_DEFINITIONS MARL_HAVE_MPI)
 else()
   message(STATUS "marl: MPI not found: `marl sweep` runs its local pool only, and refuses to run under mpirun "
                  "(install openmpi-bin and libopenmpi-dev, scripts/install_deps.sh, for sweeps across MPI ranks)")

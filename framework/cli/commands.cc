@@ -19,12 +19,12 @@
 #include "framework/core/registry.h"
 #include "framework/nn/threads.h"
 #include "framework/train/experiment.h"
-#include "framework/train/marl_eval_export.h"
-#include "framework/train/report.h"
-#include "framework/train/results_store.h"
+#include "framework/experiments/marl_eval_export.h"
+#include "framework/experiments/report.h"
+#include "framework/experiments/results_store.h"
 #include "framework/train/statistics.h"
-#include "framework/train/sweep.h"
-#include "framework/train/sweep_mpi.h"  // declarations only; defined when built with MPI
+#include "framework/experiments/sweep.h"
+#include "framework/experiments/sweep_mpi.h"  // declarations only; defined when built with MPI
 #include "framework/train/trainer.h"
 
 namespace marl::cli {
@@ -387,7 +387,7 @@ const CommandRegistrar report_command({"report", "paper-style tables of a sweep 
       const ReportFormat format = o->format == "markdown" ? ReportFormat::Markdown
                                   : o->format == "csv"    ? ReportFormat::Csv
                                                           : ReportFormat::Text;
-      std::fputs(render_report(results, format, read_inference_costs(store)).c_str(), stdout);
+      std::fputs(render_report(results, format, read_report_spec(store), read_inference_costs(store)).c_str(), stdout);
       return 0;
     };
   }});

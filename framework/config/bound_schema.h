@@ -76,7 +76,7 @@ template <typename T>
 struct ParamTraits<std::optional<T>, std::enable_if_t<std::is_integral_v<T>>> {
   static ParamSpec declare(std::string key, const std::optional<T>& value, std::string help) {
     ParamSpec spec = param_int_or_auto(std::move(key), std::move(help));
-    if (value) spec.default_value = Value{static_cast<std::int64_t>(*value)};
+    if (value) spec.default_value.data = static_cast<std::int64_t>(*value);
     return spec;
   }
   static std::optional<T> read(const Params& params, const std::string& key) {

@@ -30,6 +30,9 @@ struct EnvSpec {
   // False when reset(seed) gives the same episode for every seed (a deterministic game);
   // check-env then skips its "different seeds differ" check and says so.
   bool seed_dependent = true;
+  // How greedy evaluation episodes relate to training in this scenario, in words: summary.json
+  // "evaluation"."description" (empty: the trainer's generic description of seed_dependent).
+  std::string evaluation_protocol;
   std::vector<ObservationField> observation_fields;
   std::vector<std::string> action_names;  // optional, num_actions entries
 

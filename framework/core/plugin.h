@@ -14,7 +14,8 @@
 namespace marl {
 
 // Bumped whenever the interfaces a plugin sees change incompatibly (2: MultiAgentEnv gained
-// the virtual trace_record_json(), which changes its vtable; 3: Registries gained the adapters).
+// the virtual trace_record_json(), which changes its vtable; 3: Registries gained the adapters,
+// ScenarioInfo its report, EnvSpec its evaluation_protocol).
 inline constexpr int kPluginApiVersion = 3;
 
 // Loads a plugin (kept loaded for the rest of the process) and runs its entry point; components

@@ -13,6 +13,7 @@
 #include "framework/config/params.h"
 #include "framework/core/env.h"
 #include "framework/core/learner.h"
+#include "framework/core/report_spec.h"
 
 namespace marl {
 
@@ -23,6 +24,8 @@ struct ScenarioInfo {
   // Builds the environment. `seed` is the run seed: scenarios whose layout is fixed per run
   // draw it from this seed; each episode's randomness comes from reset(seed).
   std::function<std::unique_ptr<MultiAgentEnv>(const config::Params& params, std::uint64_t seed)> make;
+  // The tables `marl report` renders for sweeps of this scenario (default: the final return).
+  ReportSpec report;
   std::string origin = "built-in";  // or the plugin's path
 };
 

@@ -510,12 +510,12 @@ struct Trainer::State {
     const bool held_out = eval_env->spec().seed_dependent;
     nlohmann::json block;
     block["protocol"] = held_out ? "held_out_seeds" : "fixed";
+    const std::string& declared = eval_env->spec().evaluation_protocol;
     block["description"] =
-        held_out ? "greedy episodes on evaluation seeds that no training episode uses: generalisation to unseen "
-                   "episodes (uavbs with users.layout = \"per_episode\": unseen layouts)"
-                 : "the episodes do not depend on the seed (uavbs with users.layout = \"fixed\": the run's own "
-                   "layout, drawn from run.seed): greedy episodes on the training environment; confidence across "
-                   "layouts comes from the training seeds";
+        !declared.empty() ? declared
+        : held_out ? "greedy episodes on evaluation seeds that no training episode uses: generalisation to unseen episodes"
+                   : "the episodes do not depend on the seed: greedy episodes on the training environment; confidence "
+                     "across training conditions comes from the training seeds";
     block["mode"] = "greedy";
     block["episodes"] = t.eval_episodes;
     block["first_seed"] = t.eval_seed;

@@ -9,10 +9,11 @@
 // its own stream, so evaluating never perturbs training.
 //
 // Evaluation protocol (summary.json "evaluation"): a scenario whose episodes depend on the seed
-// (EnvSpec::seed_dependent, e.g. uavbs with users.layout = "per_episode") is evaluated on
-// held-out seeds, disjoint from every training episode's seed by construction; one that does not
-// (uavbs "fixed": one layout per run) is evaluated on the run's own environment, and confidence
-// across layouts comes from the training seeds (marl compare, marl report, scripts/plot.py).
+// (EnvSpec::seed_dependent) is evaluated on held-out seeds, disjoint from every training
+// episode's seed by construction; one that does not (a layout fixed per run) is evaluated on the
+// run's own environment, and confidence across conditions comes from the training seeds (marl
+// compare, marl report, scripts/plot.py). The scenario may describe its protocol in its own
+// words (EnvSpec::evaluation_protocol).
 
 #include <cstdint>
 #include <filesystem>

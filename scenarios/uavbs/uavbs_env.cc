@@ -384,6 +384,14 @@ UavbsEnv::UavbsEnv(UavbsConfig config, std::uint64_t run_seed) : config_(std::mo
   spec_.state_dim = uav_count_ * obs_dim_;
   spec_.horizon = config_.max_steps;
   spec_.seed_dependent = config_.layout == LayoutMode::per_episode && (random_users || random_starts);
+  // What the trainer's summary.json says of its evaluation (MODEL.md section 1.2: layouts).
+  spec_.evaluation_protocol =
+      spec_.seed_dependent
+          ? "greedy episodes on evaluation seeds that no training episode uses: generalisation to unseen episodes "
+            "(uavbs with users.layout = \"per_episode\": unseen layouts)"
+          : "the episodes do not depend on the seed (uavbs with users.layout = \"fixed\": the run's own layout, drawn "
+            "from run.seed): greedy episodes on the training environment; confidence across layouts comes from the "
+            "training seeds";
   spec_.observation_fields = {
       {"position", 0, 3, "x, y, z normalised to [0, 1] over the agent's region"},
       {"energy", 3, 1, "remaining energy E_m / E0"},
@@ -890,6 +898,17 @@ ScenarioInfo uavbs_info() {
   info.make = [](const config::Params& params, std::uint64_t seed) -> std::unique_ptr<MultiAgentEnv> {
     return std::make_unique<UavbsEnv>(UavbsConfig::from_params(params), seed);
   };
+  // `marl report`: the paper's tables and figure axes, one column per SINR threshold.
+  info.report.tables = {
+      {"Converged average total reward (Table VI)", {"total_reward", "return"}, 1.0, 2},
+      {"Connection percentage (Table VII)", {"connection_ratio"}, 100.0, 1},
+      {"Steps to full association (Fig. 11)", {"steps_to_full"}, 1.0, 1},
+      {"Episodes reaching full association, % (Fig. 11)", {"full_association"}, 100.0, 1},
+      {"Average power, W (Fig. 12)", {"avg_power_w"}, 1.0, 1},
+  };
+  info.report.column_axes = {"scenario.channel.sinr_threshold_db", "scenario.channel.sinr_threshold"};
+  info.report.column_unit = "dB";
+  info.report.inference_title = "Inference cost per joint greedy act (Table VIII)";
   return info;
 }
 

@@ -202,16 +202,20 @@ TEST(Config, ResolvedTreeRoundTripsThroughToml) {
 // `marl list` and every run's config.toml show reals as a user writes them (not
 // -0.10000000000000001), and the text still reads back to the same double.
 TEST(Config, RealsAreWrittenInTheirShortestExactForm) {
-  EXPECT_EQ(Value{-0.1}.to_toml(), "-0.1");
-  EXPECT_EQ(Value{2.5e-4}.to_toml(), "0.00025");
-  EXPECT_EQ(Value{3.0}.to_toml(), "3.0");
-  EXPECT_EQ(Value{1e300}.to_toml(), "1e+300");
-  const Value list{Array{Value{0.3}, Value{std::int64_t{2}}}};
-  EXPECT_EQ(list.to_toml(), "[0.3, 2]");
+  const auto value = [](auto data) {
+    Value v;
+    v.data = data;
+    return v;
+  };
+  EXPECT_EQ(value(-0.1).to_toml(), "-0.1");
+  EXPECT_EQ(value(2.5e-4).to_toml(), "0.00025");
+  EXPECT_EQ(value(3.0).to_toml(), "3.0");
+  EXPECT_EQ(value(1e300).to_toml(), "1e+300");
+  EXPECT_EQ(value(Array{value(0.3), value(std::int64_t{2})}).to_toml(), "[0.3, 2]");
   const double awkward = 0.1 + 0.2;  // 0.30000000000000004: needs all 17 digits
   Table table;
-  table["a"] = Value{awkward};
-  table["nested"] = Value{Table{{"x y", Value{std::string("say \"hi\"\n")}}, {"z", Value{-0.0}}}};
+  table["a"] = value(awkward);
+  table["nested"] = value(Table{{"x y", value(std::string("say \"hi\"\n"))}, {"z", value(-0.0)}});
   const std::string text = format_toml_document(table);
   EXPECT_EQ(text, "a = 0.30000000000000004\n\n[nested]\n\"x y\" = \"say \\\"hi\\\"\\n\"\nz = -0.0\n");
   const Table again = parse_toml_text(text, "shortest.toml");

@@ -9,7 +9,7 @@
 #include "framework/core/error.h"
 #include "framework/core/plugin.h"
 #include "framework/train/experiment.h"
-#include "framework/train/sweep.h"
+#include "framework/experiments/sweep.h"
 
 namespace marl {
 namespace {

@@ -9,9 +9,9 @@
 #include <nlohmann/json.hpp>
 
 #include "framework/core/io.h"
-#include "framework/train/report.h"
-#include "framework/train/results_store.h"
-#include "framework/train/sweep.h"
+#include "framework/experiments/report.h"
+#include "framework/experiments/results_store.h"
+#include "framework/experiments/sweep.h"
 #include "framework/train/trainer.h"
 #include "tests/framework/test_helpers.h"
 
@@ -97,24 +97,27 @@ TEST(InferenceCost, StoreAndReportCarryTableEight) {
   }
 
   const auto results = read_results_store(store);
-  const std::string text = render_report(results, ReportFormat::Text, costs);
-  EXPECT_THAT(text, HasSubstr("Inference cost per joint greedy act (Table VIII)"));
+  // matrix_game declares no report: the default one (the final return), whose titles name no paper.
+  const ReportSpec spec = read_report_spec(store);
+  const std::string text = render_report(results, ReportFormat::Text, spec, costs);
+  EXPECT_THAT(text, HasSubstr("Inference cost per joint greedy act\n"));
   EXPECT_THAT(text, HasSubstr("acting networks"));
   EXPECT_THAT(text, HasSubstr("q_network 2 x 2-8-3"));
-  EXPECT_THAT(text, HasSubstr("Converged average total reward (Table VI)"));
-  const std::string markdown = render_report(results, ReportFormat::Markdown, costs);
-  EXPECT_THAT(markdown, HasSubstr("### Inference cost per joint greedy act (Table VIII)"));
+  EXPECT_THAT(text, HasSubstr("Final greedy return"));
+  EXPECT_THAT(text, Not(HasSubstr("Table")));
+  const std::string markdown = render_report(results, ReportFormat::Markdown, spec, costs);
+  EXPECT_THAT(markdown, HasSubstr("### Inference cost per joint greedy act\n"));
   EXPECT_THAT(markdown, HasSubstr("| climbing  | none "));
   // CSV: one row per base config (seeds pooled): FLOPs, parameters, then the latencies.
-  const std::string csv = render_report(results, ReportFormat::Csv, costs);
-  EXPECT_THAT(csv, HasSubstr("# Inference cost per joint greedy act (Table VIII)\n"
+  const std::string csv = render_report(results, ReportFormat::Csv, spec, costs);
+  EXPECT_THAT(csv, HasSubstr("# Inference cost per joint greedy act\n"
                              "algorithm,acting networks,FLOPs/step,parameters,latency median (us),latency p90 (us),"
                              "threads,runs\n"));
   EXPECT_THAT(csv, HasSubstr("\nclimbing,none,0,0,"));
   EXPECT_THAT(csv, HasSubstr("\ndqn,q_network 2 x 2-8-3,198,102,"));
   EXPECT_THAT(csv, HasSubstr(",1,2\n"));  // threads 1, 2 runs per row
   // Without the costs (an old store) the table is left out.
-  EXPECT_THAT(render_report(results, ReportFormat::Text), Not(HasSubstr("Table VIII")));
+  EXPECT_THAT(render_report(results, ReportFormat::Text, spec), Not(HasSubstr("Inference cost")));
 }
 
 TEST(InferenceCost, AStoreFromBeforeTheInferenceTableStillOpens) {
@@ -139,9 +142,11 @@ TEST(InferenceCost, AStoreFromBeforeTheInferenceTableStillOpens) {
   EXPECT_TRUE(read_inference_costs(store).empty());
   const auto results = read_results_store(store);
   ASSERT_EQ(results.size(), 1u);
-  const std::string text = render_report(results, ReportFormat::Text, read_inference_costs(store));
+  // No report table either: the declaration of the scenario its runs share (matrix_game: the default).
+  const std::string text = render_report(results, ReportFormat::Text, read_report_spec(store), read_inference_costs(store));
+  EXPECT_THAT(text, HasSubstr("Final greedy return"));
   EXPECT_THAT(text, HasSubstr("7.50 (n=1)"));
-  EXPECT_THAT(text, Not(HasSubstr("Table VIII")));
+  EXPECT_THAT(text, Not(HasSubstr("Inference cost")));
 }
 
 }  // namespace

@@ -14,7 +14,7 @@
 #include <thread>
 
 #include "framework/core/io.h"
-#include "framework/train/sweep.h"
+#include "framework/experiments/sweep.h"
 #include "tests/framework/test_helpers.h"
 
 namespace marl {
@@ -128,9 +128,10 @@ TEST(Sweep, AKilledSweepLosesNoFinishedRun) {
 
 #include <nlohmann/json.hpp>
 
-#include "framework/train/marl_eval_export.h"
-#include "framework/train/report.h"
-#include "framework/train/results_store.h"
+#include "framework/core/registry.h"
+#include "framework/experiments/marl_eval_export.h"
+#include "framework/experiments/report.h"
+#include "framework/experiments/results_store.h"
 
 namespace marl {
 namespace {
@@ -168,15 +169,16 @@ TEST(ResultsStore, HoldsEveryFinishedRunAndFeedsTheReport) {
   sqlite3_close(db);
 
   const auto results = read_results_store(sweep.folder / "results.sqlite");
-  const std::string text = render_report(results, ReportFormat::Text);
-  EXPECT_THAT(text, HasSubstr("Converged average total reward (Table VI)"));
+  const ReportSpec spec = read_report_spec(sweep.folder / "results.sqlite");
+  const std::string text = render_report(results, ReportFormat::Text, spec);
+  EXPECT_THAT(text, HasSubstr("Final greedy return"));
   // Rows are the base config with the grid values other than the seed; one run per cell here.
   EXPECT_THAT(text, HasSubstr("climbing noise_std=0.5"));
   EXPECT_THAT(text, HasSubstr("(n=1)"));
-  const std::string markdown = render_report(results, ReportFormat::Markdown);
+  const std::string markdown = render_report(results, ReportFormat::Markdown, spec);
   EXPECT_THAT(markdown, HasSubstr("| algorithm "));
   EXPECT_THAT(markdown, HasSubstr("| penalty noise_std=0.0 "));
-  EXPECT_THAT(render_report(results, ReportFormat::Csv), HasSubstr("algorithm,return"));
+  EXPECT_THAT(render_report(results, ReportFormat::Csv, spec), HasSubstr("algorithm,return"));
 
   // The marl-eval export: env -> task -> algorithm -> run -> step_k / absolute_metrics.
   EXPECT_EQ(write_marl_eval_json(sweep), 4);
@@ -252,9 +254,12 @@ TEST(Report, CellsOfSeveralSeedsCarryTheirBootstrapInterval) {
   };
   const std::vector<StoredResult> results = {result("a", "1", 0.80), result("b", "2", 0.90), result("c", "3", 1.00),
                                              result("d", "4", 1.00)};
-  const std::string text = render_report(results, ReportFormat::Text);
+  // uavbs declares the paper's tables, one column per SINR threshold.
+  const ReportSpec& spec = registries().scenarios.get("uavbs").report;
+  const std::string text = render_report(results, ReportFormat::Text, spec);
   // Mean 92.5%; every resampled mean lies in [80, 100], and the interval is not a point.
   EXPECT_THAT(text, ::testing::HasSubstr("Connection percentage (Table VII)"));
+  EXPECT_THAT(text, ::testing::HasSubstr("-4.4 dB"));
   std::smatch match;
   ASSERT_TRUE(std::regex_search(text, match, std::regex(R"(92\.5 \[([0-9.]+), ([0-9.]+)\] \(n=4\))"))) << text;
   const double low = std::stod(match[1]), high = std::stod(match[2]);
@@ -262,10 +267,62 @@ TEST(Report, CellsOfSeveralSeedsCarryTheirBootstrapInterval) {
   EXPECT_LT(low, 92.5);
   EXPECT_GT(high, 92.5);
   EXPECT_LE(high, 100.0);
-  const std::string csv = render_report(results, ReportFormat::Csv);
+  const std::string csv = render_report(results, ReportFormat::Csv, spec);
   EXPECT_THAT(csv, ::testing::HasSubstr("proposed_cpu,\"92.5 ["));
   // One run: the value alone.
-  EXPECT_THAT(render_report({result("a", "1", 0.8)}, ReportFormat::Text), ::testing::HasSubstr("80.0 (n=1)"));
+  EXPECT_THAT(render_report({result("a", "1", 0.8)}, ReportFormat::Text, spec), ::testing::HasSubstr("80.0 (n=1)"));
+}
+
+// What `marl report` renders is declared, not built in: by the scenario (uavbs: the paper's
+// tables over the SINR thresholds) or by the sweep file's [report] table, which the results
+// store keeps; its keys are validated like any other.
+TEST(Report, TheTablesAreDeclaredByTheScenarioOrTheSweepFile) {
+  TempDir dir;
+  const std::string out = (dir.path() / "out").string();
+  const std::string uavbs = std::filesystem::absolute("configs/uavbs/random.toml").string();
+  const auto plain = dir.write("plain.toml", "[sweep]\nout_dir = \"" + out + "\"\nconfigs = [\"" + uavbs +
+                                                 "\"]\n[grid]\n\"run.seed\" = [1]\n");
+  const Sweep scenario_declared = load_sweep(plain.string());
+  EXPECT_EQ(scenario_declared.report.column_unit, "dB");
+  EXPECT_EQ(scenario_declared.report.tables.at(1).title, "Connection percentage (Table VII)");
+
+  const std::string climbing = std::filesystem::absolute("configs/matrix_game/climbing.toml").string();
+  const std::string head = "[sweep]\nout_dir = \"" + out + "\"\nconfigs = [\"" + climbing +
+                           "\"]\n[grid]\n\"scenario.noise_std\" = [0.0, 0.5]\n";
+  const auto declared = dir.write("declared.toml", head + "[report]\ncolumns = [\"scenario.noise_std\"]\n"
+                                                          "column_unit = \"sd\"\n[[report.tables]]\n"
+                                                          "title = \"Mean return\"\nmetrics = [\"return\"]\n"
+                                                          "decimals = 3\n");
+  const Sweep sweep = load_sweep(declared.string());
+  ASSERT_EQ(sweep.report.tables.size(), 1u);
+  EXPECT_EQ(sweep.report.tables[0].title, "Mean return");
+  EXPECT_EQ(sweep.report.tables[0].scale, 1.0);
+  EXPECT_EQ(sweep.report.column_axes, std::vector<std::string>{"scenario.noise_std"});
+  // The store keeps the declaration (no run has finished: it holds the report alone).
+  std::filesystem::create_directories(sweep.folder);
+  EXPECT_EQ(write_results_store(sweep), 0);
+  const ReportSpec stored = read_report_spec(sweep.folder / "results.sqlite");
+  EXPECT_EQ(report_spec_json(stored), report_spec_json(sweep.report));
+  StoredResult a, b;
+  a.config = b.config = "climbing";
+  a.metric = b.metric = "return";
+  a.grid = {{"scenario.noise_std", "0.0"}};
+  b.grid = {{"scenario.noise_std", "0.5"}};
+  a.mean = 7.0;
+  b.mean = 6.25;
+  const std::string text = render_report({a, b}, ReportFormat::Text, stored);
+  EXPECT_THAT(text, HasSubstr("Mean return"));
+  EXPECT_THAT(text, HasSubstr("0.0 sd"));
+  EXPECT_THAT(text, HasSubstr("0.5 sd"));
+  EXPECT_THAT(text, HasSubstr("7.000 (n=1)"));
+  EXPECT_THAT(text, HasSubstr("6.250 (n=1)"));
+  EXPECT_THAT(text, ::testing::Not(HasSubstr("noise_std=")));  // a column axis is no part of the row
+
+  const auto typo = dir.write("typo.toml", head + "[report]\ncolums = [\"scenario.noise_std\"]\n");
+  EXPECT_THAT(error_of([&] { load_sweep(typo.string()); }),
+              ::testing::AllOf(HasSubstr("typo.toml"), HasSubstr("report.colums"), HasSubstr("columns")));
+  const auto empty = dir.write("empty.toml", head + "[report]\ntables = []\n");
+  EXPECT_THAT(error_of([&] { load_sweep(empty.string()); }), HasSubstr("[report] declares no table"));
 }
 
 }  // namespace

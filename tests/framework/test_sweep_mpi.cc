@@ -29,7 +29,7 @@
 #include <thread>
 
 #include "framework/core/io.h"
-#include "framework/train/sweep.h"
+#include "framework/experiments/sweep.h"
 #include "tests/framework/test_helpers.h"
 
 namespace marl {

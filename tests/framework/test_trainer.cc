@@ -482,6 +482,9 @@ TEST(Evaluation, SummaryCarriesTheProtocolTheSeriesAndTheTrace) {
 
   const auto& evaluation = summary["evaluation"];
   EXPECT_EQ(evaluation["protocol"], "held_out_seeds");
+  // A scenario that does not describe its protocol gets the trainer's words, which name none.
+  EXPECT_EQ(evaluation["description"],
+            "greedy episodes on evaluation seeds that no training episode uses: generalisation to unseen episodes");
   EXPECT_EQ(evaluation["seeds"], nlohmann::json::array({100, 101, 102}));
   EXPECT_EQ(evaluation["episodes"], 3);
   EXPECT_EQ(evaluation["train_episode"], 6);

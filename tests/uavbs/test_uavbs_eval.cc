@@ -15,7 +15,7 @@
 
 #include "framework/core/io.h"
 #include "framework/train/experiment.h"
-#include "framework/train/marl_eval_export.h"
+#include "framework/experiments/marl_eval_export.h"
 #include "framework/train/table_file.h"
 #include "framework/train/trainer.h"
 #include "scenarios/uavbs/uavbs_env.h"
@@ -170,6 +170,9 @@ TEST(UavbsEval, TheFinalEvaluationTraceReplaysOnTheEnvironment) {
   // The trace is the first evaluation episode: its served count is that row of eval.csv.
   const auto summary = json::parse(read_text_file(run / "summary.json"));
   EXPECT_EQ(summary["evaluation"]["protocol"], "fixed");  // users.layout = "fixed"
+  // The scenario describes its protocol (EnvSpec::evaluation_protocol), the trainer does not.
+  EXPECT_THAT(summary["evaluation"]["description"].get<std::string>(),
+              ::testing::HasSubstr("the run's own layout, drawn from run.seed"));
   EXPECT_EQ(summary["final_eval_series"]["served_cumulative"]["mean"].size(), 60u);
   EXPECT_EQ(static_cast<double>(served), env.metrics().scalars.at("served"));
   EXPECT_EQ(summary["final_eval_series"]["served_cumulative"]["slot"].back(), 60);

@@ -24,7 +24,7 @@
 #include <functional>
 #include <string>
 
-#include "framework/train/sweep.h"
+#include "framework/experiments/sweep.h"
 
 namespace marl {
 

@@ -1,4 +1,4 @@
-#include "framework/train/marl_eval_export.h"
+#include "framework/experiments/marl_eval_export.h"
 
 #include <map>
 #include <set>

@@ -6,8 +6,9 @@
 //   final_metrics(run, metric, mean, std, ci95_low, ci95_high, count)
 //   eval_episodes(run, train_episode, eval_episode, seed, metric, value)
 //   inference(run, flops_per_step, parameters, networks, latency_us_median, latency_us_p90,
-//             acts_timed, threads)     summary.json "inference" (Table VIII); stores written
-//                                      before it existed have no such table and still open
+//             acts_timed, threads)     summary.json "inference"; stores written before it
+//                                      existed have no such table and still open
+//   report(spec)                       the sweep's ReportSpec as JSON (what marl report renders)
 //
 // Rebuilt from the run folders (the source of truth) into a temporary file that replaces the
 // old one atomically, so a reader never sees a half-written store.
@@ -16,7 +17,8 @@
 #include <string>
 #include <vector>
 
-#include "framework/train/sweep.h"
+#include "framework/core/report_spec.h"
+#include "framework/experiments/sweep.h"
 
 namespace marl {
 
@@ -44,5 +46,9 @@ struct StoredInference {
 };
 // Empty for a store written before the inference table existed.
 std::vector<StoredInference> read_inference_costs(const std::filesystem::path& path);
+
+// The tables the sweep declared (its report table); for a store written before that table, the
+// declaration of the scenario its runs share (registered), else the default report.
+ReportSpec read_report_spec(const std::filesystem::path& path);
 
 }  // namespace marl

@@ -11,6 +11,13 @@
 //   "scenario.channel.sinr_threshold_db" = [-4.4, 4.2, 10.0]
 //   "run.seed" = [1, 2, 3]
 //
+//   [report]                                       # optional: the tables of `marl report`
+//   columns = ["scenario.channel.sinr_threshold_db"]   # (default: the scenario's declaration,
+//   [[report.tables]]                                  #  framework/core/report_spec.h)
+//   title = "Connection percentage"
+//   metrics = ["connection_ratio"]
+//   scale = 100.0
+//
 // Every run is validated before any starts. Each run is an ordinary run folder under
 // <sweep>/runs/, trained by a child `marl train` process: finished runs are skipped, started
 // ones resumed, so a killed sweep loses no finished run and continues where it stopped. A
@@ -30,6 +37,8 @@
 #include <string>
 #include <vector>
 
+#include "framework/core/report_spec.h"
+
 namespace marl {
 
 struct SweepRun {
@@ -44,6 +53,9 @@ struct Sweep {
   std::filesystem::path folder;
   std::vector<std::string> axes;  // grid keys, in file order of appearance (sorted)
   std::vector<SweepRun> runs;
+  // What `marl report` renders: the file's [report] table, else the declaration of the scenario
+  // every run shares (ScenarioInfo::report), else the default report.
+  ReportSpec report;
 };
 
 // Parses and expands a sweep file; validates every run's config (errors name the run).

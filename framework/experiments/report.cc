@@ -1,5 +1,6 @@
-#include "framework/train/report.h"
+#include "framework/experiments/report.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <fmt/format.h>
@@ -9,22 +10,22 @@
 
 #include "framework/train/statistics.h"
 
+#include <nlohmann/json.hpp>
+
 namespace marl {
 namespace {
 
-struct TableSpec {
-  std::string title;
-  std::vector<std::string> metrics;  // the first one present is used
-  double scale = 1.0;
-  int decimals = 2;
-};
+bool is_column_axis(const ReportSpec& spec, const std::string& axis) {
+  return std::find(spec.column_axes.begin(), spec.column_axes.end(), axis) != spec.column_axes.end();
+}
 
-// A row is a base config plus the run's grid values other than the seed and the threshold
+// A row is a base config plus the run's grid values other than the seed and the column axes
 // (user counts, learning rates, ...), so runs that differ only by seed share a row.
-std::string row_key(const std::string& config, const std::vector<std::pair<std::string, std::string>>& grid) {
+std::string row_key(const ReportSpec& spec, const std::string& config,
+                    const std::vector<std::pair<std::string, std::string>>& grid) {
   std::string key = config;
   for (const auto& [axis, value] : grid) {
-    if (axis == "run.seed" || axis.find("sinr_threshold") != std::string::npos) continue;
+    if (axis == "run.seed" || is_column_axis(spec, axis)) continue;
     // Appended piece by piece: `" " + std::string&&` trips g++ 12's -Wrestrict false positive.
     key += ' ';
     key += axis.substr(axis.rfind('.') + 1);
@@ -34,9 +35,11 @@ std::string row_key(const std::string& config, const std::vector<std::pair<std::
   return key;
 }
 
-std::string column_key(const StoredResult& result) {
-  for (const auto& [key, value] : result.grid)
-    if (key.find("sinr_threshold") != std::string::npos) return value;
+// The value of the first column axis the run's grid holds; "all" when it holds none.
+std::string column_key(const ReportSpec& spec, const StoredResult& result) {
+  for (const auto& axis : spec.column_axes)
+    for (const auto& [key, value] : result.grid)
+      if (key == axis) return value;
   return "all";
 }
 
@@ -83,9 +86,10 @@ std::string render_table(const std::string& title, const std::vector<std::string
   return out + "\n";
 }
 
-// Table VIII: per row (as row_key), the means over its runs of FLOPs, parameters and each
+// The inference-cost table: per row (as row_key), the means over its runs of FLOPs, parameters and each
 // run's median and 90th-percentile act() latency.
-std::string render_inference_table(const std::vector<StoredInference>& costs, ReportFormat format) {
+std::string render_inference_table(const ReportSpec& spec, const std::vector<StoredInference>& costs,
+                                   ReportFormat format) {
   struct Cell {
     std::string networks;
     double flops = 0, parameters = 0, median = 0, p90 = 0;
@@ -94,7 +98,7 @@ std::string render_inference_table(const std::vector<StoredInference>& costs, Re
   };
   std::map<std::string, Cell> cells;
   for (const auto& cost : costs) {
-    Cell& cell = cells[row_key(cost.config, cost.grid)];
+    Cell& cell = cells[row_key(spec, cost.config, cost.grid)];
     if (cell.networks.empty()) cell.networks = cost.networks;
     cell.flops += cost.flops_per_step;
     cell.parameters += cost.parameters;
@@ -121,24 +125,59 @@ std::string render_inference_table(const std::vector<StoredInference>& costs, Re
                     cell.timed ? fmt::format("{:.1f}", cell.p90 / cell.timed) : "-", threads,
                     std::to_string(cell.runs)});
   }
-  return render_table("Inference cost per joint greedy act (Table VIII)", header, rows, format);
+  return render_table(spec.inference_title, header, rows, format);
 }
 
 }  // namespace
 
-std::string render_report(const std::vector<StoredResult>& results, ReportFormat format,
+const config::BoundSchema<ReportSpec>& report_parameters() {
+  static const config::BoundSchema<ReportSpec> bound = [] {
+    config::BoundSchema<ReportTable> table;
+    table.bind("title", &ReportTable::title, "the table's title");
+    table.bind("metrics", &ReportTable::metrics, "metric names, the first one the results hold is shown");
+    table.bind("scale", &ReportTable::scale, "each run's mean is multiplied by it (100: a ratio as a percentage)");
+    table.bind("decimals", &ReportTable::decimals, "decimals of each cell").range(0, 12);
+    config::BoundSchema<ReportSpec> s;
+    s.bind_table_list("tables", &ReportSpec::tables, table, "the tables ([[report.tables]]), in order");
+    s.bind("columns", &ReportSpec::column_axes,
+           "grid keys whose value names a run's column (the first one its grid holds); []: one column");
+    s.bind("column_unit", &ReportSpec::column_unit, "written after each column value in the header");
+    s.bind("inference_title", &ReportSpec::inference_title, "title of the inference-cost table");
+    return s;
+  }();
+  return bound;
+}
+
+nlohmann::json report_spec_json(const ReportSpec& spec) {
+  nlohmann::json out;
+  out["tables"] = nlohmann::json::array();
+  for (const auto& table : spec.tables)
+    out["tables"].push_back(
+        {{"title", table.title}, {"metrics", table.metrics}, {"scale", table.scale}, {"decimals", table.decimals}});
+  out["columns"] = spec.column_axes;
+  out["column_unit"] = spec.column_unit;
+  out["inference_title"] = spec.inference_title;
+  return out;
+}
+
+ReportSpec report_spec_from_json(const nlohmann::json& json) {
+  ReportSpec spec;
+  spec.tables.clear();
+  for (const auto& table : json.at("tables"))
+    spec.tables.push_back({table.at("title").get<std::string>(), table.at("metrics").get<std::vector<std::string>>(),
+                           table.at("scale").get<double>(), table.at("decimals").get<int>()});
+  spec.column_axes = json.at("columns").get<std::vector<std::string>>();
+  spec.column_unit = json.at("column_unit").get<std::string>();
+  spec.inference_title = json.at("inference_title").get<std::string>();
+  return spec;
+}
+
+std::string render_report(const std::vector<StoredResult>& results, ReportFormat format, const ReportSpec& spec,
                           const std::vector<StoredInference>& inference) {
-  const std::vector<TableSpec> tables = {
-      {"Converged average total reward (Table VI)", {"total_reward", "return"}, 1.0, 2},
-      {"Connection percentage (Table VII)", {"connection_ratio"}, 100.0, 1},
-      {"Steps to full association (Fig. 11)", {"steps_to_full"}, 1.0, 1},
-      {"Episodes reaching full association, % (Fig. 11)", {"full_association"}, 100.0, 1},
-      {"Average power, W (Fig. 12)", {"avg_power_w"}, 1.0, 1},
-  };
   std::set<std::string> metrics_present;
   for (const auto& r : results) metrics_present.insert(r.metric);
   std::string out;
-  for (const auto& table : tables) {
+  for (const auto& table : spec.tables) {
     std::string metric;
     for (const auto& candidate : table.metrics)
       if (metrics_present.count(candidate)) {
@@ -148,7 +187,7 @@ std::string render_report(const std::vector<StoredResult>& results, ReportFormat
     if (metric.empty()) continue;
     // config -> column -> each run's mean (scaled)
     std::map<std::string, std::map<std::string, std::vector<double>>> cells;
-    // Threshold columns in numeric order (-4.4, 4.2, 10), anything else alphabetically.
+    // Numeric columns in numeric order (-4.4, 4.2, 10), anything else alphabetically.
     auto numeric_order = [](const std::string& a, const std::string& b) {
       char* end_a = nullptr;
       char* end_b = nullptr;
@@ -159,13 +198,14 @@ std::string render_report(const std::vector<StoredResult>& results, ReportFormat
     std::set<std::string, decltype(numeric_order)> columns(numeric_order);
     for (const auto& r : results) {
       if (r.metric != metric) continue;
-      const std::string column = column_key(r);
+      const std::string column = column_key(spec, r);
       columns.insert(column);
-      auto& cell = cells[row_key(r.config, r.grid)][column];
+      auto& cell = cells[row_key(spec, r.config, r.grid)][column];
       if (!std::isnan(r.mean)) cell.push_back(r.mean * table.scale);
     }
     std::vector<std::string> header = {"algorithm"};
-    for (const auto& c : columns) header.push_back(c == "all" ? metric : c + " dB");
+    for (const auto& c : columns)
+      header.push_back(c == "all" ? metric : spec.column_unit.empty() ? c : c + " " + spec.column_unit);
     std::vector<std::vector<std::string>> rows;
     for (const auto& [config, by_column] : cells) {
       std::vector<std::string> row = {config};
@@ -188,7 +228,7 @@ std::string render_report(const std::vector<StoredResult>& results, ReportFormat
     }
     out += render_table(table.title, header, rows, format);
   }
-  if (!inference.empty()) out += render_inference_table(inference, format);
+  if (!inference.empty()) out += render_inference_table(spec, inference, format);
   if (out.empty()) out = "no finished runs with reportable metrics\n";
   return out;
 }

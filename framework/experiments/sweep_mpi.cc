@@ -10,7 +10,7 @@
 
 #define OMPI_SKIP_MPICXX 1  // the C API only
 #define MPICH_SKIP_MPICXX 1
-#include "framework/train/sweep_mpi.h"
+#include "framework/experiments/sweep_mpi.h"
 
 #include <mpi.h>
 #include <sched.h>

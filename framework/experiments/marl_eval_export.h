@@ -14,7 +14,7 @@
 
 #include <filesystem>
 
-#include "framework/train/sweep.h"
+#include "framework/experiments/sweep.h"
 
 namespace marl {
 

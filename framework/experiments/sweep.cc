@@ -1,4 +1,4 @@
-#include "framework/train/sweep.h"
+#include "framework/experiments/sweep.h"
 
 #include <fcntl.h>
 #include <sched.h>
@@ -22,6 +22,7 @@
 #include "framework/config/params.h"
 #include "framework/core/error.h"
 #include "framework/core/io.h"
+#include "framework/experiments/report.h"
 #include "framework/train/experiment.h"
 #include "framework/train/table_file.h"
 #include "framework/train/trainer.h"
@@ -72,8 +73,9 @@ std::string last_part(const std::string& key) {
 Sweep load_sweep(const std::string& path) {
   const Table tree = load_config_file(path);
   for (const auto& [key, value] : tree)
-    if (key != "sweep" && key != "grid")
-      throw Error(value.origin.describe() + ": unknown top-level key '" + key + "'; a sweep file holds [sweep] and [grid]");
+    if (key != "sweep" && key != "grid" && key != "report")
+      throw Error(value.origin.describe() + ": unknown top-level key '" + key +
+                  "'; a sweep file holds [sweep], [grid] and optionally [report]");
   static const Table empty;
   auto table = [&](const std::string& key) -> const Table& {
     auto found = tree.find(key);
@@ -140,12 +142,20 @@ Sweep load_sweep(const std::string& path) {
     }
   }
   // Validate every run now, so that a typo fails before hours of training.
+  std::set<const ScenarioInfo*> scenarios;
   for (const auto& run : sweep.runs) {
     try {
-      load_experiment(run.config, run.overrides);
+      scenarios.insert(load_experiment(run.config, run.overrides).scenario);
     } catch (const Error& error) {
       throw Error(path + ": run " + run.name + ": " + error.what());
     }
+  }
+  if (tree.count("report")) {
+    static const Schema report_schema = report_parameters().schema();
+    sweep.report = report_parameters().make(validate_section("report", report_schema, table("report")));
+    if (sweep.report.tables.empty()) throw Error(path + ": [report] declares no table ([[report.tables]])");
+  } else if (scenarios.size() == 1) {
+    sweep.report = (*scenarios.begin())->report;
   }
   return sweep;
 }

@@ -1,4 +1,4 @@
-#include "framework/train/results_store.h"
+#include "framework/experiments/results_store.h"
 
 #include <sqlite3.h>
 #include <unistd.h>
@@ -11,6 +11,8 @@
 
 #include "framework/core/error.h"
 #include "framework/core/io.h"
+#include "framework/core/registry.h"
+#include "framework/experiments/report.h"
 #include "framework/train/table_file.h"
 
 namespace marl {
@@ -93,7 +95,11 @@ int fill_results_store(const fs::path& path, const Sweep& sweep) {
         " metric TEXT, value REAL);"
         "CREATE TABLE inference(run TEXT PRIMARY KEY, flops_per_step INTEGER, parameters INTEGER, networks TEXT,"
         " latency_us_median REAL, latency_us_p90 REAL, acts_timed INTEGER, threads INTEGER);"
+        "CREATE TABLE report(spec TEXT);"
         "BEGIN;");
+    sqlite3_stmt* report_row = db.prepare("INSERT INTO report VALUES(?)");
+    bind_value(report_row, 1, report_spec_json(sweep.report).dump());
+    db.step_and_reset(report_row);
     sqlite3_stmt* run_row = db.prepare("INSERT INTO runs VALUES(?,?,?,?,?,?,?,?)");
     sqlite3_stmt* grid_row = db.prepare("INSERT INTO grid VALUES(?,?,?)");
     sqlite3_stmt* metric_row = db.prepare("INSERT INTO final_metrics VALUES(?,?,?,?,?,?,?)");
@@ -229,6 +235,29 @@ std::vector<StoredResult> read_results_store(const fs::path& path) {
     results.push_back(std::move(result));
   }
   return results;
+}
+
+ReportSpec read_report_spec(const fs::path& path) {
+  if (!fs::exists(path)) throw Error(path.string() + ": no results store (run marl sweep first)");
+  Database db(path, SQLITE_OPEN_READONLY);
+  sqlite3_stmt* present = db.prepare("SELECT COUNT(*) FROM sqlite_master WHERE type = 'table' AND name = 'report'");
+  if (sqlite3_step(present) == SQLITE_ROW && sqlite3_column_int64(present, 0) > 0) {
+    sqlite3_stmt* s = db.prepare("SELECT spec FROM report");
+    if (sqlite3_step(s) == SQLITE_ROW) {
+      try {
+        return report_spec_from_json(nlohmann::json::parse(text_column(s, 0)));
+      } catch (const nlohmann::json::exception& error) {
+        throw Error(path.string() + ": the report table holds no report declaration: " + error.what());
+      }
+    }
+  }
+  // A store from before the report table: the scenario's declaration, when its runs share one.
+  std::vector<std::string> scenarios;
+  sqlite3_stmt* s = db.prepare("SELECT DISTINCT scenario FROM runs");
+  while (sqlite3_step(s) == SQLITE_ROW) scenarios.push_back(text_column(s, 0));
+  if (scenarios.size() == 1 && registries().scenarios.contains(scenarios.front()))
+    return registries().scenarios.get(scenarios.front()).report;
+  return ReportSpec{};
 }
 
 std::vector<StoredInference> read_inference_costs(const fs::path& path) {
