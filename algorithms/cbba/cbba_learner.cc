@@ -34,7 +34,7 @@ class CbbaLearner final : public Learner {
     for (int agent = 0; agent < spec_.num_agents; ++agent) {
       const auto& bundle = plan_.bundles[agent];
       int action = view.step < static_cast<int>(bundle.size()) ? bundle[view.step] : none;
-      if (!view.action_masks[static_cast<std::size_t>(agent) * spec_.num_actions + action]) action = none;
+      if (!view.mask(agent)[action]) action = none;
       actions[agent] = action;
     }
   }

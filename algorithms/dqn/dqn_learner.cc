@@ -103,7 +103,7 @@ void DqnLearner<TargetRule, Sampler>::act(const StepView& view, ActMode mode, Rn
     q = q_values(observations.to(device_)).to(torch::kCPU).contiguous();
   }
   for (int agent = 0; agent < agents; ++agent) {
-    const std::uint8_t* mask = view.action_masks.data() + static_cast<std::size_t>(agent) * num_actions;
+    const std::uint8_t* mask = view.mask(agent).data();
     if (explore[agent]) {
       legal_.clear();
       for (int a = 0; a < num_actions; ++a)

@@ -78,7 +78,7 @@ void IacLearner::act(const StepView& view, ActMode mode, Rng& rng, std::span<int
   const torch::Tensor probabilities = nn::masked_softmax(logits, masks).to(torch::kCPU).contiguous();
   for (int agent = 0; agent < agents; ++agent)
     actions[agent] = ac::sample_legal(probabilities.data_ptr<float>() + static_cast<std::size_t>(agent) * num_actions,
-                                      view.action_masks.data() + static_cast<std::size_t>(agent) * num_actions,
+                                      view.mask(agent).data(),
                                       num_actions, rng);
 }
 

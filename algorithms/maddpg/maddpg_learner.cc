@@ -113,7 +113,7 @@ void MaddpgLearner::act(const StepView& view, ActMode mode, Rng& rng, std::span<
   const double eps = mode == ActMode::Explore ? epsilon() : 0.0;
   std::vector<int> legal;
   for (int agent = 0; agent < agents; ++agent) {
-    const std::uint8_t* mask = view.action_masks.data() + static_cast<std::size_t>(agent) * num_actions;
+    const std::uint8_t* mask = view.mask(agent).data();
     const float* row = values + static_cast<std::size_t>(agent) * num_actions;
     if (eps > 0.0 && rng.uniform() < eps) {
       legal.clear();

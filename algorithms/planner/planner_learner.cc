@@ -41,7 +41,7 @@ class PlannerLearner final : public Learner {
       std::vector<int> with(held.begin(), held.end());
       with.push_back(0);
       for (int task = 0; task < tasks; ++task) {
-        const bool legal = view.action_masks[static_cast<std::size_t>(agent) * spec_.num_actions + task] != 0;
+        const bool legal = view.mask(agent)[task] != 0;
         with.back() = task;
         gains[task] = legal ? view_of_tasks.bundle_score(agent, with) - base : 0.0;
         gain_table[agent][task] = gains[task];

@@ -16,7 +16,7 @@ class RandomLearner final : public Learner {
 
   void act(const StepView& view, ActMode, Rng& rng, std::span<int> actions) override {
     for (int agent = 0; agent < spec_.num_agents; ++agent) {
-      const auto mask = view.action_masks.subspan(static_cast<std::size_t>(agent) * spec_.num_actions, spec_.num_actions);
+      const auto mask = view.mask(agent);
       legal_.clear();
       for (int a = 0; a < spec_.num_actions; ++a)
         if (mask[a]) legal_.push_back(a);

@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <map>
 #include <span>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -51,6 +52,64 @@ struct StepView {
   bool terminated = false;         // the episode reached a terminal state (no bootstrap)
   bool truncated = false;          // the horizon cut the episode (bootstrap from next state)
   int step = 0;                    // steps taken so far in this episode
+
+  // Agent a's observation and mask. The agent count is rewards.size(): the contract gives one
+  // reward per agent, zero after reset (check_environment checks it); a view without rewards,
+  // or whose buffers do not split evenly among them, is refused rather than misread.
+  std::span<const float> observation(int agent) const { return row(observations, agent, "observation"); }
+  std::span<const std::uint8_t> mask(int agent) const { return row(action_masks, agent, "mask"); }
+
+ private:
+  template <typename T>
+  std::span<const T> row(std::span<const T> all, int agent, const char* what) const {
+    const std::size_t agents = rewards.size();
+    if (agents == 0 || all.size() % agents != 0 || agent < 0 || static_cast<std::size_t>(agent) >= agents)
+      throw std::invalid_argument(std::string("StepView::") + what + "(" + std::to_string(agent) + "): the view holds " +
+                                  std::to_string(agents) + " rewards (one per agent) for " + std::to_string(all.size()) +
+                                  " entries");
+    const std::size_t width = all.size() / agents;
+    return all.subspan(static_cast<std::size_t>(agent) * width, width);
+  }
+};
+
+// The buffers behind a scenario's StepView, sized from its spec: one observation row and one
+// mask row per agent, one reward per agent and the global state (state_dim entries). The
+// environment writes them; view() hands them out until its next reset() or step().
+struct StepBuffers {
+  std::vector<float> observations;  // num_agents * obs_dim
+  std::vector<std::uint8_t> masks;  // num_agents * num_actions
+  std::vector<float> rewards;       // num_agents
+  std::vector<float> state;         // state_dim (empty: none)
+
+  // Sizes every buffer for `spec`, zero-filled.
+  void resize(const EnvSpec& spec) {
+    obs_dim_ = static_cast<std::size_t>(spec.obs_dim);
+    num_actions_ = static_cast<std::size_t>(spec.num_actions);
+    observations.assign(spec.observation_size(), 0.0f);
+    masks.assign(spec.mask_size(), 0);
+    rewards.assign(static_cast<std::size_t>(spec.num_agents), 0.0f);
+    state.assign(static_cast<std::size_t>(spec.state_dim), 0.0f);
+  }
+  std::span<float> observation(int agent) {
+    return std::span<float>(observations).subspan(static_cast<std::size_t>(agent) * obs_dim_, obs_dim_);
+  }
+  std::span<std::uint8_t> mask(int agent) {
+    return std::span<std::uint8_t>(masks).subspan(static_cast<std::size_t>(agent) * num_actions_, num_actions_);
+  }
+  StepView view(int step, bool terminated, bool truncated) const {
+    StepView view;
+    view.observations = observations;
+    view.action_masks = masks;
+    view.rewards = rewards;
+    view.state = state;
+    view.terminated = terminated;
+    view.truncated = truncated;
+    view.step = step;
+    return view;
+  }
+
+ private:
+  std::size_t obs_dim_ = 0, num_actions_ = 0;
 };
 
 // The metrics of one episode (so far): scalars go to CSV files and summaries, series (one value

@@ -36,9 +36,7 @@ class Corridor final : public MultiAgentEnv {
     spec_.observation_fields = {{"position", 0, 1, "cell / (length - 1)"}, {"arrived", 1, 1, "1 once at the goal"}};
     spec_.action_names = {"stay", "left", "right"};
     positions_.assign(config_.agents, 0);
-    observations_.assign(spec_.observation_size(), 0.0f);
-    masks_.assign(spec_.mask_size(), 0);
-    rewards_.assign(config_.agents, 0.0f);
+    buffers_.resize(spec_);
   }
 
   const EnvSpec& spec() const override { return spec_; }
@@ -48,20 +46,20 @@ class Corridor final : public MultiAgentEnv {
     for (auto& position : positions_) position = static_cast<int>(rng.uniform_int(config_.length - 1));
     step_ = 0;
     done_ = false;
-    std::fill(rewards_.begin(), rewards_.end(), 0.0f);
+    std::fill(buffers_.rewards.begin(), buffers_.rewards.end(), 0.0f);
     refresh();
     return view(false);
   }
 
   StepView step(std::span<const int> actions) override {
     if (done_) throw Error("corridor: step() after the episode ended; call reset()");
-    check_joint_action(spec_, masks_, actions, step_);
+    check_joint_action(spec_, buffers_.masks, actions, step_);
     for (int agent = 0; agent < config_.agents; ++agent) {
       int& position = positions_[agent];
       const bool was_done = position == config_.length - 1;
       position += actions[agent] == 2 ? 1 : actions[agent] == 1 ? -1 : 0;
       const bool now_done = position == config_.length - 1;
-      rewards_[agent] = was_done ? 0.0f : static_cast<float>(now_done ? config_.goal_reward : -config_.step_cost);
+      buffers_.rewards[agent] = was_done ? 0.0f : static_cast<float>(now_done ? config_.goal_reward : -config_.step_cost);
     }
     ++step_;
     refresh();
@@ -82,31 +80,22 @@ class Corridor final : public MultiAgentEnv {
     for (int agent = 0; agent < config_.agents; ++agent) {
       const int position = positions_[agent];
       const bool arrived = position == config_.length - 1;
-      observations_[agent * 2] = static_cast<float>(position) / static_cast<float>(config_.length - 1);
-      observations_[agent * 2 + 1] = arrived ? 1.0f : 0.0f;
-      std::uint8_t* mask = &masks_[agent * 3];
+      const auto observation = buffers_.observation(agent);
+      observation[0] = static_cast<float>(position) / static_cast<float>(config_.length - 1);
+      observation[1] = arrived ? 1.0f : 0.0f;
+      const auto mask = buffers_.mask(agent);
       mask[0] = 1;
       mask[1] = !arrived && position > 0;
       mask[2] = !arrived;
     }
   }
 
-  StepView view(bool terminated) const {
-    StepView v;
-    v.observations = observations_;
-    v.action_masks = masks_;
-    v.rewards = rewards_;
-    v.terminated = terminated;
-    v.truncated = !terminated && step_ >= config_.horizon;
-    v.step = step_;
-    return v;
-  }
+  StepView view(bool terminated) const { return buffers_.view(step_, terminated, !terminated && step_ >= config_.horizon); }
 
   CorridorConfig config_;
   EnvSpec spec_;
   std::vector<int> positions_;
-  std::vector<float> observations_, rewards_;
-  std::vector<std::uint8_t> masks_;
+  StepBuffers buffers_;
   int step_ = 0;
   bool done_ = false;
 };

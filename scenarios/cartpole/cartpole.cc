@@ -44,20 +44,11 @@ CartPole::CartPole(int max_steps) {
                               {"theta_rad", 2, 1, "pole angle"},
                               {"theta_dot_radps", 3, 1, "pole angular velocity"}};
   spec_.action_names = {"push_left", "push_right"};
-  observations_.assign(4, 0.0f);
-  rewards_.assign(1, 0.0f);
+  buffers_.resize(spec_);
+  std::fill(buffers_.masks.begin(), buffers_.masks.end(), 1);  // both pushes are always legal
 }
 
-StepView CartPole::view() const {
-  StepView v;
-  v.observations = observations_;
-  v.action_masks = masks_;
-  v.rewards = rewards_;
-  v.terminated = terminated_;
-  v.truncated = truncated_;
-  v.step = step_;
-  return v;
-}
+StepView CartPole::view() const { return buffers_.view(step_, terminated_, truncated_); }
 
 StepView CartPole::reset(std::uint64_t seed) {
   Rng rng(seed);
@@ -65,21 +56,21 @@ StepView CartPole::reset(std::uint64_t seed) {
   state_ = {rng.uniform(-0.05, 0.05), rng.uniform(-0.05, 0.05), rng.uniform(-0.05, 0.05), rng.uniform(-0.05, 0.05)};
   step_ = 0;
   terminated_ = truncated_ = false;
-  rewards_[0] = 0.0f;
-  observations_ = {static_cast<float>(state_.x_m), static_cast<float>(state_.x_dot_mps),
+  buffers_.rewards[0] = 0.0f;
+  buffers_.observations = {static_cast<float>(state_.x_m), static_cast<float>(state_.x_dot_mps),
                    static_cast<float>(state_.theta_rad), static_cast<float>(state_.theta_dot_radps)};
   return view();
 }
 
 StepView CartPole::step(std::span<const int> actions) {
   if (terminated_ || truncated_) throw Error("cartpole: step() after the episode ended; call reset()");
-  check_joint_action(spec_, masks_, actions, step_);
+  check_joint_action(spec_, buffers_.masks, actions, step_);
   state_ = cartpole_step(state_, actions[0] == 1, constants_);
   ++step_;
   terminated_ = cartpole_failed(state_, constants_);
   truncated_ = !terminated_ && step_ >= spec_.horizon;
-  rewards_[0] = 1.0f;  // also on the step that fails, as in Gymnasium
-  observations_ = {static_cast<float>(state_.x_m), static_cast<float>(state_.x_dot_mps),
+  buffers_.rewards[0] = 1.0f;  // also on the step that fails, as in Gymnasium
+  buffers_.observations = {static_cast<float>(state_.x_m), static_cast<float>(state_.x_dot_mps),
                    static_cast<float>(state_.theta_rad), static_cast<float>(state_.theta_dot_radps)};
   return view();
 }

@@ -50,8 +50,7 @@ class CartPole final : public MultiAgentEnv {
   CartPoleState state_;
   int step_ = 0;
   bool terminated_ = false, truncated_ = false;
-  std::vector<float> observations_, rewards_;
-  std::vector<std::uint8_t> masks_{1, 1};
+  StepBuffers buffers_;
 };
 
 }  // namespace marl::scenarios

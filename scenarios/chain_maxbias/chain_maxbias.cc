@@ -31,9 +31,7 @@ class ChainMaxBias final : public MultiAgentEnv {
     spec_.num_actions = std::max(2, config_.b_actions);
     spec_.horizon = 2;
     spec_.observation_fields = {{"in_a", 0, 1, "1 in state A"}, {"in_b", 1, 1, "1 in state B"}};
-    observations_.assign(2, 0.0f);
-    masks_.assign(spec_.num_actions, 0);
-    rewards_.assign(1, 0.0f);
+    buffers_.resize(spec_);
   }
   const EnvSpec& spec() const override { return spec_; }
 
@@ -43,22 +41,22 @@ class ChainMaxBias final : public MultiAgentEnv {
     step_ = 0;
     done_ = false;
     went_left_ = false;
-    rewards_[0] = 0.0f;
+    buffers_.rewards[0] = 0.0f;
     refresh();
     return view();
   }
 
   StepView step(std::span<const int> actions) override {
     if (done_) throw Error("chain_maxbias: step() after the episode ended; call reset()");
-    check_joint_action(spec_, masks_, actions, step_);
+    check_joint_action(spec_, buffers_.masks, actions, step_);
     ++step_;
     if (!in_b_) {
       went_left_ = actions[0] == 0;
       in_b_ = went_left_;
       done_ = !went_left_;
-      rewards_[0] = 0.0f;
+      buffers_.rewards[0] = 0.0f;
     } else {
-      rewards_[0] = static_cast<float>(rng_.normal(config_.mean, config_.stddev));
+      buffers_.rewards[0] = static_cast<float>(rng_.normal(config_.mean, config_.stddev));
       done_ = true;
     }
     refresh();
@@ -73,29 +71,20 @@ class ChainMaxBias final : public MultiAgentEnv {
 
  private:
   void refresh() {
-    observations_[0] = (!in_b_ && !done_) ? 1.0f : 0.0f;
-    observations_[1] = (in_b_ && !done_) ? 1.0f : 0.0f;
-    std::fill(masks_.begin(), masks_.end(), 0);
-    if (in_b_) std::fill(masks_.begin(), masks_.begin() + config_.b_actions, 1);
-    else masks_[0] = masks_[1] = 1;
+    buffers_.observations[0] = (!in_b_ && !done_) ? 1.0f : 0.0f;
+    buffers_.observations[1] = (in_b_ && !done_) ? 1.0f : 0.0f;
+    std::fill(buffers_.masks.begin(), buffers_.masks.end(), 0);
+    if (in_b_) std::fill(buffers_.masks.begin(), buffers_.masks.begin() + config_.b_actions, 1);
+    else buffers_.masks[0] = buffers_.masks[1] = 1;
   }
-  StepView view() const {
-    StepView v;
-    v.observations = observations_;
-    v.action_masks = masks_;
-    v.rewards = rewards_;
-    v.terminated = done_;
-    v.step = step_;
-    return v;
-  }
+  StepView view() const { return buffers_.view(step_, done_, false); }
 
   ChainConfig config_;
   EnvSpec spec_;
   Rng rng_;
   bool in_b_ = false, done_ = false, went_left_ = false;
   int step_ = 0;
-  std::vector<float> observations_, rewards_;
-  std::vector<std::uint8_t> masks_;
+  StepBuffers buffers_;
 };
 
 ScenarioInfo chain_info() {

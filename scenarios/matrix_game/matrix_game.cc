@@ -50,33 +50,22 @@ MatrixGame::MatrixGame(MatrixGameConfig config) : config_(std::move(config)) {
   best_payoff_ = config_.payoff[0][0];
   for (const auto& row : config_.payoff)
     for (double p : row) best_payoff_ = std::max(best_payoff_, p);
-  observations_.assign(spec_.observation_size(), 0.0f);
-  rewards_.assign(spec_.num_agents, 0.0f);
+  buffers_.resize(spec_);
   // A non-square game masks the extra actions of the agent with fewer choices.
-  masks_.assign(spec_.mask_size(), 0);
   for (int a = 0; a < spec_.num_actions; ++a) {
-    masks_[a] = a < rows;
-    masks_[spec_.num_actions + a] = a < cols;
+    buffers_.masks[a] = a < rows;
+    buffers_.masks[spec_.num_actions + a] = a < cols;
   }
 }
 
 void MatrixGame::write_observations() {
   for (int agent = 0; agent < 2; ++agent) {
-    observations_[agent * 2] = 1.0f;
-    observations_[agent * 2 + 1] = static_cast<float>(step_) / static_cast<float>(config_.steps);
+    buffers_.observations[agent * 2] = 1.0f;
+    buffers_.observations[agent * 2 + 1] = static_cast<float>(step_) / static_cast<float>(config_.steps);
   }
 }
 
-StepView MatrixGame::view() const {
-  StepView view;
-  view.observations = observations_;
-  view.action_masks = masks_;
-  view.rewards = rewards_;
-  view.terminated = terminated_;
-  view.truncated = truncated_;
-  view.step = step_;
-  return view;
-}
+StepView MatrixGame::view() const { return buffers_.view(step_, terminated_, truncated_); }
 
 StepView MatrixGame::reset(std::uint64_t seed) {
   rng_.seed(seed);
@@ -84,17 +73,17 @@ StepView MatrixGame::reset(std::uint64_t seed) {
   payoff_sum_ = 0.0;
   optimal_count_ = 0;
   terminated_ = truncated_ = false;
-  std::fill(rewards_.begin(), rewards_.end(), 0.0f);
+  std::fill(buffers_.rewards.begin(), buffers_.rewards.end(), 0.0f);
   write_observations();
   return view();
 }
 
 StepView MatrixGame::step(std::span<const int> actions) {
   if (terminated_ || truncated_) throw Error("matrix_game: step() after the episode ended; call reset()");
-  check_joint_action(spec_, masks_, actions, step_);
+  check_joint_action(spec_, buffers_.masks, actions, step_);
   const double payoff = config_.payoff[actions[0]][actions[1]];
   const double reward = payoff + (config_.noise_std > 0 ? rng_.normal(0.0, config_.noise_std) : 0.0);
-  rewards_[0] = rewards_[1] = static_cast<float>(reward);
+  buffers_.rewards[0] = buffers_.rewards[1] = static_cast<float>(reward);
   payoff_sum_ += payoff;
   optimal_count_ += payoff == best_payoff_;
   ++step_;

@@ -49,8 +49,7 @@ class MatrixGame final : public MultiAgentEnv {
   double payoff_sum_ = 0.0;
   int optimal_count_ = 0;
   bool terminated_ = false, truncated_ = false;
-  std::vector<float> observations_, rewards_;
-  std::vector<std::uint8_t> masks_;
+  StepBuffers buffers_;
 };
 
 }  // namespace marl::scenarios

@@ -91,10 +91,8 @@ SpreadEnv::SpreadEnv(SpreadConfig config) : config_(config) {
                               {"landmarks", 4, 2 * n, "landmark positions relative to the agent"},
                               {"others", 4 + 2 * n, 2 * (n - 1), "other agents' positions relative to the agent"}};
   spec_.action_names = {"noop", "left", "right", "down", "up"};
-  observations_.assign(spec_.observation_size(), 0.0f);
-  rewards_.assign(n, 0.0f);
-  global_.assign(spec_.state_dim, 0.0f);
-  masks_.assign(spec_.mask_size(), 1);
+  buffers_.resize(spec_);
+  std::fill(buffers_.masks.begin(), buffers_.masks.end(), 1);  // every move is always legal
   state_.agent_pos.assign(n, {});
   state_.agent_vel.assign(n, {});
   state_.landmark_pos.assign(n, {});
@@ -103,7 +101,7 @@ SpreadEnv::SpreadEnv(SpreadConfig config) : config_(config) {
 void SpreadEnv::write_observations() {
   const int n = config_.agents;
   for (int a = 0; a < n; ++a) {
-    float* o = observations_.data() + static_cast<std::size_t>(a) * spec_.obs_dim;
+    float* o = buffers_.observation(a).data();
     const Vec2 p = state_.agent_pos[a];
     *o++ = static_cast<float>(state_.agent_vel[a].x);
     *o++ = static_cast<float>(state_.agent_vel[a].y);
@@ -119,20 +117,10 @@ void SpreadEnv::write_observations() {
       *o++ = static_cast<float>(state_.agent_pos[b].y - p.y);
     }
   }
-  global_ = observations_;
+  buffers_.state = buffers_.observations;
 }
 
-StepView SpreadEnv::view() const {
-  StepView v;
-  v.observations = observations_;
-  v.action_masks = masks_;
-  v.rewards = rewards_;
-  v.state = global_;
-  v.terminated = false;
-  v.truncated = truncated_;
-  v.step = step_;
-  return v;
-}
+StepView SpreadEnv::view() const { return buffers_.view(step_, false, truncated_); }
 
 void SpreadEnv::set_state(const SpreadState& state) {
   if (state.agent_pos.size() != static_cast<std::size_t>(config_.agents) ||
@@ -151,21 +139,21 @@ StepView SpreadEnv::reset(std::uint64_t seed) {
   truncated_ = false;
   reward_sum_ = distance_sum_ = 0;
   collision_sum_ = 0;
-  std::fill(rewards_.begin(), rewards_.end(), 0.0f);
+  std::fill(buffers_.rewards.begin(), buffers_.rewards.end(), 0.0f);
   write_observations();
   return view();
 }
 
 StepView SpreadEnv::step(std::span<const int> actions) {
   if (truncated_) throw Error("spread: step() after the episode ended; call reset()");
-  check_joint_action(spec_, masks_, actions, step_);
+  check_joint_action(spec_, buffers_.masks, actions, step_);
   state_ = spread_physics_step(state_, std::vector<int>(actions.begin(), actions.end()), config_);
   ++step_;
   truncated_ = step_ >= spec_.horizon;
   const double distance = spread_coverage_distance(state_);
   const int collisions = spread_collisions(state_, config_);
   const double reward = -distance - config_.collision_penalty * collisions;
-  std::fill(rewards_.begin(), rewards_.end(), static_cast<float>(reward));
+  std::fill(buffers_.rewards.begin(), buffers_.rewards.end(), static_cast<float>(reward));
   reward_sum_ += reward;
   distance_sum_ += distance;
   collision_sum_ += collisions;

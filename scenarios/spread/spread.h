@@ -79,8 +79,7 @@ class SpreadEnv final : public MultiAgentEnv {
   bool truncated_ = false;
   double reward_sum_ = 0, distance_sum_ = 0;
   int collision_sum_ = 0;
-  std::vector<float> observations_, rewards_, global_;
-  std::vector<std::uint8_t> masks_;
+  StepBuffers buffers_;  // global state: buffers_.state
 };
 
 }  // namespace marl::scenarios

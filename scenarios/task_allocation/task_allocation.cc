@@ -115,20 +115,18 @@ TaskAllocationEnv::TaskAllocationEnv(TaskAllocationConfig config) : config_(conf
   };
   for (int j = 0; j < config_.tasks; ++j) spec_.action_names.push_back("task_" + std::to_string(j));
   spec_.action_names.push_back("none");
-  observations_.assign(spec_.observation_size(), 0.0f);
-  rewards_.assign(spec_.num_agents, 0.0f);
-  masks_.assign(spec_.mask_size(), 0);
+  buffers_.resize(spec_);
 }
 
 void TaskAllocationEnv::write_observations_and_masks() {
   const int tasks = config_.tasks;
   const double scale = config_.value_max;
   for (int i = 0; i < config_.agents; ++i) {
-    float* obs = observations_.data() + static_cast<std::size_t>(i) * spec_.obs_dim;
+    float* obs = buffers_.observation(i).data();
     obs[0] = static_cast<float>(instance_.agent_xy[2 * i]);
     obs[1] = static_cast<float>(instance_.agent_xy[2 * i + 1]);
     obs[2] = static_cast<float>(step_) / static_cast<float>(config_.bundle_size);
-    std::uint8_t* mask = masks_.data() + static_cast<std::size_t>(i) * spec_.num_actions;
+    std::uint8_t* mask = buffers_.mask(i).data();
     for (int j = 0; j < tasks; ++j) {
       float* t = obs + kOwn + kPerTask * j;
       t[0] = static_cast<float>(instance_.task_xy[2 * j] - instance_.agent_xy[2 * i]);
@@ -143,14 +141,7 @@ void TaskAllocationEnv::write_observations_and_masks() {
 }
 
 StepView TaskAllocationEnv::view() const {
-  StepView view;
-  view.observations = observations_;
-  view.action_masks = masks_;
-  view.rewards = rewards_;
-  view.terminated = truncated_;  // the episode ends by its nature after L picks
-  view.truncated = false;
-  view.step = step_;
-  return view;
+  return buffers_.view(step_, /*terminated=*/truncated_, false);  // the episode ends by its nature after L picks
 }
 
 StepView TaskAllocationEnv::reset(std::uint64_t seed) {
@@ -161,14 +152,14 @@ StepView TaskAllocationEnv::reset(std::uint64_t seed) {
   collisions_ = 0;
   total_score_ = 0.0;
   truncated_ = false;
-  std::fill(rewards_.begin(), rewards_.end(), 0.0f);
+  std::fill(buffers_.rewards.begin(), buffers_.rewards.end(), 0.0f);
   write_observations_and_masks();
   return view();
 }
 
 StepView TaskAllocationEnv::step(std::span<const int> actions) {
   if (truncated_) throw Error("task_allocation: step() after the episode ended; call reset()");
-  check_joint_action(spec_, masks_, actions, step_);
+  check_joint_action(spec_, buffers_.masks, actions, step_);
   // Marginal score of each pick; the best claim on a task wins it.
   std::vector<double> gain(config_.agents, 0.0);
   std::vector<int> claimant(config_.tasks, -1);
@@ -194,7 +185,7 @@ StepView TaskAllocationEnv::step(std::span<const int> actions) {
   const double total = instance_.assignment_score(owner_);
   const float reward = static_cast<float>(total - total_score_);
   total_score_ = total;
-  std::fill(rewards_.begin(), rewards_.end(), reward);
+  std::fill(buffers_.rewards.begin(), buffers_.rewards.end(), reward);
   ++step_;
   truncated_ = step_ >= config_.bundle_size;
   write_observations_and_masks();

@@ -107,8 +107,7 @@ class TaskAllocationEnv final : public MultiAgentEnv, public TaskUtilityView {
   int collisions_ = 0;
   double total_score_ = 0.0;
   bool truncated_ = false;
-  std::vector<float> observations_, rewards_;
-  std::vector<std::uint8_t> masks_;
+  StepBuffers buffers_;
 };
 
 }  // namespace marl::scenarios

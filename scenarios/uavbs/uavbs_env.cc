@@ -435,9 +435,8 @@ UavbsEnv::UavbsEnv(UavbsConfig config, std::uint64_t run_seed) : config_(std::mo
   snr_db_.reserve(M * Nmax);
   candidate_.assign(M * Nmax, 0);
   candidate_count_.assign(M, 0);
-  observations_.assign(spec_.observation_size(), 0.0f);
-  rewards_.assign(M, 0.0f);
-  masks_.assign(spec_.mask_size(), 0);
+  buffers_.resize(spec_);
+  buffers_.state.clear();  // the state is the observations (view())
   last_actions_.assign(M, 0);
   last_served_.reserve(M);
   last_requests_.reserve(M);
@@ -547,7 +546,7 @@ void UavbsEnv::update_candidates_and_masks() {
   for (int m = 0; m < uav_count_; ++m) every_flying_has_candidate &= grounded_[m] || candidate_count_[m] > 0;
   for (int m = 0; m < uav_count_; ++m) {
     const std::uint8_t* cand = candidate_.data() + static_cast<std::size_t>(m) * Nmax;
-    std::uint8_t* mask = masks_.data() + static_cast<std::size_t>(m) * A;
+    std::uint8_t* mask = buffers_.masks.data() + static_cast<std::size_t>(m) * A;
     std::fill(mask, mask + A, std::uint8_t{0});
     if (grounded_[m]) {
       mask[kHover] = 1;
@@ -583,7 +582,7 @@ void UavbsEnv::write_observations() {
   const float inv_T = 1.0f / static_cast<float>(config_.max_steps);
   const float inv_N = 1.0f / static_cast<float>(user_count_);
   for (int m = 0; m < uav_count_; ++m) {
-    float* obs = observations_.data() + static_cast<std::size_t>(m) * obs_dim_;
+    float* obs = buffers_.observations.data() + static_cast<std::size_t>(m) * obs_dim_;
     const Vec3 p = regions_[m].normalised(positions_[m]);
     obs[0] = static_cast<float>(p.x());
     obs[1] = static_cast<float>(p.y());
@@ -636,14 +635,8 @@ void UavbsEnv::write_observations() {
 }
 
 StepView UavbsEnv::view() const {
-  StepView view;
-  view.observations = observations_;
-  view.action_masks = masks_;
-  view.rewards = rewards_;
-  view.state = observations_;  // the state is the concatenation of the observations
-  view.terminated = terminated_;
-  view.truncated = truncated_;
-  view.step = step_;
+  StepView view = buffers_.view(step_, terminated_, truncated_);
+  view.state = buffers_.observations;  // the state is the concatenation of the observations
   return view;
 }
 
@@ -672,8 +665,8 @@ StepView UavbsEnv::reset(std::uint64_t seed) {
   snr_db_.assign(M * N, 0.0);
   std::fill(candidate_.begin(), candidate_.end(), std::uint8_t{0});
   std::fill(failed_requests_.begin(), failed_requests_.end(), std::uint8_t{0});
-  std::fill(observations_.begin(), observations_.end(), 0.0f);
-  std::fill(rewards_.begin(), rewards_.end(), 0.0f);
+  std::fill(buffers_.observations.begin(), buffers_.observations.end(), 0.0f);
+  std::fill(buffers_.rewards.begin(), buffers_.rewards.end(), 0.0f);
   std::fill(last_actions_.begin(), last_actions_.end(), 0);
   std::fill(last_terms_.begin(), last_terms_.end(), RewardTerms{});
   last_served_.clear();
@@ -730,20 +723,39 @@ int UavbsEnv::resolve_requests(std::span<const int> actions, int excluded, std::
   return successes;
 }
 
+// One slot (MODEL.md section 5.4), stage by stage.
 StepView UavbsEnv::step(std::span<const int> actions) {
   if (terminated_ || truncated_) throw Error("uavbs: step() after the episode ended; call reset()");
-  check_joint_action(spec_, masks_, actions, step_);
-  const int M = uav_count_;
-  const bool flat = config_.action_space == ActionSpace::flat;
-  const bool potential_shaping = config_.shaping == RewardShaping::potential;
+  check_joint_action(spec_, buffers_.masks, actions, step_);
   std::copy(actions.begin(), actions.end(), last_actions_.begin());
   action_history_.insert(action_history_.end(), actions.begin(), actions.end());
-  if (potential_shaping)
-    for (int m = 0; m < M; ++m) potential_before_[m] = potential(m);
+  if (config_.shaping == RewardShaping::potential)
+    for (int m = 0; m < uav_count_; ++m) potential_before_[m] = potential(m);
 
-  // 1. The wrong mode costs zeta2 (flat space: a movement while C_m is non-empty, or a request
-  // outside C_m, which is dropped).
-  for (int m = 0; m < M; ++m) {
+  charge_wrong_modes(actions);
+  resolve_slot_requests(actions);
+  serve_successful_requests();
+  move_and_spend_energy(actions);
+
+  ++step_;
+  terminated_ = served_count_ == user_count_;
+  truncated_ = !terminated_ && step_ >= config_.max_steps;
+  if (terminated_ && steps_to_full_ < 0) steps_to_full_ = step_;
+
+  assign_rewards();
+  if (config_.tracks_failed_requests()) remember_failed_requests(actions);
+  served_cumulative_.push_back(static_cast<double>(served_count_));
+  trajectory_.insert(trajectory_.end(), positions_.begin(), positions_.end());
+  update_candidates_and_masks();
+  write_observations();
+  return view();
+}
+
+// 1. The wrong mode costs zeta2 (flat space: a movement while C_m is non-empty, or a request
+// outside C_m, which is dropped). Starts the slot's reward terms.
+void UavbsEnv::charge_wrong_modes(std::span<const int> actions) {
+  const bool flat = config_.action_space == ActionSpace::flat;
+  for (int m = 0; m < uav_count_; ++m) {
     RewardTerms& terms = last_terms_[m];
     terms = RewardTerms{};
     served_now_[m] = 0;
@@ -751,15 +763,22 @@ StepView UavbsEnv::step(std::span<const int> actions) {
     const bool wrong_request = action >= kMoveActionCount && !is_candidate(m, action - kMoveActionCount);
     if (wrong_request || (flat && action < kMoveActionCount && candidate_count_[m] > 0)) terms.zeta2 = config_.zeta2;
   }
-  // 1-3. Requests, their SINR and the association rule.
+}
+
+// 1-3. Requests, their SINR and the association rule (last_requests_), and the difference
+// reward's counterfactual: the same slot without UAV m's request (a UAV that does not request
+// changes nothing).
+void UavbsEnv::resolve_slot_requests(std::span<const int> actions) {
   const int served_now = resolve_requests(actions, -1, last_requests_);
-  // The difference reward's counterfactual: the same slot without UAV m's request (a UAV that
-  // does not request changes nothing).
   if (config_.common_reward == CommonReward::difference)
-    for (int m = 0; m < M; ++m)
+    for (int m = 0; m < uav_count_; ++m)
       served_without_[m] = actions[m] >= kMoveActionCount ? resolve_requests(actions, m, counterfactual_requests_)
                                                           : served_now;
-  // 4. Serve.
+}
+
+// 4. Serve the successful requests: each UAV's individual term is the feature of the user it
+// served (eq. 31), and the association is recorded with its MCS and rate.
+void UavbsEnv::serve_successful_requests() {
   last_served_.clear();
   for (std::size_t i = 0; i < last_requests_.size(); ++i) {
     Request& request = last_requests_[i];
@@ -776,10 +795,12 @@ StepView UavbsEnv::step(std::span<const int> actions) {
                              data_rate_bps(mcs, config_.channel.bandwidth_mhz * 1e6) * 1e-6});
   }
   std::sort(last_served_.begin(), last_served_.end());
-  const double common = static_cast<double>(last_served_.size());
+}
 
-  // 5. Moves, then energy.
-  for (int m = 0; m < M; ++m) {
+// 5. Moves (a move out of the region stays and costs zeta1, charged as hovering), then the
+// slot's energy (eq. 20); an empty battery grounds the UAV.
+void UavbsEnv::move_and_spend_energy(std::span<const int> actions) {
+  for (int m = 0; m < uav_count_; ++m) {
     moved_[m] = 0;
     const int action = actions[m];
     if (action >= 1 && action < kMoveActionCount) {
@@ -801,44 +822,39 @@ StepView UavbsEnv::step(std::span<const int> actions) {
     }
     if (moved_[m]) recompute_row(m);
   }
+}
 
-  ++step_;
-  terminated_ = served_count_ == user_count_;
-  truncated_ = !terminated_ && step_ >= config_.max_steps;
-  if (terminated_ && steps_to_full_ < 0) steps_to_full_ = step_;
-
-  // Rewards (eqs. 31-33).
+// 6. Rewards (eqs. 31-33), after the moves: the individual term of a UAV that served nothing is
+// its potential (or the change in it), the common term the slot's count (or its difference).
+void UavbsEnv::assign_rewards() {
+  const bool potential_shaping = config_.shaping == RewardShaping::potential;
+  const double common = static_cast<double>(last_served_.size());
   const auto& w = config_.w;
-  for (int m = 0; m < M; ++m) {
+  for (int m = 0; m < uav_count_; ++m) {
     RewardTerms& terms = last_terms_[m];
     if (!served_now_[m])
       terms.individual = potential_shaping ? config_.gamma * potential(m) - potential_before_[m] : potential(m);
     terms.common = config_.common_reward == CommonReward::team ? common : common - served_without_[m];
     const double reward = w[0] * terms.individual + w[1] * terms.common - w[2] * terms.zeta1 - w[3] * terms.zeta2 -
                           w[4] * terms.energy - config_.time_penalty;
-    rewards_[m] = static_cast<float>(reward);
+    buffers_.rewards[m] = static_cast<float>(reward);
     total_reward_[m] += reward;
   }
+}
 
-  // The requests each UAV made without serving since it last served or moved (the request
-  // history and the no-repeat masks).
-  if (config_.tracks_failed_requests()) {
-    const int Nmax = config_.max_users;
-    for (int m = 0; m < M; ++m) {
-      std::uint8_t* failed = failed_requests_of(m);
-      const int user = actions[m] - kMoveActionCount;
-      if (served_now_[m] || moved_[m]) std::fill(failed, failed + Nmax, std::uint8_t{0});
-      else if (user >= 0 && user < user_count_) failed[user] = 1;
-      // Forgotten once they cover the slot's candidate set (the users it could have asked for).
-      forget_failures_covering(m, candidate_.data() + static_cast<std::size_t>(m) * Nmax, candidate_count_[m],
-                               served_.data());
-    }
+// 7. The requests each UAV made without serving since it last served or moved (the request
+// history and the no-repeat masks), forgotten once they cover the slot's candidate set (the
+// users it could have asked for).
+void UavbsEnv::remember_failed_requests(std::span<const int> actions) {
+  const int Nmax = config_.max_users;
+  for (int m = 0; m < uav_count_; ++m) {
+    std::uint8_t* failed = failed_requests_of(m);
+    const int user = actions[m] - kMoveActionCount;
+    if (served_now_[m] || moved_[m]) std::fill(failed, failed + Nmax, std::uint8_t{0});
+    else if (user >= 0 && user < user_count_) failed[user] = 1;
+    forget_failures_covering(m, candidate_.data() + static_cast<std::size_t>(m) * Nmax, candidate_count_[m],
+                             served_.data());
   }
-  served_cumulative_.push_back(static_cast<double>(served_count_));
-  trajectory_.insert(trajectory_.end(), positions_.begin(), positions_.end());
-  update_candidates_and_masks();
-  write_observations();
-  return view();
 }
 
 EpisodeMetrics UavbsEnv::metrics() const {

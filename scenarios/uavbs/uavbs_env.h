@@ -203,7 +203,7 @@ class UavbsEnv final : public MultiAgentEnv {
     return candidate_[static_cast<std::size_t>(uav) * config_.max_users + user] != 0;
   }
   // The masks of the current step [M x A] (as in the StepView).
-  std::span<const std::uint8_t> action_masks() const { return masks_; }
+  std::span<const std::uint8_t> action_masks() const { return buffers_.masks; }
   // Recomputes the candidate sets, masks and observations from the current state, exactly as
   // the end of step() does (for benchmarks; the returned view is the same as the last one).
   StepView refresh_observations() {
@@ -221,7 +221,7 @@ class UavbsEnv final : public MultiAgentEnv {
   std::span<const Request> last_requests() const { return last_requests_; }
   std::span<const int> last_served() const { return last_served_; }
   std::span<const RewardTerms> last_reward_terms() const { return last_terms_; }
-  std::span<const float> last_rewards() const { return rewards_; }
+  std::span<const float> last_rewards() const { return buffers_.rewards; }
   // Of the whole episode: positions after each slot, flat [slot * M + uav] with slot 0 = after
   // the reset (step_index() + 1 slots), the joint actions per slot [slot * M + uav], and every
   // association in order.
@@ -251,6 +251,13 @@ class UavbsEnv final : public MultiAgentEnv {
   double potential(int uav) const;  // max D over the unserved users this UAV observes
   double feature(double snr_db) const;
   StepView view() const;
+  // The stages of step(), in order (uavbs_env.cc, MODEL.md section 5.4).
+  void charge_wrong_modes(std::span<const int> actions);
+  void resolve_slot_requests(std::span<const int> actions);
+  void serve_successful_requests();
+  void move_and_spend_energy(std::span<const int> actions);
+  void assign_rewards();
+  void remember_failed_requests(std::span<const int> actions);
 
   UavbsConfig config_;
   EnvSpec spec_;
@@ -280,8 +287,7 @@ class UavbsEnv final : public MultiAgentEnv {
   std::vector<int> candidate_count_;
 
   // Output buffers.
-  std::vector<float> observations_, rewards_;
-  std::vector<std::uint8_t> masks_;
+  StepBuffers buffers_;
 
   // Step scratch and records (reserved at construction; no allocation in step()).
   std::vector<int> last_actions_, last_served_;

@@ -89,9 +89,11 @@ TEST(DqnLearner, MaskedGreedyActionsAndSeededInitialisation) {
   std::vector<float> observations(12, 0.5f);
   // Only action 3 is legal for agent 0, only 1 for agent 2; agent 1 may do anything.
   std::vector<std::uint8_t> masks = {0, 0, 0, 1, 0, 1, 1, 1, 1, 1, 0, 1, 0, 0, 0};
+  const std::vector<float> rewards(3, 0.0f);  // one per agent, as every environment's view holds
   StepView view;
   view.observations = observations;
   view.action_masks = masks;
+  view.rewards = rewards;
   std::vector<int> actions(3), again(3);
   Rng rng(1);
   a->act(view, ActMode::Greedy, rng, actions);

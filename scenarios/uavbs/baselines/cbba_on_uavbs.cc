@@ -84,7 +84,7 @@ class UavbsCbba final : public Learner {
 
     auto associate = [&](int user) { return uavbs::kMoveActionCount + user; };
     for (int m = 0; m < M; ++m) {
-      const auto mask = view.action_masks.subspan(static_cast<std::size_t>(m) * spec_.num_actions, spec_.num_actions);
+      const auto mask = view.mask(m);
       if (request[m] >= 0 && mask[associate(request[m])]) {
         actions[m] = associate(request[m]);
         continue;

@@ -68,7 +68,7 @@ class UavbsPlanner final : public Learner {
     options.max_nodes = params_.max_nodes;
     last_ = planner::search_joint_association(candidates, evaluate, options);
     for (int m = 0; m < M; ++m) {
-      const auto mask = view.action_masks.subspan(static_cast<std::size_t>(m) * spec_.num_actions, spec_.num_actions);
+      const auto mask = view.mask(m);
       if (last_.assignment[m] != planner::kNone) {
         actions[m] = uavbs::kMoveActionCount + last_.assignment[m];
         continue;
