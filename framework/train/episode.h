@@ -1,0 +1,50 @@
+#pragma once
+// One episode through the learner, greedy evaluation episodes, and the seeds of both: the loop
+// reset -> act -> step -> observe -> updates_due/update that the trainer runs.
+//
+// Determinism: training episode e of a run uses the environment seed
+// training_episode_seed(run.seed, e), never one of the evaluation seeds; evaluation episode i
+// uses seed eval_seed + i and an exploration stream of its own, so evaluating never perturbs
+// training.
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "framework/core/env.h"
+#include "framework/core/learner.h"
+#include "framework/train/experiment.h"
+
+namespace marl {
+
+struct EpisodeResult {
+  std::uint64_t seed = 0;
+  int steps = 0;
+  std::vector<double> agent_returns;
+  double return_mean = 0.0;
+  EpisodeMetrics metrics;
+  Stats update_means;  // mean of each update statistic over the episode's updates
+  int updates = 0;
+};
+
+// Plays one episode. With `learning`, transitions go to the learner and due updates run. With
+// `trace`, the environment's trace_record_json() after the reset and after every step is
+// appended to it (nothing when the scenario writes no trace).
+EpisodeResult run_episode(MultiAgentEnv& env, Learner& learner, ActMode mode, Rng& rng, std::uint64_t seed,
+                          bool learning, std::vector<std::string>* trace = nullptr);
+
+// Greedy evaluation: episode i uses environment seed first_seed + i. With `first_episode_trace`,
+// episode 0's trace records are collected into it (see run_episode).
+std::vector<EpisodeResult> evaluate(MultiAgentEnv& env, Learner& learner, std::uint64_t first_seed, int episodes,
+                                    std::vector<std::string>* first_episode_trace = nullptr);
+
+// Whether `seed` is one of the evaluation seeds [eval_seed, eval_seed + eval_episodes).
+bool is_evaluation_seed(std::uint64_t seed, const TrainerSettings& trainer);
+
+// The environment seed of training episode `episode`: derive_seed(run_seed, episode), derived
+// again (derive_seed(seed, k), k = 1, 2, ...) while it is an evaluation seed, so that per-episode
+// layouts seen in training are never the held-out evaluation layouts. (The re-derivation
+// almost never happens: the range holds eval_episodes of 2^64 seeds.)
+std::uint64_t training_episode_seed(std::uint64_t run_seed, std::int64_t episode, const TrainerSettings& trainer);
+
+}  // namespace marl

@@ -1,0 +1,79 @@
+#pragma once
+// The run folder: what a run writes (config.toml, train.csv, eval.csv, eval_series.csv,
+// eval_history.json, summary.json, failure.json, checkpoints/, tensorboard/) and how it is read
+// back: checkpoints with the trainer's progress, the check that a resumed config is the same
+// experiment, and what a start killed before its config.toml leaves behind.
+
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "framework/config/value.h"
+#include "framework/core/error.h"
+#include "framework/core/learner.h"
+#include "framework/core/rng.h"
+#include "framework/train/experiment.h"
+
+namespace marl {
+
+// <run>/checkpoints/episode_<9 digits>.ckpt
+std::filesystem::path checkpoint_path(const std::filesystem::path& run_dir, std::int64_t episodes);
+// Checkpoints of a run folder, newest first.
+std::vector<std::pair<std::int64_t, std::filesystem::path>> list_checkpoints(const std::filesystem::path& run_dir);
+
+// The trainer's progress, saved in each checkpoint before the learner's state.
+struct TrainerCheckpoint {
+  std::int64_t episodes_done = 0;
+  std::int64_t total_steps = 0;
+  Rng::State explore_rng;
+  std::uint64_t train_rows = 0;
+  std::uint64_t eval_rows = 0;
+  double wall_s = 0.0;
+  std::string last_eval;
+  // The latest evaluation's summary (JSON), so that a run resumed from its final checkpoint
+  // writes the same summary.json as one that was never stopped.
+  std::string last_eval_summary = "null";
+  // The final evaluation's act() timings (JSON; null before it), for the same reason.
+  std::string inference_latency = "null";
+};
+
+// Writes a checkpoint (the progress, then the learner) to checkpoint_path(run_dir,
+// progress.episodes_done), atomically, and keeps the newest `keep` checkpoints.
+void write_checkpoint(const std::filesystem::path& run_dir, const TrainerCheckpoint& progress, const Learner& learner,
+                      std::int64_t keep);
+// Reads a checkpoint into `learner`; throws marl::Error naming the file on any inconsistency.
+TrainerCheckpoint read_checkpoint(const std::filesystem::path& path, Learner& learner);
+
+// --resume: throws unless `current` is the experiment of the run's stored config.toml (only
+// trainer.episodes, threads and the progress display may change).
+void check_same_experiment(const config::Table& stored, const config::Table& current,
+                           const std::filesystem::path& stored_path);
+
+// What a run killed before its config.toml was in place leaves: an empty checkpoints/ folder
+// and a partly written temporary config file. Such a folder starts over, with or without
+// --resume (a missing or empty folder is not one: --resume still refuses a wrong path).
+bool holds_only_an_interrupted_start(const std::filesystem::path& run_dir);
+void remove_interrupted_start(const std::filesystem::path& run_dir);
+
+// <run>/failure.json for a numerical fault (atomically), naming the newest checkpoint kept;
+// returns the error to throw, whose message says what was kept and where the record is.
+NumericalError write_failure_record(const std::filesystem::path& run_dir, const NumericalFault& fault, bool evaluation,
+                                    std::int64_t train_episodes_done);
+
+// Builds the experiment's learner and loads the newest valid checkpoint of a run folder
+// (for `marl eval`). Returns the episode count of that checkpoint.
+std::int64_t load_latest_checkpoint(const std::filesystem::path& run_dir, Learner& learner);
+
+// Where two resolved configs differ ("stored: 'x = 1', now: 'x = 2'"), ignoring the keys that
+// do not change results (progress display, threads) and, if asked, trainer.episodes; nothing
+// when they describe the same experiment.
+std::optional<std::string> experiment_difference(const config::Table& stored, const config::Table& current,
+                                                 bool ignore_episodes);
+
+// The resolved config of a run folder.
+Experiment load_run_experiment(const std::filesystem::path& run_dir);
+
+}  // namespace marl
