@@ -71,6 +71,11 @@ std::string real_text(double number) {
   char buffer[64];
   const auto result = std::to_chars(buffer, buffer + sizeof buffer, number);
   std::string text(buffer, result.ptr);
+  // 5e-04 as 5e-4: no leading zeros in the exponent.
+  if (const auto e = text.find('e'); e != std::string::npos) {
+    std::size_t digits = e + 1 + (text[e + 1] == '-' || text[e + 1] == '+');
+    while (digits + 1 < text.size() && text[digits] == '0') text.erase(digits, 1);
+  }
   // TOML needs a fraction or an exponent to read a float back as one.
   if (text.find_first_of(".e") == std::string::npos) text += ".0";
   return text;

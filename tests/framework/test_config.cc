@@ -211,6 +211,8 @@ TEST(Config, RealsAreWrittenInTheirShortestExactForm) {
   EXPECT_EQ(value(2.5e-4).to_toml(), "0.00025");
   EXPECT_EQ(value(3.0).to_toml(), "3.0");
   EXPECT_EQ(value(1e300).to_toml(), "1e+300");
+  EXPECT_EQ(value(5e-4).to_toml(), "5e-4");
+  EXPECT_EQ(value(-1e-7).to_toml(), "-1e-7");
   EXPECT_EQ(value(Array{value(0.3), value(std::int64_t{2})}).to_toml(), "[0.3, 2]");
   const double awkward = 0.1 + 0.2;  // 0.30000000000000004: needs all 17 digits
   Table table;
