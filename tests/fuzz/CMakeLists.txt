@@ -45,8 +45,13 @@ add_library(marl_fuzz_sources OBJECT
   ${MARL_ROOT}/framework/io/tensorboard.cc
   ${MARL_ROOT}/framework/replay/samplers.cc
   ${MARL_ROOT}/framework/replay/segment_tree.cc
+  ${MARL_ROOT}/framework/train/episode.cc
+  ${MARL_ROOT}/framework/train/evaluation_log.cc
+  ${MARL_ROOT}/framework/train/evaluation_summary.cc
   ${MARL_ROOT}/framework/train/experiment.cc
+  ${MARL_ROOT}/framework/train/inference_timing.cc
   ${MARL_ROOT}/framework/train/progress.cc
+  ${MARL_ROOT}/framework/train/run_folder.cc
   ${MARL_ROOT}/framework/train/statistics.cc
   ${MARL_ROOT}/framework/train/table_file.cc
   ${MARL_ROOT}/framework/train/trainer.cc

@@ -12,3 +12,8 @@ target_compile_definitions(marl_uavbs_eval_tests PRIVATE MARL_BINARY_PATH="$<TAR
 add_dependencies(marl_uavbs_eval_tests marl_cli)
 # The main job's preset trains to full association (minutes): label "learning".
 marl_add_test(marl_uavbs_learning_tests SOURCES test_uavbs_learning.cc LABELS learning LINK marl_torch)
+# scenarios/uavbs/MODEL.md's reference values, regenerated from the equations by a Python
+# implementation of its own (the C++ tests assert the same values of the C++ code).
+add_test(NAME UavbsModel.ReferenceValuesRegenerateFromTheEquations
+  COMMAND python3 ${PROJECT_SOURCE_DIR}/scripts/uavbs_reference_values.py --check)
+set_tests_properties(UavbsModel.ReferenceValuesRegenerateFromTheEquations PROPERTIES LABELS unit)
