@@ -41,7 +41,21 @@ list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
 include(GNUInstallDirs)
 include(MarlHelpers)
 
+# Debian's libtorch-dev (1.13, CPU) by default; another libtorch (PyPI's torch 2.x wheel, a CUDA
+# build) through CMAKE_PREFIX_PATH: scripts/build_torch2.sh.
 find_package(Torch REQUIRED)
+message(STATUS "marl: libtorch ${Torch_VERSION} (${Torch_DIR})")
+# Every torch library must come from that libtorch: TorchConfig.cmake searches the system paths
+# first, so with Debian's libtorch-dev installed a wheel's build could mix two libtorch versions.
+get_filename_component(torch_prefix "${TORCH_INSTALL_PREFIX}" REALPATH)
+foreach(library ${TORCH_LIBRARIES})
+  get_filename_component(library_path "${library}" REALPATH)
+  if(library MATCHES "^/" AND TORCH_INSTALL_PREFIX AND NOT library_path MATCHES "^${torch_prefix}/"
+     AND library MATCHES "/lib(torch|torch_cpu|torch_cuda|c10|c10_cuda)\\.so")
+    message(FATAL_ERROR "marl: ${library} is not part of the libtorch in ${TORCH_INSTALL_PREFIX}; set its "
+                        "<name>_LIBRARY cache variable to the one there (scripts/build_torch2.sh does)")
+  endif()
+endforeach()
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(Boost 1.74 REQUIRED COMPONENTS filesystem)
 find_package(tomlplusplus REQUIRED)

@@ -8,6 +8,24 @@ function(marl_define_dependency_targets)
     tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json CLI11::CLI11 fmt::fmt SQLite::SQLite3 Threads::Threads ${CMAKE_DL_LIBS})
   add_library(marl_torch INTERFACE)
   target_link_libraries(marl_torch INTERFACE ${TORCH_LIBRARIES})
+  # PyPI's libtorch 2.x ships fmt's headers (a newer fmt than Debian's libfmt) in its include
+  # folder, which the files that include torch search before /usr/include: those files use that
+  # fmt header-only, so that nothing refers to a symbol of a libfmt of another version.
+  foreach(dir ${TORCH_INCLUDE_DIRS})
+    if(EXISTS "${dir}/fmt/format.h" AND NOT dir IN_LIST CMAKE_CXX_IMPLICIT_INCLUDE_DIRECTORIES)
+      target_compile_definitions(marl_torch INTERFACE FMT_HEADER_ONLY=1)
+      break()
+    endif()
+  endforeach()
+  # A libtorch inside a pip wheel finds the CUDA libraries of the nvidia-* wheels beside it
+  # through its own RPATH at run time; the linker, which checks an executable's indirect
+  # dependencies, needs their folders named (else it takes an older libnccl from ld.so.cache).
+  if(TORCH_INSTALL_PREFIX)
+    file(GLOB nvidia_library_dirs LIST_DIRECTORIES true "${TORCH_INSTALL_PREFIX}/../nvidia/*/lib")
+    foreach(dir ${nvidia_library_dirs})
+      target_link_options(marl_deps INTERFACE "LINKER:-rpath-link,${dir}")
+    endforeach()
+  endif()
 endfunction()
 
 # In a sanitizer build, translation units that include libtorch's headers are compiled without

@@ -13,7 +13,10 @@ include(CMakePackageConfigHelpers)
 set(MARL_INSTALL_CMAKEDIR ${CMAKE_INSTALL_LIBDIR}/cmake/marl)
 
 set_target_properties(marl PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR})
-set_target_properties(marl_cli PROPERTIES INSTALL_RPATH "$ORIGIN/../${CMAKE_INSTALL_LIBDIR}")
+# The installed binary finds the installed libmarl.so beside it; both also keep the folders of
+# the libraries they link outside the system paths (a libtorch inside a pip wheel).
+set_target_properties(marl_cli PROPERTIES INSTALL_RPATH "$ORIGIN/../${CMAKE_INSTALL_LIBDIR}" INSTALL_RPATH_USE_LINK_PATH TRUE)
+set_target_properties(marl PROPERTIES INSTALL_RPATH_USE_LINK_PATH TRUE)
 
 install(TARGETS marl marl_deps marl_cli EXPORT marlTargets
   LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}

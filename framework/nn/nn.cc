@@ -3,6 +3,7 @@
 
 #include <ATen/CPUGeneratorImpl.h>
 #include <ATen/Parallel.h>
+#include <torch/version.h>
 #include <torch/torch.h>
 
 #include <malloc.h>
@@ -337,6 +338,20 @@ std::vector<std::uint8_t> save_optimizer_bytes(const torch::optim::Optimizer& op
   return archive_bytes(archive);
 }
 
+namespace {
+
+// The key a libtorch optimizer files a parameter's state under: the TensorImpl's address as a
+// string in libtorch 1.x, the address itself from 2.0 on.
+auto optimizer_state_key(const torch::Tensor& parameter) {
+#if TORCH_VERSION_MAJOR >= 2
+  return static_cast<void*>(parameter.unsafeGetTensorImpl());
+#else
+  return c10::guts::to_string(parameter.unsafeGetTensorImpl());
+#endif
+}
+
+}  // namespace
+
 void load_optimizer_bytes(torch::optim::Optimizer& optimizer, std::span<const std::uint8_t> bytes) {
   torch::serialize::InputArchive archive;
   open_archive(archive, bytes, "optimizer state");
@@ -349,7 +364,7 @@ void load_optimizer_bytes(torch::optim::Optimizer& optimizer, std::span<const st
   if (dynamic_cast<torch::optim::Adam*>(&optimizer) != nullptr) {
     for (const auto& group : optimizer.param_groups()) {
       for (const torch::Tensor& parameter : group.params()) {
-        const auto found = optimizer.state().find(c10::guts::to_string(parameter.unsafeGetTensorImpl()));
+        const auto found = optimizer.state().find(optimizer_state_key(parameter));
         if (found == optimizer.state().end()) continue;  // no step taken for this parameter yet
         const auto& state = static_cast<const torch::optim::AdamParamState&>(*found->second);
         if (!state.exp_avg().sizes().equals(parameter.sizes()))
