@@ -11,14 +11,6 @@
 namespace marl::algorithms {
 namespace {
 
-torch::Device resolve_device(const std::string& device) {
-  if (device == "cpu") return torch::kCPU;
-  if (torch::cuda::is_available()) return torch::kCUDA;
-  if (device == "auto") return torch::kCPU;
-  throw Error("algo.device = \"cuda\": this libtorch build has no usable CUDA device (Debian's libtorch-dev is "
-              "CPU-only); use \"cpu\" or \"auto\"");
-}
-
 // A host buffer as a tensor on `device` (copied).
 template <typename T>
 torch::Tensor to_tensor(const std::vector<T>& values, torch::IntArrayRef shape, torch::ScalarType type,
@@ -34,7 +26,7 @@ DqnLearner<TargetRule, Sampler>::DqnLearner(const EnvSpec& spec, DqnConfig confi
     : spec_(spec),
       config_(std::move(config)),
       context_(context),
-      device_(resolve_device(config_.device)),
+      device_(nn::resolve_device(config_.device)),
       members_(config_.share_parameters ? 1 : spec.num_agents),
       buffer_(ReplayStorage(static_cast<std::size_t>(config_.capacity), spec), make_sampler()),
       sample_rng_(derive_seed(context.seed, 2)) {

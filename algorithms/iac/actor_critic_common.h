@@ -21,13 +21,6 @@
 
 namespace marl::algorithms::ac {
 
-inline torch::Device resolve_device(const std::string& device) {
-  if (device == "cpu") return torch::kCPU;
-  if (torch::cuda::is_available()) return torch::kCUDA;
-  if (device == "auto") return torch::kCPU;
-  throw Error("algo.device = \"cuda\": this libtorch build has no usable CUDA device; use \"cpu\" or \"auto\"");
-}
-
 // Table VIII: what acts at execution time is the actor (one member per agent); the critic is
 // training-only and not counted.
 inline InferenceCost actor_inference_cost(const nn::BatchedMlp& actor, int num_agents) {

@@ -34,7 +34,7 @@ std::vector<float> segment_returns(const std::vector<float>& rewards, const std:
 }
 
 IacLearner::IacLearner(const EnvSpec& spec, IacConfig config, const LearnerContext& context)
-    : spec_(spec), config_(std::move(config)), device_(ac::resolve_device(config_.device)) {
+    : spec_(spec), config_(std::move(config)), device_(nn::resolve_device(config_.device)) {
   nn::BatchedMlpOptions actor;
   actor.members = spec_.num_agents;
   actor.shape = {spec_.obs_dim, config_.actor_hidden, spec_.num_actions};

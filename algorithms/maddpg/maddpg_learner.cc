@@ -70,7 +70,7 @@ torch::Tensor critic_inputs_with_own_actions(const torch::Tensor& global, const 
 MaddpgLearner::MaddpgLearner(const EnvSpec& spec, MaddpgConfig config, const LearnerContext& context)
     : spec_(spec),
       config_(std::move(config)),
-      device_(ac::resolve_device(config_.device)),
+      device_(nn::resolve_device(config_.device)),
       buffer_(ReplayStorage(static_cast<std::size_t>(config_.capacity), spec)),
       sample_rng_(derive_seed(context.seed, 2)) {
   nn::BatchedMlpOptions actor;

@@ -338,6 +338,14 @@ std::vector<std::uint8_t> save_optimizer_bytes(const torch::optim::Optimizer& op
   return archive_bytes(archive);
 }
 
+torch::Device resolve_device(const std::string& device) {
+  if (device == "cpu") return torch::kCPU;
+  if (torch::cuda::is_available()) return torch::kCUDA;
+  if (device == "auto") return torch::kCPU;
+  throw Error("algo.device = \"cuda\": this libtorch build has no usable CUDA device (Debian's libtorch-dev is "
+              "CPU-only: scripts/build_torch2.sh builds against a CUDA libtorch); use \"cpu\" or \"auto\"");
+}
+
 namespace {
 
 // The key a libtorch optimizer files a parameter's state under: the TensorImpl's address as a

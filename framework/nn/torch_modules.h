@@ -103,6 +103,10 @@ void load_module_bytes(torch::nn::Module& module, std::span<const std::uint8_t> 
 // An optimiser's state (Adam: step counts and moment estimates) as bytes, and back. The
 // optimiser must be constructed over the same parameters in the same order as the saved one;
 // for Adam the moment shapes are checked against the parameters (marl::Error on mismatch).
+// algo.device: "cpu", "cuda" (throws marl::Error when this libtorch has no usable CUDA device)
+// or "auto" (CUDA when there is one).
+torch::Device resolve_device(const std::string& device);
+
 std::vector<std::uint8_t> save_optimizer_bytes(const torch::optim::Optimizer& optimizer);
 void load_optimizer_bytes(torch::optim::Optimizer& optimizer, std::span<const std::uint8_t> bytes);
 

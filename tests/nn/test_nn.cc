@@ -75,6 +75,25 @@ TEST(NumericalGuardHelpers, FindTheFirstMemberWithANonFiniteValue) {
   EXPECT_EQ(first_non_finite_row(torch::tensor(std::numeric_limits<float>::infinity())), 0);
 }
 
+// algo.device: "cpu" is the CPU, "auto" CUDA when this libtorch has a usable device, and "cuda"
+// without one is refused with what to do (Debian's libtorch is CPU-only).
+TEST(Device, ResolvesCpuAutoAndCuda) {
+  EXPECT_EQ(resolve_device("cpu"), torch::Device(torch::kCPU));
+  if (torch::cuda::is_available()) {
+    EXPECT_EQ(resolve_device("auto"), torch::Device(torch::kCUDA));
+    EXPECT_EQ(resolve_device("cuda"), torch::Device(torch::kCUDA));
+  } else {
+    EXPECT_EQ(resolve_device("auto"), torch::Device(torch::kCPU));
+    try {
+      resolve_device("cuda");
+      ADD_FAILURE() << "device \"cuda\" without a CUDA device was accepted";
+    } catch (const Error& error) {
+      EXPECT_NE(std::string(error.what()).find("no usable CUDA device"), std::string::npos) << error.what();
+      EXPECT_NE(std::string(error.what()).find("scripts/build_torch2.sh"), std::string::npos) << error.what();
+    }
+  }
+}
+
 TEST(BatchedMlp, ShapesAndCounts) {
   BatchedMlp net(small_options(3));
   EXPECT_EQ(net->num_layers(), 3);
