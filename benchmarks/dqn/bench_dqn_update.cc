@@ -9,7 +9,10 @@
 
 #include "algorithms/dqn/dqn_learner.h"
 #include "framework/config/loader.h"
+#include "framework/core/registry.h"
 #include "framework/nn/threads.h"
+#include "framework/train/episode.h"
+#include "framework/train/experiment.h"
 
 namespace marl::algorithms {
 namespace {
@@ -79,6 +82,45 @@ BENCHMARK(BM_DqnUpdatePaper4x1024Uniform)->Arg(1)->Arg(2)->Unit(benchmark::kMill
 BENCHMARK(BM_DqnUpdatePaper4x1024Prioritized)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(BM_DqnUpdateCpu2x256Uniform)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_DqnUpdateCpu2x256Prioritized)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond);
+
+// The training phase end to end: uavbs with M = 4 UAVs and N = 40 users (observation 126, 47
+// actions), the Double DQN learner with [256, 256] hidden units, batch 256, one update per
+// environment step, exploring, the replay past its warm-up. Each iteration trains whole episodes
+// until 1,000 steps have run; the counter is seconds per 1,000 environment steps, the figure to
+// compare with another framework on the same machine.
+void run_training_phase(benchmark::State& state, bool prioritized) {
+  nn::set_torch_threads(static_cast<int>(state.range(0)));
+  const ScenarioInfo& info = registries().scenarios.get("uavbs");
+  config::Table scenario;
+  config::apply_overrides(scenario, {"users.count=40", "users.max_count=40", "users.layout=\"per_episode\""});
+  auto env = info.make(validate_scenario_table(info, scenario), 1);
+  config::Table algo;
+  config::apply_overrides(algo, {"network.hidden=[256,256]", "batch_size=256", "replay.warmup=1000",
+                                 "replay.capacity=50000", "train_every=1", "updates_per_step=1",
+                                 std::string("replay.kind=") + (prioritized ? "prioritized" : "uniform")});
+  LearnerContext context;
+  context.seed = 1;
+  context.total_episodes = 1000;
+  context.threads = static_cast<int>(state.range(0));
+  auto learner = make_dqn_learner(env->spec(), DqnConfig::from_params(config::validate_section("algo", dqn_schema(), algo)),
+                                  context);
+  Rng rng(3);
+  std::uint64_t seed = 100;
+  for (int stored = 0; stored < 1200;) stored += run_episode(*env, *learner, ActMode::Explore, rng, seed++, true).steps;
+  std::int64_t steps = 0;
+  for (auto _ : state) {
+    std::int64_t ran = 0;
+    while (ran < 1000) ran += run_episode(*env, *learner, ActMode::Explore, rng, seed++, true).steps;
+    steps += ran;
+  }
+  state.counters["s_per_1000_env_steps"] =
+      benchmark::Counter(static_cast<double>(steps) / 1000.0, benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
+}
+
+void BM_TrainingPhaseUavbs2x256Prioritized(benchmark::State& state) { run_training_phase(state, true); }
+void BM_TrainingPhaseUavbs2x256Uniform(benchmark::State& state) { run_training_phase(state, false); }
+BENCHMARK(BM_TrainingPhaseUavbs2x256Prioritized)->Arg(1)->Arg(2)->Iterations(1)->UseRealTime()->Unit(benchmark::kSecond);
+BENCHMARK(BM_TrainingPhaseUavbs2x256Uniform)->Arg(1)->Arg(2)->Iterations(1)->UseRealTime()->Unit(benchmark::kSecond);
 
 // The machine's matmul throughput through libtorch: [1024 x 1024] x [1024 x 1024] in float.
 void BM_TorchMatmul1024(benchmark::State& state) {
