@@ -70,5 +70,41 @@ TEST(Plugin, BadPluginsAreRefusedClearly) {
   EXPECT_TRUE(local.scenarios.names().empty());
 }
 
+// An adapter fits an algorithm to one scenario: make_learner prefers it on that scenario only,
+// and it is registered once, under "<algorithm>@<scenario>", with both names given.
+TEST(Registry, MakeLearnerPrefersTheAdapterForItsScenarioOnly) {
+  Registries local;
+  const AlgorithmInfo& random = registries().algorithms.get("random");
+  local.algorithms.add(random);
+  int adapted = 0;
+  AdapterInfo adapter;
+  adapter.algorithm = "random";
+  adapter.scenario = "matrix_game";
+  adapter.description = "counts its uses";
+  adapter.make = [&adapted, &random](const EnvSpec& spec, const config::Params& params, const LearnerContext& context) {
+    ++adapted;
+    return random.make(spec, params, context);
+  };
+  local.add_adapter(adapter);
+  ASSERT_NE(local.find_adapter("random", "matrix_game"), nullptr);
+  EXPECT_EQ(local.find_adapter("random", "matrix_game")->name, "random@matrix_game");
+  EXPECT_EQ(local.find_adapter("random", "spread"), nullptr);
+
+  EnvSpec spec;
+  spec.name = "matrix_game";
+  EXPECT_NE(make_learner(random, spec, config::Params(), LearnerContext{}, local), nullptr);
+  EXPECT_EQ(adapted, 1);
+  spec.name = "spread";
+  EXPECT_NE(make_learner(random, spec, config::Params(), LearnerContext{}, local), nullptr);
+  EXPECT_EQ(adapted, 1);  // the algorithm's own factory
+
+  EXPECT_THAT(error_of([&] { local.add_adapter(adapter); }), HasSubstr("adapter 'random@matrix_game'"));
+  AdapterInfo nameless = adapter;
+  nameless.scenario.clear();
+  EXPECT_THAT(error_of([&] { local.add_adapter(nameless); }), HasSubstr("without both its algorithm and its scenario"));
+  EXPECT_THAT(unsupported_scenario_message("random", "spread", "TaskUtilityView", local),
+              HasSubstr("scenarios with an adapter: matrix_game"));
+}
+
 }  // namespace
 }  // namespace marl
