@@ -18,10 +18,10 @@
 namespace marl::algorithms {
 namespace {
 
-class PlannerLearner final : public Learner {
+class PlannerLearner final : public planner::PlannerLearnerBase {
  public:
   PlannerLearner(const EnvSpec& spec, const config::Params& params)
-      : spec_(spec), params_(planner::planner_parameters().make(params)) {}
+      : PlannerLearnerBase(spec, params) {}
 
   void attach(const MultiAgentEnv& env) override {
     task_env_ = dynamic_cast<const TaskUtilityView*>(&env);
@@ -63,18 +63,8 @@ class PlannerLearner final : public Learner {
       actions[agent] = last_.assignment[agent] == planner::kNone ? task_env_->idle_action() : last_.assignment[agent];
   }
 
-  Stats diagnostics() const override {
-    return {{"planner_nodes", static_cast<double>(last_.nodes)}, {"planner_complete", last_.complete ? 1.0 : 0.0}};
-  }
-
-  void save(BinaryWriter& out) const override { out.write_tag("planner"); }
-  void load(BinaryReader& in) override { in.expect_tag("planner"); }
-
  private:
-  EnvSpec spec_;
-  planner::LearnerParams params_;
   const TaskUtilityView* task_env_ = nullptr;
-  planner::SearchResult last_;
 };
 
 AlgorithmInfo planner_info() {

@@ -21,10 +21,10 @@
 namespace marl::uavbs::baselines {
 namespace {
 
-class UavbsPlanner final : public Learner {
+class UavbsPlanner final : public planner::PlannerLearnerBase {
  public:
   UavbsPlanner(const EnvSpec& spec, const config::Params& params)
-      : spec_(spec), params_(planner::planner_parameters().make(params)) {}
+      : PlannerLearnerBase(spec, params) {}
 
   void attach(const MultiAgentEnv& env) override {
     env_ = dynamic_cast<const uavbs::UavbsEnv*>(&env);
@@ -79,18 +79,9 @@ class UavbsPlanner final : public Learner {
     }
   }
 
-  Stats diagnostics() const override {
-    return {{"planner_nodes", static_cast<double>(last_.nodes)}, {"planner_complete", last_.complete ? 1.0 : 0.0}};
-  }
-  void save(BinaryWriter& out) const override { out.write_tag("planner"); }
-  void load(BinaryReader& in) override { in.expect_tag("planner"); }
-
  private:
-  EnvSpec spec_;
-  planner::LearnerParams params_;
   const uavbs::UavbsEnv* env_ = nullptr;
   RegionSnrTable table_;
-  planner::SearchResult last_;
 };
 
 AdapterInfo planner_on_uavbs_info() {
