@@ -1,5 +1,7 @@
 #include "algorithms/dqn/dqn_config.h"
 
+#include <fmt/format.h>
+
 namespace marl::algorithms {
 
 const config::BoundSchema<DqnConfig>& dqn_parameters() {
@@ -62,6 +64,9 @@ const config::BoundSchema<DqnConfig>& dqn_parameters() {
         .above(0);
     s.bind("device", &C::device, "where tensors live: cpu, cuda (needs a CUDA build of libtorch), auto")
         .one_of({"cpu", "cuda", "auto"});
+    s.bind_choice("network.backend", &C::backend, {{"torch", NetworkBackend::Torch}, {"native", NetworkBackend::Native}},
+                  "who computes acting and updates: \"torch\" (libtorch, any device) or \"native\" (direct BLAS calls "
+                  "with a hand-written backward pass, CPU only; the same network, parameters and checkpoints)");
     return s;
   }();
   return bound;
@@ -76,6 +81,8 @@ DqnConfig DqnConfig::from_params(const config::Params& p) {
   DqnConfig c = dqn_parameters().make(p);
   if (c.epsilon.kind == Schedule::Kind::Exponential && c.epsilon.rate > 1.0)
     p.fail("epsilon.decay", "an exponential decay factor must be in [0, 1]");
+  if (c.backend == NetworkBackend::Native && c.device != "cpu")
+    p.fail("network.backend", fmt::format("\"native\" computes on the CPU; it needs device = \"cpu\" (got \"{}\")", c.device));
   if (c.warmup_transitions > c.capacity) p.fail("replay.warmup", "must not exceed replay.capacity");
   return c;
 }

@@ -18,6 +18,9 @@ enum class TargetRuleKind { Dqn, Double };      // eq. (34) / eq. (35)
 enum class ReplayKind { Uniform, Prioritized };
 enum class LossKind { Mse, Huber };
 enum class ScheduleUnit { Episode, Step };
+// Who computes the networks: libtorch (any device), or framework/nn/native_mlp.h's BLAS calls on
+// the CPU (the same parameters, no per-operation dispatch; faster for small networks).
+enum class NetworkBackend { Torch, Native };
 
 // Each member's initial value is its parameter's default (dqn_parameters() binds them).
 struct DqnConfig {
@@ -45,6 +48,7 @@ struct DqnConfig {
   double beta_start = 0.4;  // annealed linearly to beta_end over the planned training episodes
   double beta_end = 1.0;
   std::string device = "cpu";
+  NetworkBackend backend = NetworkBackend::Torch;
 
   static DqnConfig from_params(const config::Params& params);
 };

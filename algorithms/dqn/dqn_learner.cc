@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include "framework/core/archive.h"
@@ -45,6 +46,7 @@ DqnLearner<TargetRule, Sampler>::DqnLearner(const EnvSpec& spec, DqnConfig confi
   for (auto& parameter : target_->parameters()) parameter.set_requires_grad(false);
   optimizer_ = std::make_unique<torch::optim::Adam>(online_->parameters(),
                                                     torch::optim::AdamOptions(config_.learning_rate));
+  if (config_.backend == NetworkBackend::Native) native_.emplace(members_, options.shape, options.activation);
 }
 
 template <typename TargetRule, typename Sampler>
@@ -89,10 +91,20 @@ void DqnLearner<TargetRule, Sampler>::act(const StepView& view, ActMode mode, Rn
     any_greedy |= !explore[agent];
   }
   torch::Tensor q;
-  if (any_greedy) {
+  const float* q_host = nullptr;  // [agents, A]
+  if (any_greedy && native_) {
+    const float* input = view.observations.data();
+    if (config_.share_parameters) {
+      write_network_input(input, 1, 0, 1, act_input_);
+      input = act_input_.data();
+    }
+    q_host = native_->forward(nn::native_parameters(*online_), input, config_.share_parameters ? agents : 1,
+                              act_workspace_);
+  } else if (any_greedy) {
     torch::NoGradGuard no_grad;
     auto observations = torch::from_blob(const_cast<float*>(view.observations.data()), {agents, 1, spec_.obs_dim});
     q = q_values(observations.to(device_)).to(torch::kCPU).contiguous();
+    q_host = q.data_ptr<float>();
   }
   for (int agent = 0; agent < agents; ++agent) {
     const std::uint8_t* mask = view.mask(agent).data();
@@ -104,7 +116,7 @@ void DqnLearner<TargetRule, Sampler>::act(const StepView& view, ActMode mode, Rn
       actions[agent] = legal_[rng.uniform_int(legal_.size())];
       continue;
     }
-    const float* values = q.data_ptr<float>() + static_cast<std::size_t>(agent) * num_actions;
+    const float* values = q_host + static_cast<std::size_t>(agent) * num_actions;
     int best = -1;
     for (int a = 0; a < num_actions; ++a) {
       if (!std::isfinite(values[a])) {
@@ -158,6 +170,7 @@ void DqnLearner<TargetRule, Sampler>::clip_gradients_per_member(const torch::Ten
 
 template <typename TargetRule, typename Sampler>
 Stats DqnLearner<TargetRule, Sampler>::update() {
+  if (native_) return native_update();
   const int agents = spec_.num_agents;
   const int batch = config_.batch_size;
   buffer_.sample(static_cast<std::size_t>(batch), sample_rng_, BatchLayout::kAgentMajor, indices_, batch_, beta());
@@ -207,21 +220,169 @@ Stats DqnLearner<TargetRule, Sampler>::update() {
   else if (updates_ % config_.hard_update_every == 0) nn::hard_copy(*target_, *online_);
 
   const torch::Tensor td_host = td.detach().to(torch::kCPU).contiguous();
-  if constexpr (Sampler::kPrioritized) {
-    const float* td_values = td_host.data_ptr<float>();
-    if (indices_.groups == static_cast<std::size_t>(agents)) {
-      for (int agent = 0; agent < agents; ++agent)
-        buffer_.update_priorities(agent, indices_.group_slots(agent),
-                                  std::span<const float>(td_values + static_cast<std::size_t>(agent) * batch, batch));
-    } else {
-      // One priority per transition, reduced from the agents' TD errors by the sampler.
-      buffer_.update_priorities(0, indices_.group_slots(0),
-                                std::span<const float>(td_values, static_cast<std::size_t>(agents) * batch));
-    }
-  }
+  update_priorities(td_host.data_ptr<float>());
   return {{"loss", loss_value},
           {"q_mean", q_taken.detach().mean().item<double>()},
           {"td_abs_mean", td_host.abs().mean().item<double>()},
+          {"grad_norm", grad_norm_mean}};
+}
+
+template <typename TargetRule, typename Sampler>
+void DqnLearner<TargetRule, Sampler>::update_priorities(const float* td_errors) {
+  if constexpr (Sampler::kPrioritized) {
+    const int agents = spec_.num_agents;
+    const auto batch = static_cast<std::size_t>(config_.batch_size);
+    if (indices_.groups == static_cast<std::size_t>(agents)) {
+      for (int agent = 0; agent < agents; ++agent)
+        buffer_.update_priorities(agent, indices_.group_slots(agent), std::span<const float>(td_errors + agent * batch, batch));
+    } else {
+      // One priority per transition, reduced from the agents' TD errors by the sampler.
+      buffer_.update_priorities(0, indices_.group_slots(0), std::span<const float>(td_errors, agents * batch));
+    }
+  } else {
+    (void)td_errors;
+  }
+}
+
+template <typename TargetRule, typename Sampler>
+std::size_t DqnLearner<TargetRule, Sampler>::network_row(int agent, int sample, int block, int blocks, int batch) const {
+  const auto agents = static_cast<std::size_t>(spec_.num_agents);
+  const auto rows = static_cast<std::size_t>(batch);
+  if (config_.share_parameters) return (static_cast<std::size_t>(block) * agents + agent) * rows + sample;
+  return (static_cast<std::size_t>(agent) * blocks + block) * rows + sample;
+}
+
+template <typename TargetRule, typename Sampler>
+void DqnLearner<TargetRule, Sampler>::write_network_input(const float* observations, int batch, int block, int blocks,
+                                                          std::vector<float>& input) const {
+  const int agents = spec_.num_agents, obs_dim = spec_.obs_dim;
+  const int width = obs_dim + (config_.share_parameters ? agents : 0);
+  input.resize(static_cast<std::size_t>(agents) * blocks * batch * width);
+  for (int agent = 0; agent < agents; ++agent) {
+    for (int sample = 0; sample < batch; ++sample) {
+      const float* source = observations + (static_cast<std::size_t>(agent) * batch + sample) * obs_dim;
+      float* row = input.data() + network_row(agent, sample, block, blocks, batch) * width;
+      std::copy(source, source + obs_dim, row);
+      if (config_.share_parameters) {
+        std::fill(row + obs_dim, row + width, 0.0f);
+        row[obs_dim + agent] = 1.0f;
+      }
+    }
+  }
+}
+
+template <typename TargetRule, typename Sampler>
+Stats DqnLearner<TargetRule, Sampler>::native_update() {
+  const int agents = spec_.num_agents, batch = config_.batch_size, num_actions = spec_.num_actions;
+  buffer_.sample(static_cast<std::size_t>(batch), sample_rng_, BatchLayout::kAgentMajor, indices_, batch_, beta());
+  const std::size_t transitions = static_cast<std::size_t>(agents) * batch;
+
+  // One online pass over [s; s'] when the target rule needs Q_online(s') (Double DQN), and one
+  // target pass over s'. A member's rows are a block per input, so backward() takes block 0.
+  constexpr int kBlocks = TargetRule::kUsesOnlineNext ? 2 : 1;
+  write_network_input(batch_.observations.data(), batch, 0, kBlocks, online_input_);
+  if constexpr (kBlocks == 2) write_network_input(batch_.next_observations.data(), batch, 1, kBlocks, online_input_);
+  const float* target_input = batch_.next_observations.data();
+  if (config_.share_parameters) {
+    write_network_input(batch_.next_observations.data(), batch, 0, 1, target_input_);
+    target_input = target_input_.data();
+  }
+  const int block_rows = config_.share_parameters ? agents * batch : batch;  // rows per member and block
+  const nn::MlpTensors online = nn::native_parameters(*online_);
+  const float* q_online = native_->forward(online, online_input_.data(), kBlocks * block_rows, online_workspace_);
+  const float* q_target = native_->forward(nn::native_parameters(*target_), target_input, block_rows, target_workspace_);
+
+  grad_output_.assign(transitions * num_actions, 0.0f);
+  q_taken_.resize(transitions);
+  targets_.resize(transitions);
+  td_.resize(transitions);
+  agent_losses_.assign(agents, 0.0f);
+  const std::size_t weight_groups = indices_.groups, terminal_groups = batch_.groups;
+  const float gamma = static_cast<float>(config_.gamma), delta = static_cast<float>(config_.huber_delta);
+  double loss_value = 0.0;
+  for (int agent = 0; agent < agents; ++agent) {
+    double agent_loss = 0.0;
+    for (int sample = 0; sample < batch; ++sample) {
+      const std::size_t i = static_cast<std::size_t>(agent) * batch + sample;
+      // usable_next_mask(): a row with no legal action (only after a terminal state) counts as all legal.
+      const std::uint8_t* mask = batch_.next_masks.data() + i * num_actions;
+      const bool any_legal = std::any_of(mask, mask + num_actions, [](std::uint8_t legal) { return legal != 0; });
+      const auto legal = [&](int a) { return !any_legal || mask[a] != 0; };
+      const float* target_next = q_target + network_row(agent, sample, 0, 1, batch) * num_actions;
+      // eq. (34): the target network's largest legal value; eq. (35): the target network's value
+      // of the online network's legal argmax (the first one on ties, as torch's argmax).
+      const float* chooser = TargetRule::kUsesOnlineNext
+                                 ? q_online + network_row(agent, sample, kBlocks - 1, kBlocks, batch) * num_actions
+                                 : target_next;
+      int best = -1;
+      for (int a = 0; a < num_actions; ++a)
+        if (legal(a) && (best < 0 || chooser[a] > chooser[best])) best = a;
+      const std::size_t terminal_index = (terminal_groups == 1 ? 0 : agent) * static_cast<std::size_t>(batch) + sample;
+      const std::size_t weight_index = (weight_groups == 1 ? 0 : agent) * static_cast<std::size_t>(batch) + sample;
+      const float target = batch_.rewards[i] + gamma * (1.0f - batch_.terminated[terminal_index]) * target_next[best];
+      const int action = batch_.actions[i];
+      const float q = q_online[network_row(agent, sample, 0, kBlocks, batch) * num_actions + action];
+      const float td = target - q;
+      // The elementwise loss of q and its derivative in q: MSE td^2; Huber 0.5 x^2 inside
+      // |x| <= delta and delta (|x| - delta / 2) outside, x = q - target.
+      float elementwise, slope;
+      if (config_.loss == LossKind::Huber) {
+        const float x = -td;
+        elementwise = std::abs(x) <= delta ? 0.5f * x * x : delta * (std::abs(x) - 0.5f * delta);
+        slope = std::clamp(x, -delta, delta);
+      } else {
+        elementwise = td * td;
+        slope = -2.0f * td;
+      }
+      const float weight = indices_.weights[weight_index];
+      agent_loss += static_cast<double>(weight) * elementwise;
+      // The agent's loss is the weighted batch mean, so each sample's gradient carries 1 / batch.
+      grad_output_[i * num_actions + action] = weight * slope / static_cast<float>(batch);
+      q_taken_[i] = q;
+      targets_[i] = target;
+      td_[i] = td;
+    }
+    agent_losses_[agent] = static_cast<float>(agent_loss / batch);
+    loss_value += agent_loss / batch;
+  }
+
+  const nn::MlpTensors gradients = nn::native_gradients(*online_);
+  native_->backward(online, online_input_.data(), block_rows, online_workspace_, grad_output_, gradients);
+  // Each member's gradient norm over all its layers (what clipping and the guard use).
+  const std::vector<double> member_norms = native_->member_norms(gradients);
+  std::vector<float> norms(member_norms.begin(), member_norms.end());
+  double norm_sum = 0.0;
+  for (const float norm : norms) norm_sum += norm;
+  const double grad_norm_mean = norm_sum / static_cast<double>(members_);
+  if (!std::isfinite(loss_value) || !std::isfinite(grad_norm_mean)) {
+    const auto as_tensor = [](std::vector<float>& values, torch::IntArrayRef shape) {
+      return torch::from_blob(values.data(), shape, torch::kFloat).clone();
+    };
+    report_update_fault(as_tensor(q_taken_, {agents, batch}), as_tensor(targets_, {agents, batch}),
+                        as_tensor(agent_losses_, {agents}), as_tensor(norms, {members_}), loss_value);
+  }
+  if (config_.grad_clip_norm > 0) {
+    std::vector<float> scales(norms.size());
+    for (std::size_t member = 0; member < norms.size(); ++member)
+      scales[member] = std::min(1.0f, static_cast<float>(config_.grad_clip_norm) / (norms[member] + 1e-6f));
+    native_->scale_members(gradients, scales);
+  }
+  nn::native_adam_step(*optimizer_);
+  ++updates_;
+  if (config_.soft_target_update)
+    native_->soft_update(nn::native_parameters(*target_), online, static_cast<float>(config_.tau));
+  else if (updates_ % config_.hard_update_every == 0)
+    nn::hard_copy(*target_, *online_);
+
+  update_priorities(td_.data());
+  double q_sum = 0.0, td_abs_sum = 0.0;
+  for (std::size_t i = 0; i < transitions; ++i) {
+    q_sum += q_taken_[i];
+    td_abs_sum += std::abs(td_[i]);
+  }
+  return {{"loss", loss_value},
+          {"q_mean", q_sum / static_cast<double>(transitions)},
+          {"td_abs_mean", td_abs_sum / static_cast<double>(transitions)},
           {"grad_norm", grad_norm_mean}};
 }
 

@@ -10,6 +10,7 @@
 #include <torch/torch.h>
 
 #include <memory>
+#include <optional>
 
 #include "algorithms/dqn/dqn_config.h"
 #include "framework/core/learner.h"
@@ -81,6 +82,17 @@ class DqnLearner final : public Learner {
 
  private:
   Sampler make_sampler() const;
+  // network.backend = "native": the same update through framework/nn/native_mlp.h on the
+  // parameters of online_ and target_ (libtorch's Adam and target updates still apply).
+  Stats native_update();
+  // Observations [agents, batch, obs] as network input rows, block `block` of `blocks` (an
+  // online pass over [s; s'] has two): per-agent networks take agent m's rows in member m, a
+  // shared network takes every agent's rows in its one member with the one-hot id appended.
+  void write_network_input(const float* observations, int batch, int block, int blocks, std::vector<float>& input) const;
+  // The output row of (agent, sample) in block `block` of such an input.
+  std::size_t network_row(int agent, int sample, int block, int blocks, int batch) const;
+  // PER: the minibatch's new priorities from its TD errors [agents, batch].
+  void update_priorities(const float* td_errors);
   torch::Tensor member_gradient_norms() const;               // [members], L2 over each network
   void clip_gradients_per_member(const torch::Tensor& norms);
   // Throws the NumericalError that says which quantity of the failed update was not finite.
@@ -101,6 +113,11 @@ class DqnLearner final : public Learner {
   SampledIndices indices_;
   ReplayBatch batch_;
   std::vector<int> legal_;
+  // The native backend's kernels and buffers (allocated once, reused by every update).
+  std::optional<nn::NativeBatchedMlp> native_;
+  nn::MlpWorkspace online_workspace_, target_workspace_, act_workspace_;
+  std::vector<float> online_input_, target_input_, act_input_, grad_output_;
+  std::vector<float> q_taken_, targets_, td_, agent_losses_;
 };
 
 // Builds the learner for the configured target rule and sampler.

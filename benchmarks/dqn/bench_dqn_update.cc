@@ -53,14 +53,17 @@ std::unique_ptr<Learner> filled_learner(const std::vector<std::string>& sets, co
   return learner;
 }
 
-void run_update(benchmark::State& state, const std::vector<int>& hidden, bool prioritized, int batch = 256) {
+// backend: network.backend, "torch" or "native" (framework/nn/native_mlp.h).
+void run_update(benchmark::State& state, const std::vector<int>& hidden, bool prioritized, int batch = 256,
+                const std::string& backend = "torch") {
   nn::set_torch_threads(static_cast<int>(state.range(0)));
   const EnvSpec spec = uavbs_sized_spec();
   std::string widths = "[";
   for (std::size_t i = 0; i < hidden.size(); ++i) widths += (i ? "," : "") + std::to_string(hidden[i]);
   widths += "]";
   auto learner = filled_learner({"network.hidden=" + widths, std::string("replay.kind=") + (prioritized ? "prioritized" : "uniform"),
-                                 "replay.capacity=50000", "replay.warmup=1000", "batch_size=" + std::to_string(batch)},
+                                 "replay.capacity=50000", "replay.warmup=1000", "batch_size=" + std::to_string(batch),
+                                 "network.backend=\"" + backend + "\""},
                                 spec);
   for (auto _ : state) benchmark::DoNotOptimize(learner->update());
   nn::MlpShape shape{spec.obs_dim, hidden, spec.num_actions};
@@ -69,26 +72,41 @@ void run_update(benchmark::State& state, const std::vector<int>& hidden, bool pr
   state.counters["GFLOP/s"] = benchmark::Counter(flops * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
 }
 
-void BM_DqnUpdatePaper4x1024Uniform(benchmark::State& state) { run_update(state, {1024, 1024, 1024, 1024}, false); }
-void BM_DqnUpdatePaper4x1024Prioritized(benchmark::State& state) { run_update(state, {1024, 1024, 1024, 1024}, true); }
+const std::vector<int> kPaperHidden{1024, 1024, 1024, 1024};
+void BM_DqnUpdatePaper4x1024Uniform(benchmark::State& state) { run_update(state, kPaperHidden, false); }
+void BM_DqnUpdatePaper4x1024Prioritized(benchmark::State& state) { run_update(state, kPaperHidden, true); }
+void BM_DqnUpdatePaper4x1024PrioritizedNative(benchmark::State& state) {
+  run_update(state, kPaperHidden, true, 256, "native");
+}
 void BM_DqnUpdateCpu2x256Uniform(benchmark::State& state) { run_update(state, {256, 256}, false); }
 void BM_DqnUpdateCpu2x256Prioritized(benchmark::State& state) { run_update(state, {256, 256}, true); }
+void BM_DqnUpdateCpu2x256UniformNative(benchmark::State& state) { run_update(state, {256, 256}, false, 256, "native"); }
+void BM_DqnUpdateCpu2x256PrioritizedNative(benchmark::State& state) {
+  run_update(state, {256, 256}, true, 256, "native");
+}
 
 // The proposed_cpu preset's learner: 2 x 128 hidden units, batch 64, prioritized replay.
 void BM_DqnUpdateCpuPreset2x128Batch64Prioritized(benchmark::State& state) { run_update(state, {128, 128}, true, 64); }
-BENCHMARK(BM_DqnUpdateCpuPreset2x128Batch64Prioritized)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond);
+void BM_DqnUpdateCpuPreset2x128Batch64PrioritizedNative(benchmark::State& state) {
+  run_update(state, {128, 128}, true, 64, "native");
+}
+BENCHMARK(BM_DqnUpdateCpuPreset2x128Batch64Prioritized)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_DqnUpdateCpuPreset2x128Batch64PrioritizedNative)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
 
-BENCHMARK(BM_DqnUpdatePaper4x1024Uniform)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->MinTime(2.0);
-BENCHMARK(BM_DqnUpdatePaper4x1024Prioritized)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->MinTime(2.0);
-BENCHMARK(BM_DqnUpdateCpu2x256Uniform)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_DqnUpdateCpu2x256Prioritized)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_DqnUpdatePaper4x1024Uniform)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond)->MinTime(2.0);
+BENCHMARK(BM_DqnUpdatePaper4x1024Prioritized)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond)->MinTime(2.0);
+BENCHMARK(BM_DqnUpdatePaper4x1024PrioritizedNative)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond)->MinTime(2.0);
+BENCHMARK(BM_DqnUpdateCpu2x256Uniform)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_DqnUpdateCpu2x256Prioritized)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_DqnUpdateCpu2x256UniformNative)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_DqnUpdateCpu2x256PrioritizedNative)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
 
 // The training phase end to end: uavbs with M = 4 UAVs and N = 40 users (observation 126, 47
 // actions), the Double DQN learner with [256, 256] hidden units, batch 256, one update per
 // environment step, exploring, the replay past its warm-up. Each iteration trains whole episodes
 // until 1,000 steps have run; the counter is seconds per 1,000 environment steps, the figure to
 // compare with another framework on the same machine.
-void run_training_phase(benchmark::State& state, bool prioritized) {
+void run_training_phase(benchmark::State& state, bool prioritized, const std::string& backend = "torch") {
   nn::set_torch_threads(static_cast<int>(state.range(0)));
   const ScenarioInfo& info = registries().scenarios.get("uavbs");
   config::Table scenario;
@@ -97,7 +115,8 @@ void run_training_phase(benchmark::State& state, bool prioritized) {
   config::Table algo;
   config::apply_overrides(algo, {"network.hidden=[256,256]", "batch_size=256", "replay.warmup=1000",
                                  "replay.capacity=50000", "train_every=1", "updates_per_step=1",
-                                 std::string("replay.kind=") + (prioritized ? "prioritized" : "uniform")});
+                                 std::string("replay.kind=") + (prioritized ? "prioritized" : "uniform"),
+                                 "network.backend=\"" + backend + "\""});
   LearnerContext context;
   context.seed = 1;
   context.total_episodes = 1000;
@@ -119,8 +138,12 @@ void run_training_phase(benchmark::State& state, bool prioritized) {
 
 void BM_TrainingPhaseUavbs2x256Prioritized(benchmark::State& state) { run_training_phase(state, true); }
 void BM_TrainingPhaseUavbs2x256Uniform(benchmark::State& state) { run_training_phase(state, false); }
+void BM_TrainingPhaseUavbs2x256PrioritizedNative(benchmark::State& state) { run_training_phase(state, true, "native"); }
+void BM_TrainingPhaseUavbs2x256UniformNative(benchmark::State& state) { run_training_phase(state, false, "native"); }
 BENCHMARK(BM_TrainingPhaseUavbs2x256Prioritized)->Arg(1)->Arg(2)->Iterations(1)->UseRealTime()->Unit(benchmark::kSecond);
 BENCHMARK(BM_TrainingPhaseUavbs2x256Uniform)->Arg(1)->Arg(2)->Iterations(1)->UseRealTime()->Unit(benchmark::kSecond);
+BENCHMARK(BM_TrainingPhaseUavbs2x256PrioritizedNative)->Arg(1)->Arg(2)->Iterations(1)->UseRealTime()->Unit(benchmark::kSecond);
+BENCHMARK(BM_TrainingPhaseUavbs2x256UniformNative)->Arg(1)->Arg(2)->Iterations(1)->UseRealTime()->Unit(benchmark::kSecond);
 
 // The machine's matmul throughput through libtorch: [1024 x 1024] x [1024 x 1024] in float.
 void BM_TorchMatmul1024(benchmark::State& state) {
@@ -129,7 +152,7 @@ void BM_TorchMatmul1024(benchmark::State& state) {
   for (auto _ : state) benchmark::DoNotOptimize(torch::mm(a, b));
   state.counters["GFLOP/s"] = benchmark::Counter(2.0 * 1024 * 1024 * 1024 * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
 }
-BENCHMARK(BM_TorchMatmul1024)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_TorchMatmul1024)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
 
 }  // namespace
 }  // namespace marl::algorithms

@@ -1,4 +1,5 @@
-// One batched MLP over M agents against M separate torch::nn::Sequential networks: a training
+// One batched MLP over M agents against M separate torch::nn::Sequential networks and against
+// the torch-free kernels of native_mlp.h (BM_Native*): a training
 // step (forward, backward, Adam) on a batch of 256 per agent, and the batch-1 forward pass of
 // acting. Two shapes: the uavbs-sized [1024 x 4] network (in 126, out 47) and a small [128, 128]
 // one, each with torch on 2 threads and on 1. GFLOP/s counts matmul and bias work only: 3 forward passes per
@@ -102,6 +103,32 @@ void BM_SeparateTrainStep(benchmark::State& state) {
 }
 BENCHMARK(BM_SeparateTrainStep)->Apply(shapes_and_threads)->Unit(benchmark::kMillisecond)->UseRealTime();
 
+// The same training step through the torch-free kernels (native_mlp.h) on the same network's
+// parameters: forward, backward to the weights, Adam.
+void BM_NativeTrainStep(benchmark::State& state) {
+  set_torch_threads(static_cast<int>(state.range(1)));
+  const MlpShape shape = shape_for(state.range(0));
+  BatchedMlp net(BatchedMlpOptions{kAgents, shape, Activation::kRelu, 1});
+  const NativeBatchedMlp native(kAgents, shape, Activation::kRelu);
+  torch::optim::Adam adam(net->parameters(), torch::optim::AdamOptions(1e-4));
+  const torch::Tensor input = torch::randn({kAgents, kTrainBatch, shape.input_dim});
+  const torch::Tensor target = torch::randn({kAgents, kTrainBatch, shape.output_dim});
+  const float* target_values = target.data_ptr<float>();
+  MlpWorkspace workspace;
+  std::vector<float> grad_output(static_cast<std::size_t>(target.numel()));
+  const MlpTensors parameters = native_parameters(*net), gradients = native_gradients(*net);
+  const float scale = 2.0f / static_cast<float>(target.numel());
+  for (auto _ : state) {
+    const float* output = native.forward(parameters, input.data_ptr<float>(), kTrainBatch, workspace);
+    for (std::size_t i = 0; i < grad_output.size(); ++i) grad_output[i] = scale * (output[i] - target_values[i]);
+    native.backward(parameters, input.data_ptr<float>(), kTrainBatch, workspace, grad_output, gradients);
+    native_adam_step(adam);
+    benchmark::DoNotOptimize(output);
+  }
+  report_flops(state, 3.0 * kAgents * kTrainBatch * static_cast<double>(mlp_forward_flops(shape)), shape_label(state.range(0)));
+}
+BENCHMARK(BM_NativeTrainStep)->Apply(shapes_and_threads)->Unit(benchmark::kMillisecond)->UseRealTime();
+
 // Acting: one observation per agent, no gradient.
 void BM_BatchedActForward(benchmark::State& state) {
   set_torch_threads(static_cast<int>(state.range(1)));
@@ -116,6 +143,19 @@ void BM_BatchedActForward(benchmark::State& state) {
   report_flops(state, kAgents * static_cast<double>(mlp_forward_flops(shape)), shape_label(state.range(0)));
 }
 BENCHMARK(BM_BatchedActForward)->Apply(shapes_and_threads)->Unit(benchmark::kMicrosecond)->UseRealTime();
+
+void BM_NativeActForward(benchmark::State& state) {
+  set_torch_threads(static_cast<int>(state.range(1)));
+  const MlpShape shape = shape_for(state.range(0));
+  BatchedMlp net(BatchedMlpOptions{kAgents, shape, Activation::kRelu, 1});
+  const NativeBatchedMlp native(kAgents, shape, Activation::kRelu);
+  const torch::Tensor input = torch::randn({kAgents, 1, shape.input_dim});
+  MlpWorkspace workspace;
+  const MlpTensors parameters = native_parameters(*net);
+  for (auto _ : state) benchmark::DoNotOptimize(native.forward(parameters, input.data_ptr<float>(), 1, workspace));
+  report_flops(state, kAgents * static_cast<double>(mlp_forward_flops(shape)), shape_label(state.range(0)));
+}
+BENCHMARK(BM_NativeActForward)->Apply(shapes_and_threads)->Unit(benchmark::kMicrosecond)->UseRealTime();
 
 void BM_SeparateActForward(benchmark::State& state) {
   set_torch_threads(static_cast<int>(state.range(1)));

@@ -135,6 +135,38 @@ torch::Tensor BatchedMlpImpl::forward(const torch::Tensor& input) {
   return x;
 }
 
+namespace {
+
+float* native_pointer(const torch::Tensor& tensor, const char* what) {
+  if (!tensor.device().is_cpu() || tensor.scalar_type() != torch::kFloat || !tensor.is_contiguous())
+    throw Error(std::string("BatchedMlp: the native kernels need contiguous float ") + what + " on the CPU");
+  return tensor.data_ptr<float>();
+}
+
+}  // namespace
+
+MlpTensors native_parameters(BatchedMlpImpl& net) {
+  MlpTensors views;
+  for (int layer = 0; layer < net.num_layers(); ++layer) {
+    views.weights.push_back(native_pointer(net.weight(layer), "weights"));
+    views.biases.push_back(native_pointer(net.bias(layer), "biases"));
+  }
+  return views;
+}
+
+MlpTensors native_gradients(BatchedMlpImpl& net) {
+  MlpTensors views;
+  const auto gradient_of = [](torch::Tensor parameter) {  // a handle: its grad is the parameter's
+    if (!parameter.grad().defined()) parameter.mutable_grad() = torch::zeros_like(parameter);
+    return native_pointer(parameter.grad(), "gradients");
+  };
+  for (int layer = 0; layer < net.num_layers(); ++layer) {
+    views.weights.push_back(gradient_of(net.weight(layer)));
+    views.biases.push_back(gradient_of(net.bias(layer)));
+  }
+  return views;
+}
+
 void BatchedMlpImpl::pretty_print(std::ostream& stream) const {
   stream << "marl::nn::BatchedMlp(members=" << options_.members << ", " << options_.shape.input_dim << " -> [";
   for (std::size_t i = 0; i < options_.shape.hidden.size(); ++i)
@@ -359,6 +391,37 @@ auto optimizer_state_key(const torch::Tensor& parameter) {
 }
 
 }  // namespace
+
+void native_adam_step(torch::optim::Adam& optimizer) {
+  for (auto& group : optimizer.param_groups()) {
+    const auto& options = static_cast<const torch::optim::AdamOptions&>(group.options());
+    if (options.weight_decay() != 0.0 || options.amsgrad())
+      throw Error("native_adam_step: weight decay and amsgrad are not implemented");
+    const AdamHyperparameters hyper{.learning_rate = options.lr(),
+                                    .beta1 = std::get<0>(options.betas()),
+                                    .beta2 = std::get<1>(options.betas()),
+                                    .eps = options.eps()};
+    for (torch::Tensor& parameter : group.params()) {
+      if (!parameter.grad().defined()) continue;
+      auto& slot = optimizer.state()[optimizer_state_key(parameter)];
+      if (!slot) {
+        auto state = std::make_unique<torch::optim::AdamParamState>();
+        state->step(0);
+        state->exp_avg(torch::zeros_like(parameter, torch::MemoryFormat::Preserve));
+        state->exp_avg_sq(torch::zeros_like(parameter, torch::MemoryFormat::Preserve));
+        slot = std::move(state);
+      }
+      auto& state = static_cast<torch::optim::AdamParamState&>(*slot);
+      state.step(state.step() + 1);
+      const auto count = static_cast<std::size_t>(parameter.numel());
+      const auto span_of = [&](const torch::Tensor& tensor, const char* what) {
+        return std::span<float>(native_pointer(tensor, what), count);
+      };
+      adam_step(span_of(parameter, "parameters"), span_of(parameter.grad(), "gradients"),
+                span_of(state.exp_avg(), "Adam moments"), span_of(state.exp_avg_sq(), "Adam moments"), state.step(), hyper);
+    }
+  }
+}
 
 void load_optimizer_bytes(torch::optim::Optimizer& optimizer, std::span<const std::uint8_t> bytes) {
   torch::serialize::InputArchive archive;

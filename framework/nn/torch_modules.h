@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "framework/nn/mlp_shape.h"
+#include "framework/nn/native_mlp.h"
 
 namespace marl::nn {
 
@@ -54,6 +55,13 @@ class BatchedMlpImpl : public torch::nn::Cloneable<BatchedMlpImpl> {
   std::vector<torch::Tensor> biases_;
 };
 TORCH_MODULE(BatchedMlp);
+
+// The parameters of a CPU BatchedMlp as NativeBatchedMlp sees them (the same memory), and their
+// gradients (each parameter's grad(), allocated as zeros on first use), for code that computes
+// the network without libtorch's dispatch (native_mlp.h). marl::Error when the network is not a
+// contiguous float network on the CPU.
+MlpTensors native_parameters(BatchedMlpImpl& net);
+MlpTensors native_gradients(BatchedMlpImpl& net);
 
 // The activation, out of place and in place (in place is safe for autograd right after a
 // matmul: these activations' backward needs only their output).
@@ -106,6 +114,13 @@ void load_module_bytes(torch::nn::Module& module, std::span<const std::uint8_t> 
 // algo.device: "cpu", "cuda" (throws marl::Error when this libtorch has no usable CUDA device)
 // or "auto" (CUDA when there is one).
 torch::Device resolve_device(const std::string& device);
+
+// One step of `optimizer` through native_mlp.h's adam_step (one fused loop per parameter instead
+// of libtorch's several passes and temporaries), on the gradients in each parameter's grad().
+// The moments and step counts are the optimiser's own state, created as torch::optim::Adam
+// creates them, so save_optimizer_bytes and a later optimizer.step() carry on from it. CPU
+// float parameters only; weight decay and amsgrad are refused (marl::Error).
+void native_adam_step(torch::optim::Adam& optimizer);
 
 std::vector<std::uint8_t> save_optimizer_bytes(const torch::optim::Optimizer& optimizer);
 void load_optimizer_bytes(torch::optim::Optimizer& optimizer, std::span<const std::uint8_t> bytes);

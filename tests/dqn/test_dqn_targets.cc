@@ -5,6 +5,9 @@
 #include <gtest/gtest.h>
 
 #include "algorithms/dqn/dqn_learner.h"
+
+#include <fmt/format.h>
+#include <fmt/ranges.h>
 #include "framework/config/loader.h"
 #include "framework/core/archive.h"
 #include "framework/core/registry.h"
@@ -120,14 +123,14 @@ TEST(DqnLearner, MaskedGreedyActionsAndSeededInitialisation) {
 // target networks differ and the PER weights are unequal (both checked), so an update that
 // dropped the weights or swapped the networks would give another loss.
 template <typename Rule>
-void expect_update_loss_by_hand(const std::string& rule) {
-  SCOPED_TRACE(rule);
+void expect_update_loss_by_hand(const std::string& rule, const std::string& backend) {
+  SCOPED_TRACE(rule + " on " + backend);
   const int M = 2, D = 3, A = 4, batch = 6;
   const EnvSpec spec = spec_of(M, D, A);
   const auto params = dqn_params({"network.hidden=[8]", "replay.capacity=32", "replay.warmup=4", "batch_size=6",
                                   "gamma=0.9", "replay.kind=\"prioritized\"", "replay.priority=\"per_agent\"",
                                   "target_update=\"hard\"", "hard_update_every=1000", "grad_clip_norm=0",
-                                  "loss=\"mse\"", "target=\"" + rule + "\""});
+                                  "loss=\"mse\"", "target=\"" + rule + "\"", "network.backend=\"" + backend + "\""});
   DqnLearner<Rule, PrioritizedSampler> learner(spec, DqnConfig::from_params(params), context_with_seed(5));
   Rng rng(11);
   const int stored = 10;
@@ -203,8 +206,122 @@ void expect_update_loss_by_hand(const std::string& rule) {
 }
 
 TEST(DqnLearner, AnUpdatesLossIsTheWeightedTdErrorOfItsMinibatch) {
-  expect_update_loss_by_hand<DqnTarget>("dqn");
-  expect_update_loss_by_hand<DoubleDqnTarget>("double");
+  for (const char* backend : {"torch", "native"}) {
+    expect_update_loss_by_hand<DqnTarget>("dqn", backend);
+    expect_update_loss_by_hand<DoubleDqnTarget>("double", backend);
+  }
+}
+
+// Feeds the same transitions (random observations, rewards, partly illegal next actions, some
+// terminal) to a learner.
+void fill_with_transitions(Learner& learner, const EnvSpec& spec, int count, std::uint64_t seed) {
+  Rng rng(seed);
+  const int agents = spec.num_agents, obs_dim = spec.obs_dim, actions_count = spec.num_actions;
+  for (int t = 0; t < count; ++t) {
+    std::vector<float> observations(agents * obs_dim), next_observations(agents * obs_dim), rewards(agents);
+    for (auto& x : observations) x = static_cast<float>(rng.uniform(-1.0, 1.0));
+    for (auto& x : next_observations) x = static_cast<float>(rng.uniform(-1.0, 1.0));
+    for (auto& r : rewards) r = static_cast<float>(rng.uniform(-2.0, 2.0));
+    std::vector<std::uint8_t> masks(agents * actions_count, 1), next_masks(agents * actions_count, 1);
+    next_masks[t % (agents * actions_count)] = 0;
+    if (t % 7 == 3) std::fill(next_masks.begin(), next_masks.begin() + actions_count, 0);  // agent 0: none legal
+    std::vector<int> actions(agents);
+    for (auto& a : actions) a = static_cast<int>(rng.uniform_int(actions_count));
+    learner.observe({observations, masks, {}, actions, rewards, next_observations, next_masks, {}, t % 5 == 4, false});
+  }
+}
+
+// The online network's parameters of whichever DqnLearner this is.
+std::vector<torch::Tensor> online_parameters(Learner& learner) {
+  if (auto* l = dynamic_cast<DqnLearner<DqnTarget, UniformSampler>*>(&learner)) return l->online()->parameters();
+  if (auto* l = dynamic_cast<DqnLearner<DqnTarget, PrioritizedSampler>*>(&learner)) return l->online()->parameters();
+  if (auto* l = dynamic_cast<DqnLearner<DoubleDqnTarget, UniformSampler>*>(&learner)) return l->online()->parameters();
+  if (auto* l = dynamic_cast<DqnLearner<DoubleDqnTarget, PrioritizedSampler>*>(&learner)) return l->online()->parameters();
+  throw Error("not a DqnLearner");
+}
+
+// network.backend = "native" computes what the torch backend computes: over a few updates of
+// every target rule, sampler, loss, parameter sharing and clipping, the same losses, the same
+// gradients and the same parameters (to float rounding: the kernels sum in other orders), the
+// same greedy actions, and each backend's checkpoint loads into the other.
+TEST(DqnLearner, NativeBackendUpdatesAndActsAsTheTorchBackend) {
+  const EnvSpec spec = spec_of(3, 5, 4);
+  const std::vector<std::vector<std::string>> variants = {
+      {"target=\"double\"", "replay.kind=\"prioritized\""},
+      {"target=\"dqn\"", "replay.kind=\"uniform\""},
+      {"target=\"double\"", "replay.kind=\"uniform\"", "loss=\"huber\"", "huber_delta=0.5"},
+      {"target=\"dqn\"", "replay.kind=\"prioritized\"", "replay.priority=\"max\"", "grad_clip_norm=0.05"},
+      {"target=\"double\"", "replay.kind=\"prioritized\"", "network.share_parameters=true",
+       "network.activation=\"tanh\"", "target_update=\"hard\"", "hard_update_every=2"},
+  };
+  for (const auto& variant : variants) {
+    std::vector<std::string> sets{"network.hidden=[16,8]", "replay.capacity=64", "replay.warmup=8", "batch_size=8",
+                                  "learning_rate=0.01"};
+    sets.insert(sets.end(), variant.begin(), variant.end());
+    SCOPED_TRACE(fmt::format("{}", fmt::join(variant, " ")));
+    std::vector<std::string> native_sets = sets;
+    native_sets.push_back("network.backend=\"native\"");
+    auto torch_learner = make_dqn_learner(spec, DqnConfig::from_params(dqn_params(sets)), context_with_seed(7));
+    auto native_learner = make_dqn_learner(spec, DqnConfig::from_params(dqn_params(native_sets)), context_with_seed(7));
+    fill_with_transitions(*torch_learner, spec, 40, 12);
+    fill_with_transitions(*native_learner, spec, 40, 12);
+    for (int update = 0; update < 4; ++update) {
+      const Stats a = torch_learner->update();
+      const Stats b = native_learner->update();
+      for (const char* key : {"loss", "q_mean", "td_abs_mean", "grad_norm"})
+        EXPECT_NEAR(a.at(key), b.at(key), 1e-4 * std::max(1.0, std::abs(a.at(key)))) << key << " at update " << update;
+    }
+    const std::vector<torch::Tensor> torch_parameters = online_parameters(*torch_learner);
+    const std::vector<torch::Tensor> native_parameters = online_parameters(*native_learner);
+    ASSERT_EQ(torch_parameters.size(), native_parameters.size());
+    for (std::size_t i = 0; i < torch_parameters.size(); ++i) {
+      EXPECT_TRUE(torch::allclose(torch_parameters[i], native_parameters[i], 1e-4, 1e-5)) << "parameter " << i;
+      EXPECT_TRUE(torch::allclose(torch_parameters[i].grad(), native_parameters[i].grad(), 1e-3, 1e-5))
+          << "gradient of parameter " << i;
+    }
+    // Each backend's checkpoint loads into the other (one format).
+    BinaryWriter torch_bytes, native_bytes;
+    torch_learner->save(torch_bytes);
+    native_learner->save(native_bytes);
+    auto native_from_torch = make_dqn_learner(spec, DqnConfig::from_params(dqn_params(native_sets)), context_with_seed(1));
+    auto torch_from_native = make_dqn_learner(spec, DqnConfig::from_params(dqn_params(sets)), context_with_seed(1));
+    BinaryReader torch_in(torch_bytes.bytes(), "torch"), native_in(native_bytes.bytes(), "native");
+    native_from_torch->load(torch_in);
+    torch_from_native->load(native_in);
+    Rng rng(3);
+    for (int probe = 0; probe < 20; ++probe) {
+      std::vector<float> observations(spec.num_agents * spec.obs_dim);
+      for (auto& x : observations) x = static_cast<float>(rng.uniform(-1.0, 1.0));
+      std::vector<std::uint8_t> masks(spec.num_agents * spec.num_actions, 1);
+      masks[probe % masks.size()] = 0;
+      const std::vector<float> rewards(spec.num_agents, 0.0f);
+      StepView view;
+      view.observations = observations;
+      view.action_masks = masks;
+      view.rewards = rewards;
+      std::vector<int> from_torch(spec.num_agents), from_native(spec.num_agents), loaded(spec.num_agents);
+      torch_learner->act(view, ActMode::Greedy, rng, from_torch);
+      native_learner->act(view, ActMode::Greedy, rng, from_native);
+      native_from_torch->act(view, ActMode::Greedy, rng, loaded);
+      EXPECT_EQ(from_torch, from_native) << "probe " << probe;
+      EXPECT_EQ(from_torch, loaded) << "probe " << probe;
+    }
+    const Stats continued_torch = torch_learner->update();
+    const Stats continued_native = native_from_torch->update();
+    EXPECT_NEAR(continued_torch.at("loss"), continued_native.at("loss"), 1e-4 * std::max(1.0, continued_torch.at("loss")));
+    const Stats continued_other = torch_from_native->update();
+    EXPECT_TRUE(std::isfinite(continued_other.at("loss")));
+  }
+}
+
+TEST(DqnLearner, NativeBackendRefusesADeviceOtherThanTheCpu) {
+  try {
+    DqnConfig::from_params(dqn_params({"network.backend=\"native\"", "device=\"auto\""}));
+    FAIL() << "native on device auto was accepted";
+  } catch (const Error& error) {
+    EXPECT_THAT(error.what(), testing::HasSubstr("network.backend"));
+    EXPECT_THAT(error.what(), testing::HasSubstr("device = \"cpu\""));
+  }
 }
 
 TEST(DqnLearner, CheckpointRoundTripRestoresEverything) {

@@ -1,0 +1,97 @@
+#pragma once
+// A torch-free batched MLP for the CPU: forward and backward passes of M independent MLPs on raw
+// float arrays, each layer one call of the BLAS's sgemm per member, and a fused Adam step.
+//
+// Why: libtorch spends microseconds of dispatch, allocation and autograd bookkeeping on every
+// operation. For the small networks of a reinforcement-learning update (two 128-wide layers,
+// batch 64) that overhead, not the arithmetic, is the update's cost. Here an update is a fixed
+// sequence of sgemm calls into buffers allocated once, with the elementwise work (bias,
+// activation, its derivative) done in plain loops.
+//
+// The layout is BatchedMlp's, so the same memory serves both: for layer l with in_l inputs and
+// out_l outputs, the weights are [M, in_l, out_l] and the biases [M, out_l] ([M, 1, out_l] in
+// BatchedMlp), row-major. tests/nn/test_native_mlp.cc checks outputs and gradients against
+// libtorch's autograd on the same parameters.
+
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "framework/nn/mlp_shape.h"
+
+namespace marl::nn {
+
+// Row-major single-precision matrix product through the BLAS (sgemm):
+// c[rows x cols] = op(a)[rows x inner] * op(b)[inner x cols] + beta * c, where op transposes
+// when asked; lda, ldb and ldc are the row strides of a, b and c as stored.
+void gemm(bool transpose_a, bool transpose_b, int rows, int cols, int inner, const float* a, int lda, const float* b,
+          int ldb, float beta, float* c, int ldc);
+
+// Where the parameters (or their gradients) of M batched MLPs are: one pointer per layer to the
+// weights [M, in, out] and one to the biases [M, out].
+struct MlpTensors {
+  std::vector<float*> weights;
+  std::vector<float*> biases;
+};
+
+// Every layer's output of one forward pass, kept for the backward pass, and the backward pass's
+// scratch. Sized on first use and reused: an update allocates nothing once warm.
+struct MlpWorkspace {
+  std::vector<std::vector<float>> outputs;  // per layer: [M, rows, out], after the activation
+  std::vector<float> gradient, next_gradient;
+  int rows = 0;
+};
+
+class NativeBatchedMlp {
+ public:
+  NativeBatchedMlp(int members, MlpShape shape, Activation activation);
+
+  int members() const { return members_; }
+  const MlpShape& shape() const { return shape_; }
+  int num_layers() const { return static_cast<int>(widths_.size()) - 1; }
+  int width(int layer_boundary) const { return widths_.at(static_cast<std::size_t>(layer_boundary)); }
+
+  // input [M, rows, in] -> the output layer's values [M, rows, out] (a pointer into workspace).
+  // Every layer's output stays in the workspace for backward().
+  const float* forward(const MlpTensors& parameters, const float* input, int rows, MlpWorkspace& workspace) const;
+
+  // The gradients of a loss with respect to every parameter, written (not accumulated) into
+  // `gradients`, for the first `rows` rows of each member of the latest forward() on `input`
+  // (rows <= the forward's rows: a forward over [s; s'] serves a loss on s alone).
+  // grad_output [M, rows, out] is dLoss/dOutput for those rows.
+  void backward(const MlpTensors& parameters, const float* input, int rows, const MlpWorkspace& workspace,
+                std::span<const float> grad_output, const MlpTensors& gradients) const;
+
+  // Each member's L2 norm over all its layers (of the gradients, when given gradients), summed
+  // in double.
+  std::vector<double> member_norms(const MlpTensors& tensors) const;
+  // Multiplies member m's values by scales[m] (per-network gradient clipping).
+  void scale_members(const MlpTensors& tensors, std::span<const float> scales) const;
+  // target <- target + tau * (online - target), every parameter (a soft target update).
+  void soft_update(const MlpTensors& target, const MlpTensors& online, float tau) const;
+
+  // Floats in one member's layer-l weights (in * out) and biases (out).
+  std::int64_t weight_size(int layer) const;
+  std::int64_t bias_size(int layer) const { return width(layer + 1); }
+
+ private:
+  int members_;
+  MlpShape shape_;
+  Activation activation_;
+  std::vector<int> widths_;
+};
+
+// Adam (Kingma and Ba), as torch::optim::Adam computes it with no weight decay and no amsgrad:
+//   m <- beta1 m + (1 - beta1) g,  v <- beta2 v + (1 - beta2) g^2,
+//   p <- p - lr / (1 - beta1^t) * m / (sqrt(v) / sqrt(1 - beta2^t) + eps),
+// over one contiguous array of parameters, `step` being t after this step (>= 1).
+struct AdamHyperparameters {
+  double learning_rate = 1e-3;
+  double beta1 = 0.9;
+  double beta2 = 0.999;
+  double eps = 1e-8;
+};
+void adam_step(std::span<float> parameters, std::span<const float> gradients, std::span<float> first_moment,
+               std::span<float> second_moment, std::int64_t step, const AdamHyperparameters& hyper);
+
+}  // namespace marl::nn
