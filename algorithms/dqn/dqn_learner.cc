@@ -95,7 +95,8 @@ void DqnLearner<TargetRule, Sampler>::act(const StepView& view, ActMode mode, Rn
   if (any_greedy && native_) {
     const float* input = view.observations.data();
     if (config_.share_parameters) {
-      write_network_input(input, 1, 0, 1, act_input_);
+      act_input_.resize(network_input_size(1, 1));
+      write_network_input(input, 1, 0, 1, act_input_.data());
       input = act_input_.data();
     }
     q_host = native_->forward(nn::native_parameters(*online_), input, config_.share_parameters ? agents : 1,
@@ -253,15 +254,21 @@ std::size_t DqnLearner<TargetRule, Sampler>::network_row(int agent, int sample, 
 }
 
 template <typename TargetRule, typename Sampler>
+std::size_t DqnLearner<TargetRule, Sampler>::network_input_size(int batch, int blocks) const {
+  const int agents = spec_.num_agents;
+  const int width = spec_.obs_dim + (config_.share_parameters ? agents : 0);
+  return static_cast<std::size_t>(agents) * blocks * batch * width;
+}
+
+template <typename TargetRule, typename Sampler>
 void DqnLearner<TargetRule, Sampler>::write_network_input(const float* observations, int batch, int block, int blocks,
-                                                          std::vector<float>& input) const {
+                                                          float* input) const {
   const int agents = spec_.num_agents, obs_dim = spec_.obs_dim;
   const int width = obs_dim + (config_.share_parameters ? agents : 0);
-  input.resize(static_cast<std::size_t>(agents) * blocks * batch * width);
   for (int agent = 0; agent < agents; ++agent) {
     for (int sample = 0; sample < batch; ++sample) {
       const float* source = observations + (static_cast<std::size_t>(agent) * batch + sample) * obs_dim;
-      float* row = input.data() + network_row(agent, sample, block, blocks, batch) * width;
+      float* row = input + network_row(agent, sample, block, blocks, batch) * width;
       std::copy(source, source + obs_dim, row);
       if (config_.share_parameters) {
         std::fill(row + obs_dim, row + width, 0.0f);
@@ -280,17 +287,21 @@ Stats DqnLearner<TargetRule, Sampler>::native_update() {
   // One online pass over [s; s'] when the target rule needs Q_online(s') (Double DQN), and one
   // target pass over s'. A member's rows are a block per input, so backward() takes block 0.
   constexpr int kBlocks = TargetRule::kUsesOnlineNext ? 2 : 1;
-  write_network_input(batch_.observations.data(), batch, 0, kBlocks, online_input_);
-  if constexpr (kBlocks == 2) write_network_input(batch_.next_observations.data(), batch, 1, kBlocks, online_input_);
-  const float* target_input = batch_.next_observations.data();
+  online_input_.resize(network_input_size(batch, kBlocks));
+  write_network_input(batch_.observations.data(), batch, 0, kBlocks, online_input_.data());
+  if constexpr (kBlocks == 2)
+    write_network_input(batch_.next_observations.data(), batch, 1, kBlocks, online_input_.data());
+  const float* target_input = batch_.next_observations.data();  // already the layout of per-agent networks
   if (config_.share_parameters) {
-    write_network_input(batch_.next_observations.data(), batch, 0, 1, target_input_);
+    target_input_.resize(network_input_size(batch, 1));
+    write_network_input(batch_.next_observations.data(), batch, 0, 1, target_input_.data());
     target_input = target_input_.data();
   }
   const int block_rows = config_.share_parameters ? agents * batch : batch;  // rows per member and block
   const nn::MlpTensors online = nn::native_parameters(*online_);
   const float* q_online = native_->forward(online, online_input_.data(), kBlocks * block_rows, online_workspace_);
-  const float* q_target = native_->forward(nn::native_parameters(*target_), target_input, block_rows, target_workspace_);
+  const float* q_target =
+      native_->forward(nn::native_parameters(*target_), target_input, block_rows, target_workspace_);
 
   grad_output_.assign(transitions * num_actions, 0.0f);
   q_taken_.resize(transitions);

@@ -88,7 +88,9 @@ class DqnLearner final : public Learner {
   // Observations [agents, batch, obs] as network input rows, block `block` of `blocks` (an
   // online pass over [s; s'] has two): per-agent networks take agent m's rows in member m, a
   // shared network takes every agent's rows in its one member with the one-hot id appended.
-  void write_network_input(const float* observations, int batch, int block, int blocks, std::vector<float>& input) const;
+  // `input` holds network_input_size(batch, blocks) floats.
+  void write_network_input(const float* observations, int batch, int block, int blocks, float* input) const;
+  std::size_t network_input_size(int batch, int blocks) const;
   // The output row of (agent, sample) in block `block` of such an input.
   std::size_t network_row(int agent, int sample, int block, int blocks, int batch) const;
   // PER: the minibatch's new priorities from its TD errors [agents, batch].

@@ -5,6 +5,7 @@
 #include <link.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -25,6 +26,7 @@
 #include "framework/train/statistics.h"
 #include "framework/experiments/sweep.h"
 #include "framework/experiments/sweep_mpi.h"  // declarations only; defined when built with MPI
+#include "framework/train/population.h"
 #include "framework/train/trainer.h"
 
 namespace marl::cli {
@@ -141,10 +143,43 @@ const CommandRegistrar list_command({"list", "list scenarios, algorithms and pre
     };
   }});
 
+// marl train --seeds: the runs of a population (framework/train/population.h), then one line per run.
+int train_population_command(const std::string& config, const std::vector<std::string>& sets, const std::string& seed_list,
+                             const std::string& out, bool resume, std::int64_t stop_after) {
+  PopulationOptions options;
+  options.root = out;
+  options.resume = resume;
+  options.stop_after_episodes = stop_after;
+  const auto started = std::chrono::steady_clock::now();
+  const std::vector<PopulationRun> runs = train_population(config, sets, parse_seed_list(seed_list), options);
+  const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  int failed = 0;
+  for (const PopulationRun& run : runs) {
+    if (!run.error.empty()) {
+      ++failed;
+      std::printf("seed %llu: FAILED: %s\n", static_cast<unsigned long long>(run.seed), run.error.c_str());
+      continue;
+    }
+    std::string evaluation;
+    const fs::path summary_path = run.run_dir / "summary.json";
+    if (run.outcome.finished && fs::exists(summary_path)) {
+      const auto summary = nlohmann::json::parse(read_text_file(summary_path));
+      if (summary["final_eval"].contains("return"))
+        evaluation = fmt::format(", final greedy return {:.4g}", summary["final_eval"]["return"]["mean"].get<double>());
+    }
+    std::printf("seed %llu: %s (%lld episodes%s%s)\n", static_cast<unsigned long long>(run.seed),
+                run.run_dir.string().c_str(), static_cast<long long>(run.outcome.episodes_done),
+                run.outcome.finished ? "" : ", stopped early; --resume continues", evaluation.c_str());
+  }
+  std::printf("%zu runs in %.1f s; marl compare <run folders> sets them side by side\n", runs.size(), wall_s);
+  if (failed > 0) throw Error(fmt::format("{} of {} runs of the population failed (above)", failed, runs.size()));
+  return 0;
+}
+
 const CommandRegistrar train_command({"train", "train a learner on a scenario from a TOML config",
   [](CLI::App& command) -> std::function<int()> {
     struct Options {
-      std::string config, out;
+      std::string config, out, seeds;
       std::vector<std::string> sets;
       bool resume = false;
       std::int64_t stop_after = -1;
@@ -155,8 +190,12 @@ const CommandRegistrar train_command({"train", "train a learner on a scenario fr
     command.add_option("--out", o->out, "run folder (default: <run.out_dir>/<run.name>)");
     command.add_flag("--resume", o->resume, "continue the run in the run folder from its last checkpoint");
     command.add_option("--stop-after", o->stop_after, "stop (resumably) after this many episodes in this invocation");
+    command.add_option("--seeds", o->seeds,
+                       "train one run per seed in this process (e.g. 1-8 or 1,3,5): run folders <out>/seed_<S>, "
+                       "each what --set run.seed=S --out <out>/seed_<S> would write");
     return [o] {
       warn_if_reference_blas();
+      if (!o->seeds.empty()) return train_population_command(o->config, o->sets, o->seeds, o->out, o->resume, o->stop_after);
       Experiment experiment = load_experiment(o->config, o->sets);
       TrainOptions options;
       options.run_dir = o->out;

@@ -1,4 +1,5 @@
 #include "framework/experiments/sweep.h"
+#include "framework/nn/threads.h"
 
 #include <fcntl.h>
 #include <sched.h>
@@ -203,12 +204,6 @@ SweepPlan plan_sweep(const Sweep& sweep) {
   return plan;
 }
 
-int usable_cores() {
-  cpu_set_t set;
-  CPU_ZERO(&set);
-  if (::sched_getaffinity(0, sizeof(set), &set) == 0 && CPU_COUNT(&set) > 0) return CPU_COUNT(&set);
-  return static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-}
 
 namespace {
 
@@ -283,7 +278,7 @@ int non_negative_environment_number(const char* name) {
 
 SweepRunPool::SweepRunPool(const Sweep& sweep, const SweepOptions& options) : sweep_(sweep), options_(options) {
   jobs_ = std::max(1, options.jobs);
-  const int cores = options.cores > 0 ? options.cores : usable_cores();
+  const int cores = options.cores > 0 ? options.cores : nn::usable_cores();
   threads_ = std::max(1, cores / jobs_);
 }
 

@@ -132,9 +132,6 @@ class SweepRunPool {
 // Records a task's end in `outcome` and prints it ("rank R: " in front when `rank` >= 0).
 void note_task_result(SweepOutcome& outcome, const Sweep& sweep, const SweepTaskResult& result, int rank = -1);
 
-// The cores this process may run on (its CPU affinity mask).
-int usable_cores();
-
 // The number of processes the MPI launcher started (OMPI_COMM_WORLD_SIZE from OpenMPI's
 // mpirun, PMI_SIZE from MPICH's and Slurm's), 1 outside one; and this process's rank among them.
 int mpi_ranks_from_environment();

@@ -7,6 +7,10 @@
 #include <torch/torch.h>
 
 #include <malloc.h>
+#include <sched.h>
+
+#include <algorithm>
+#include <thread>
 
 #include <cmath>
 #include <limits>
@@ -41,6 +45,13 @@ void set_torch_threads(int threads) {
 }
 
 int torch_threads() { return at::get_num_threads(); }
+
+int usable_cores() {
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  if (::sched_getaffinity(0, sizeof(set), &set) == 0 && CPU_COUNT(&set) > 0) return CPU_COUNT(&set);
+  return static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+}
 
 bool tune_malloc_for_tensors() {
   // Setting M_MMAP_THRESHOLD also turns off glibc's dynamic threshold adjustment.

@@ -14,6 +14,9 @@ void set_torch_threads(int threads);
 // The current number of intra-op threads.
 int torch_threads();
 
+// The cores this process may run on (its CPU affinity; the hardware's threads if unknown).
+int usable_cores();
+
 // Makes glibc's malloc keep freed tensor memory for reuse instead of returning it to the OS.
 // By default glibc serves blocks above its mmap threshold (128 KiB at start) with mmap and
 // unmaps them on free, so every temporary of a training step (a [4, 256, 128] float

@@ -122,14 +122,15 @@ Trainer::Trainer(Experiment experiment, TrainOptions options) : state_(std::make
   s.options = std::move(options);
   s.run_dir = s.options.run_dir.empty() ? fs::path(s.experiment.out_root) / s.experiment.run_name : s.options.run_dir;
   const Experiment& e = s.experiment;
-  nn::set_torch_threads(e.trainer.threads);
+  const int threads = s.options.compute_threads.value_or(e.trainer.threads);
+  nn::set_torch_threads(threads);
 
   s.train_env = e.scenario->make(e.scenario_params, e.seed);
   s.eval_env = e.scenario->make(e.scenario_params, e.seed);
   LearnerContext context;
   context.seed = derive_seed(e.seed, 0x1EA4);
   context.total_episodes = e.trainer.episodes;
-  context.threads = e.trainer.threads;
+  context.threads = threads;
   s.learner = make_learner(*e.algorithm, s.train_env->spec(), e.algo_params, context);
   s.explore_rng.seed(derive_seed(e.seed, 0xE8B1));
   s.evaluations = std::make_unique<EvaluationLog>(static_cast<std::size_t>(s.eval_env->spec().horizon));
@@ -183,8 +184,8 @@ TrainOutcome Trainer::run() {
   State& s = *state_;
   const Experiment& e = s.experiment;
   const TrainerSettings& settings = e.trainer;
-  ProgressDisplay display(e.run_name, settings.episodes, s.progress.episodes_done, settings.progress,
-                          settings.progress_interval_s);
+  ProgressDisplay display(e.run_name, settings.episodes, s.progress.episodes_done,
+                          s.options.quiet ? "none" : settings.progress, settings.progress_interval_s);
   auto segment_start = std::chrono::steady_clock::now();
   const double wall_before = s.progress.wall_s;
   auto wall_now = [&] {

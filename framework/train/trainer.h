@@ -36,6 +36,11 @@ struct TrainOptions {
   bool resume = false;
   // Stop after this many episodes in this invocation (tests of resume; -1: no limit).
   std::int64_t stop_after_episodes = -1;
+  // No progress display (the runs of a population report together).
+  bool quiet = false;
+  // Compute threads of this run's own work instead of trainer.threads (a population's runs use
+  // one each: the runs themselves are the parallelism). Not part of the experiment.
+  std::optional<int> compute_threads;
 };
 
 struct TrainOutcome {

@@ -67,6 +67,28 @@ TEST(Cli, TrainWritesARunFolderAndEvalReadsIt) {
   EXPECT_THAT(again.output, HasSubstr("already holds a run"));
 }
 
+// `marl train --seeds`: one run folder per seed, a line per run, a failing run named with its
+// seed and a non-zero exit; a bad seed list is refused before anything trains.
+TEST(Cli, TrainWithSeedsWritesOneRunFolderPerSeed) {
+  TempDir dir;
+  const std::string root = (dir.path() / "population").string();
+  const Result train = run_marl("train configs/matrix_game/climbing.toml --set trainer.episodes=50 --seeds 2,5 --out " + root);
+  ASSERT_EQ(train.exit_code, 0) << train.output;
+  EXPECT_THAT(train.output, HasSubstr("seed 2: " + root + "/seed_2 (50 episodes"));
+  EXPECT_THAT(train.output, HasSubstr("seed 5: " + root + "/seed_5 (50 episodes"));
+  EXPECT_THAT(train.output, HasSubstr("2 runs in"));
+  EXPECT_THAT(read_text_file(std::filesystem::path(root) / "seed_5" / "config.toml"), HasSubstr("seed = 5"));
+  const Result again = run_marl("train configs/matrix_game/climbing.toml --set trainer.episodes=50 --seeds 5-6 --out " + root);
+  EXPECT_EQ(again.exit_code, 1);
+  EXPECT_THAT(again.output, HasSubstr("seed 5: FAILED:"));
+  EXPECT_THAT(again.output, HasSubstr("1 of 2 runs of the population failed"));
+  EXPECT_TRUE(std::filesystem::exists(std::filesystem::path(root) / "seed_6" / "summary.json"));
+  const Result bad = run_marl("train configs/matrix_game/climbing.toml --seeds 3-1 --out " + root + "_bad");
+  EXPECT_EQ(bad.exit_code, 1);
+  EXPECT_THAT(bad.output, HasSubstr("--seeds '3-1': the range '3-1' runs backwards"));
+  EXPECT_FALSE(std::filesystem::exists(root + "_bad"));
+}
+
 // `marl compare` pools runs into an interval only when they differ in nothing but their seed:
 // two seeds of one method share a column, a run with another payoff is not pooled with them.
 TEST(Cli, CompareBandsOnlyRunsThatDifferInTheirSeed) {

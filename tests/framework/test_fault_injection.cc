@@ -37,6 +37,7 @@ namespace {
 
 namespace fs = std::filesystem;
 using marl::testing::TempDir;
+using marl::testing::without_wall_clock;
 
 constexpr const char* kConfig = "configs/tests/fault_injection_dqn.toml";
 
@@ -173,19 +174,6 @@ void expect_only_complete_files(const fs::path& run_dir, const std::string& when
   if (fs::exists(run_dir / "config.toml")) {
     EXPECT_NO_THROW(config::load_config_file((run_dir / "config.toml").string())) << when;
   }
-}
-
-// A CSV without its wall-clock column, which differs between runs by nature.
-std::string without_wall_clock(const fs::path& path) {
-  const TableFile table = TableFile::read_all(path);
-  std::string out;
-  for (const auto& row : table.rows()) {
-    for (const auto& column : table.columns())
-      if (column != "wall_s")
-        if (auto found = row.find(column); found != row.end()) out += column + "=" + found->second + ",";
-    out += "\n";
-  }
-  return out;
 }
 
 // A checkpoint's payload as comparable bytes: the trainer's wall-clock field zeroed, the final

@@ -9,6 +9,7 @@
 #include <unistd.h>
 
 #include "framework/core/error.h"
+#include "framework/train/table_file.h"
 
 namespace marl::testing {
 
@@ -45,6 +46,19 @@ std::string error_of(Body&& body) {
   }
   ADD_FAILURE() << "expected a marl::Error";
   return "";
+}
+
+// A CSV without its wall-clock column, which differs between runs by nature.
+inline std::string without_wall_clock(const std::filesystem::path& path) {
+  const TableFile table = TableFile::read_all(path);
+  std::string out;
+  for (const auto& row : table.rows()) {
+    for (const auto& column : table.columns())
+      if (column != "wall_s")
+        if (auto found = row.find(column); found != row.end()) out += column + "=" + found->second + ",";
+    out += "\n";
+  }
+  return out;
 }
 
 }  // namespace marl::testing

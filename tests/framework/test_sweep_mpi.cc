@@ -371,8 +371,10 @@ TEST(SweepMpi, AKilledRankLosesNoFinishedRun) {
   if (!sweep_mpi_available()) GTEST_SKIP() << "marl is built without MPI support (the previous test checks its refusal)";
   TempDir dir;
   const fs::path out = dir.path() / "out";
-  // The random learner on two games, 4 runs of about 0.5 s each.
-  const auto file = dir.write("s.toml", tiny_sweep(out, 4000, {"configs/matrix_game/climbing.toml", "configs/matrix_game/penalty.toml"}));
+  // The random learner on two games, 4 runs of about 1 s each: long enough that the kill below
+  // lands while a run is unfinished also when the test machine is busy (with 0.5 s runs, all
+  // four once finished before it under a loaded parallel test run).
+  const auto file = dir.write("s.toml", tiny_sweep(out, 8000, {"configs/matrix_game/climbing.toml", "configs/matrix_game/penalty.toml"}));
   const Sweep sweep = load_sweep(file.string());
   const pid_t launcher = spawn(mpirun_command(*mpirun, file, 2), dir.path() / "out.txt");
   // Once a run has finished and rank 1 is training one, kill rank 1 (a child of mpirun).

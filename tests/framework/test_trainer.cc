@@ -24,6 +24,7 @@ namespace fs = std::filesystem;
 using ::testing::HasSubstr;
 using marl::testing::error_of;
 using marl::testing::TempDir;
+using marl::testing::without_wall_clock;
 
 // A noisy repeated climbing game: rewards depend on the environment seed and the actions on the
 // exploration stream, so any slip in seeding or resume shows up in the numbers.
@@ -31,31 +32,6 @@ std::string noisy_config(int episodes) {
   return "[run]\nseed = 3\n[trainer]\nepisodes = " + std::to_string(episodes) +
          "\neval_every = 50\neval_episodes = 4\ncheckpoint_every = 50\nprogress = \"none\"\n"
          "[scenario]\nname = \"matrix_game\"\nsteps = 5\nnoise_std = 1.0\n[algo]\nname = \"random\"\n";
-}
-
-// A CSV without its wall-clock column, which differs between runs by nature.
-std::string without_wall_clock(const fs::path& path) {
-  const TableFile table = TableFile::read(path, 0);
-  std::istringstream in(read_text_file(path));
-  std::string line, out;
-  std::getline(in, line);
-  std::vector<std::string> header;
-  {
-    std::stringstream fields(line);
-    std::string field;
-    while (std::getline(fields, field, ',')) header.push_back(field);
-  }
-  const auto wall = std::find(header.begin(), header.end(), "wall_s") - header.begin();
-  in.clear();
-  in.str(read_text_file(path));
-  while (std::getline(in, line)) {
-    std::stringstream fields(line);
-    std::string field;
-    for (long i = 0; std::getline(fields, field, ','); ++i)
-      if (i != wall) out += field + ",";
-    out += "\n";
-  }
-  return out;
 }
 
 TEST(Trainer, WritesCompleteRunFolder) {

@@ -1,0 +1,127 @@
+#!/usr/bin/env bash
+# The learner-speed figures of docs/performance.md, measured side by side in one run on this
+# machine, into docs/results/performance/ (or DIR), then the doc's tables regenerated from them:
+#   dqn_update.json      BM_DqnUpdate* (torch and native backends) and BM_TorchMatmul1024, the
+#                        matmul limit of the same libtorch and BLAS, 1 and 2 threads, 3 repetitions
+#   training_phase_P.json  BM_TrainingPhaseUavbs2x256Prioritized* (uavbs N = 40, [256, 256],
+#                        batch 256, one update per step), both backends, 1 and 2 threads, under
+#                        OMP_WAIT_POLICY P = passive and active
+#   peer_P_threads_N.json  the plain PyTorch peer of the training phase (benchmarks/python_peer/)
+#   population.json      wall seconds of proposed_cpu: one run per backend, and 8 seeds in one
+#                        process (marl train --seeds 1-8) and as 8 separate processes, 2 at a time
+#   wait_policy.json     2-thread updates under PASSIVE, GOMP_SPINCOUNT=10000 and ACTIVE, with
+#                        the other core idle and busy (a shell loop)
+#
+# Usage: scripts/benchmark_learner.sh [--out DIR] [--skip-peer] [--only wait_policy]
+# Needs a build with benchmarks (scripts/build.sh -DMARL_BUILD_BENCHMARKS=ON); about 15 minutes
+# on two cores. Run it on an otherwise idle machine: every figure is a wall-clock time.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-PASSIVE}"
+
+out=docs/results/performance
+skip_peer=0
+only=""
+while (($#)); do
+  case $1 in
+    --out) out=$2; shift 2 ;;
+    --skip-peer) skip_peer=1; shift ;;
+    --only) only=$2; shift 2 ;;
+    -h | --help) sed -n '2,16p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    *) echo "benchmark_learner.sh: unknown argument '$1' (allowed: --out DIR, --skip-peer, --only wait_policy)" >&2; exit 2 ;;
+  esac
+done
+bench=build/benchmarks/dqn/marl_dqn_bench
+[[ -x $bench && -x build/marl ]] || { echo "benchmark_learner.sh: build first: scripts/build.sh -DMARL_BUILD_BENCHMARKS=ON" >&2; exit 1; }
+mkdir -p "$out"
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+
+wait_policy() {
+  local filter='BM_DqnUpdate(CpuPreset2x128Batch64Prioritized|Cpu2x256Prioritized).*/2/'
+  local name setting busy
+  for busy in idle busy; do
+    for setting in OMP_WAIT_POLICY=PASSIVE GOMP_SPINCOUNT=10000 OMP_WAIT_POLICY=ACTIVE; do
+      name="${setting}_${busy}"
+      echo "== 2-thread updates, $setting, other core $busy"
+      local spinner=""
+      if [[ $busy == busy ]]; then
+        bash -c 'while :; do :; done' &
+        spinner=$!
+      fi
+      env -u OMP_WAIT_POLICY "$setting" "$bench" --benchmark_filter="$filter" --benchmark_repetitions=3 \
+        --benchmark_report_aggregates_only=true --benchmark_out="$tmp/wait_$name.json" --benchmark_out_format=json
+      [[ -z $spinner ]] || kill "$spinner"
+    done
+  done
+  python3 - "$tmp" <<'EOF2'
+import json, pathlib, sys
+tmp = pathlib.Path(sys.argv[1])
+merged = {path.stem[len("wait_"):]: json.loads(path.read_text()) for path in sorted(tmp.glob("wait_*.json"))}
+(tmp / "wait_policy.json").write_text(json.dumps(merged, indent=1))
+for path in tmp.glob("wait_*.json"):
+    if path.name != "wait_policy.json":
+        path.unlink()
+EOF2
+}
+
+if [[ $only == wait_policy ]]; then
+  wait_policy
+  cp "$tmp/wait_policy.json" "$out"/
+  python3 scripts/performance_tables.py "$out" --write docs/performance.md
+  exit 0
+elif [[ -n $only ]]; then
+  echo "benchmark_learner.sh: --only takes wait_policy" >&2
+  exit 2
+fi
+
+echo "== updates against the matmul limit"
+"$bench" --benchmark_filter='BM_DqnUpdate(CpuPreset2x128|Cpu2x256Prioritized|Paper4x1024Prioritized)|BM_TorchMatmul1024' \
+  --benchmark_repetitions=3 --benchmark_report_aggregates_only=true \
+  --benchmark_out="$tmp/dqn_update.json" --benchmark_out_format=json
+# The training phase on both sides under both OpenMP wait policies: PASSIVE (what marl and the
+# scripts set) sleeps idle threads, which this kind of machine is slow to wake; ACTIVE spins.
+for policy in PASSIVE ACTIVE; do
+  lower=$(echo "$policy" | tr 'A-Z' 'a-z')
+  echo "== the training phase, OMP_WAIT_POLICY=$policy"
+  OMP_WAIT_POLICY=$policy "$bench" --benchmark_filter='BM_TrainingPhaseUavbs2x256Prioritized' \
+    --benchmark_out="$tmp/training_phase_$lower.json" --benchmark_out_format=json
+  if ((!skip_peer)); then
+    mkdir -p "$tmp/peer_$lower"
+    OMP_WAIT_POLICY=$policy scripts/python_peer_benchmark.sh --json-dir "$tmp/peer_$lower" 1 2
+    for file in "$tmp/peer_$lower"/*.json; do name=$(basename "$file"); mv "$file" "$tmp/peer_${lower}_${name#peer_}"; done
+  fi
+done
+
+wait_policy
+
+echo "== a population of proposed_cpu runs"
+python3 - "$tmp/population.json" <<'EOF'
+import json, subprocess, sys, tempfile, time
+
+def timed(command):
+    started = time.monotonic()
+    subprocess.run(command, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return time.monotonic() - started
+
+preset = "configs/uavbs/proposed_cpu.toml"
+native = ["--set", 'algo.network.backend="native"']
+results = {}
+with tempfile.TemporaryDirectory() as scratch:
+    results["one_run_torch_s"] = timed(["build/marl", "train", preset, "--out", f"{scratch}/torch"])
+    results["one_run_native_s"] = timed(["build/marl", "train", preset, *native, "--out", f"{scratch}/native"])
+    results["population_8_native_s"] = timed(["build/marl", "train", preset, *native, "--seeds", "1-8",
+                                              "--out", f"{scratch}/population"])
+    results["separate_8_native_2_at_a_time_s"] = timed(
+        ["bash", "-c", f"printf '%s\\n' {' '.join(str(s) for s in range(1, 9))} | xargs -P2 -I{{}} "
+                       f"build/marl train {preset} --set 'algo.network.backend=\"native\"' --set run.seed={{}} "
+                       f"--out {scratch}/separate/seed_{{}} > /dev/null"])
+for key, value in results.items():
+    print(f"{key} = {value:.1f}")
+json.dump(results, open(sys.argv[1], "w"), indent=2)
+EOF
+
+rmdir "$tmp"/peer_* 2>/dev/null || true
+cp "$tmp"/*.json "$out"/
+python3 scripts/performance_tables.py "$out" --write docs/performance.md
+echo "benchmark_learner.sh: results in $out, tables in docs/performance.md"

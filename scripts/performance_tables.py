@@ -1,0 +1,143 @@
+#!/usr/bin/env python3
+"""The tables of docs/performance.md from the result files of scripts/benchmark_learner.sh.
+
+Usage: scripts/performance_tables.py RESULTS_DIR [--write DOC]
+
+Prints the Markdown tables; with --write, replaces the text between the markers
+<!-- performance-tables:begin --> and <!-- performance-tables:end --> of DOC with them.
+"""
+
+import argparse
+import json
+import pathlib
+import re
+import sys
+
+BEGIN, END = "<!-- performance-tables:begin -->", "<!-- performance-tables:end -->"
+
+
+def load(path):
+    if not path.exists():
+        sys.exit(f"performance_tables.py: {path} is missing (run scripts/benchmark_learner.sh)")
+    return json.loads(path.read_text())
+
+
+def medians(benchmark_file):
+    """name -> the benchmark entry of its median (or of its only run)."""
+    result = {}
+    for entry in benchmark_file["benchmarks"]:
+        name = entry.get("run_name", entry["name"])
+        if entry.get("aggregate_name") == "median" or "aggregate_name" not in entry:
+            result.setdefault(name, entry)
+            if entry.get("aggregate_name") == "median":
+                result[name] = entry
+    return result
+
+
+def milliseconds(entry):
+    scale = {"ns": 1e-6, "us": 1e-3, "ms": 1.0, "s": 1e3}[entry["time_unit"]]
+    return entry["real_time"] * scale
+
+
+def find(entries, prefix, threads):
+    for name, entry in entries.items():
+        if name.startswith(prefix + f"/{threads}/") or name == prefix + f"/{threads}":
+            return entry
+    sys.exit(f"performance_tables.py: no benchmark {prefix}/{threads} in the results")
+
+
+def update_table(results):
+    entries = medians(load(results / "dqn_update.json"))
+    rows = [
+        ("cpu preset: [128, 128], batch 64, PER", "BM_DqnUpdateCpuPreset2x128Batch64Prioritized"),
+        ("[256, 256], batch 256, PER", "BM_DqnUpdateCpu2x256Prioritized"),
+        ("paper: [1024] x 4, batch 256, PER", "BM_DqnUpdatePaper4x1024Prioritized"),
+    ]
+    lines = ["| 4-agent Double DQN update | threads | torch backend | native backend | native speed-up | "
+             "native GFLOP/s | matmul limit GFLOP/s | limit / native |",
+             "|---|---|---|---|---|---|---|---|"]
+    for label, prefix in rows:
+        for threads in (1, 2):
+            torch_entry, native_entry = find(entries, prefix, threads), find(entries, prefix + "Native", threads)
+            limit = find(entries, "BM_TorchMatmul1024", threads)["GFLOP/s"]
+            torch_ms, native_ms = milliseconds(torch_entry), milliseconds(native_entry)
+            gflops = native_entry["GFLOP/s"]
+            lines.append(f"| {label} | {threads} | {torch_ms:.2f} ms | {native_ms:.2f} ms | {torch_ms / native_ms:.2f}x | "
+                         f"{gflops:.0f} | {limit:.0f} | {limit / gflops:.2f}x |")
+    return "\n".join(lines)
+
+
+def training_table(results):
+    lines = ["| OMP_WAIT_POLICY | threads | marl, torch backend | marl, native backend | Python peer | "
+             "peer / marl native |",
+             "|---|---|---|---|---|---|"]
+    for policy in ("passive", "active"):
+        entries = medians(load(results / f"training_phase_{policy}.json"))
+        for threads in (1, 2):
+            torch_s = find(entries, "BM_TrainingPhaseUavbs2x256Prioritized", threads)["s_per_1000_env_steps"]
+            native_s = find(entries, "BM_TrainingPhaseUavbs2x256PrioritizedNative", threads)["s_per_1000_env_steps"]
+            peer_path = results / f"peer_{policy}_threads_{threads}.json"
+            peer = load(peer_path)["s_per_1000_env_steps"] if peer_path.exists() else None
+            peer_text = f"{peer:.1f} s" if peer is not None else "not run"
+            ratio = f"{peer / native_s:.2f}x" if peer is not None else ""
+            lines.append(f"| {policy.upper()} | {threads} | {torch_s:.1f} s | {native_s:.1f} s | {peer_text} | {ratio} |")
+    return "\n".join(lines)
+
+
+def population_table(results):
+    p = load(results / "population.json")
+    one_torch, one_native = p["one_run_torch_s"], p["one_run_native_s"]
+    rows = [
+        ("one run, torch backend (the preset as committed)", one_torch),
+        ("one run, native backend", one_native),
+        ("8 seeds in one process: marl train --seeds 1-8, native", p["population_8_native_s"]),
+        ("8 seeds as separate processes, 2 at a time, native", p["separate_8_native_2_at_a_time_s"]),
+    ]
+    lines = ["| proposed_cpu (300 episodes each) | wall s | / one torch run | / one native run |", "|---|---|---|---|"]
+    for label, seconds in rows:
+        lines.append(f"| {label} | {seconds:.1f} | {seconds / one_torch:.2f}x | {seconds / one_native:.2f}x |")
+    return "\n".join(lines)
+
+
+def wait_policy_table(results):
+    runs = load(results / "wait_policy.json")
+    settings = ["OMP_WAIT_POLICY=PASSIVE", "GOMP_SPINCOUNT=10000", "OMP_WAIT_POLICY=ACTIVE"]
+    rows = [("cpu preset, torch", "BM_DqnUpdateCpuPreset2x128Batch64Prioritized"),
+            ("cpu preset, native", "BM_DqnUpdateCpuPreset2x128Batch64PrioritizedNative"),
+            ("[256, 256], torch", "BM_DqnUpdateCpu2x256Prioritized"),
+            ("[256, 256], native", "BM_DqnUpdateCpu2x256PrioritizedNative")]
+    header = " | ".join(f"{setting.split('=')[1] if 'POLICY' in setting else setting}, other core {busy}"
+                        for busy in ("idle", "busy") for setting in settings)
+    lines = [f"| 2-thread update | {header} |", "|---" * 7 + "|"]
+    for label, prefix in rows:
+        cells = []
+        for busy in ("idle", "busy"):
+            for setting in settings:
+                entries = medians(runs[f"{setting}_{busy}"])
+                cells.append(f"{milliseconds(find(entries, prefix, 2)):.2f} ms")
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("results", type=pathlib.Path)
+    parser.add_argument("--write", type=pathlib.Path, metavar="DOC")
+    args = parser.parse_args()
+    machine = load(args.results / "dqn_update.json")["context"]
+    header = (f"Measured {machine['date'][:10]} on {machine['num_cpus']} CPUs at {machine['mhz_per_cpu']} MHz "
+              f"(`{args.results}`).")
+    tables = "\n\n".join([header, update_table(args.results), training_table(args.results),
+                          population_table(args.results), wait_policy_table(args.results)])
+    if not args.write:
+        print(tables)
+        return
+    text = args.write.read_text()
+    pattern = re.compile(re.escape(BEGIN) + ".*?" + re.escape(END), re.S)
+    if not pattern.search(text):
+        sys.exit(f"performance_tables.py: {args.write} has no {BEGIN} ... {END} markers")
+    args.write.write_text(pattern.sub(lambda _: f"{BEGIN}\n{tables}\n{END}", text))
+
+
+if __name__ == "__main__":
+    main()
