@@ -298,10 +298,11 @@ Stats DqnLearner<TargetRule, Sampler>::native_update() {
     target_input = target_input_.data();
   }
   const int block_rows = config_.share_parameters ? agents * batch : batch;  // rows per member and block
-  const nn::MlpTensors online = nn::native_parameters(*online_);
-  const float* q_online = native_->forward(online, online_input_.data(), kBlocks * block_rows, online_workspace_);
-  const float* q_target =
-      native_->forward(nn::native_parameters(*target_), target_input, block_rows, target_workspace_);
+  const nn::MlpTensors online = nn::native_parameters(*online_), target = nn::native_parameters(*target_);
+  native_->forward_pair(online, online_input_.data(), kBlocks * block_rows, online_workspace_, target, target_input,
+                        block_rows, target_workspace_);
+  const float* q_online = online_workspace_.outputs.back().data();
+  const float* q_target = target_workspace_.outputs.back().data();
 
   grad_output_.assign(transitions * num_actions, 0.0f);
   q_taken_.resize(transitions);
@@ -358,9 +359,9 @@ Stats DqnLearner<TargetRule, Sampler>::native_update() {
   }
 
   const nn::MlpTensors gradients = nn::native_gradients(*online_);
-  native_->backward(online, online_input_.data(), block_rows, online_workspace_, grad_output_, gradients);
+  std::vector<double> member_norms(static_cast<std::size_t>(members_));
+  native_->backward(online, online_input_.data(), block_rows, online_workspace_, grad_output_, gradients, member_norms);
   // Each member's gradient norm over all its layers (what clipping and the guard use).
-  const std::vector<double> member_norms = native_->member_norms(gradients);
   std::vector<float> norms(member_norms.begin(), member_norms.end());
   double norm_sum = 0.0;
   for (const float norm : norms) norm_sum += norm;
@@ -372,18 +373,19 @@ Stats DqnLearner<TargetRule, Sampler>::native_update() {
     report_update_fault(as_tensor(q_taken_, {agents, batch}), as_tensor(targets_, {agents, batch}),
                         as_tensor(agent_losses_, {agents}), as_tensor(norms, {members_}), loss_value);
   }
+  std::vector<float> scales;
   if (config_.grad_clip_norm > 0) {
-    std::vector<float> scales(norms.size());
+    scales.resize(norms.size());
     for (std::size_t member = 0; member < norms.size(); ++member)
       scales[member] = std::min(1.0f, static_cast<float>(config_.grad_clip_norm) / (norms[member] + 1e-6f));
-    native_->scale_members(gradients, scales);
   }
-  nn::native_adam_step(*optimizer_);
+  // Clipping, Adam and the soft target update, member by member in one parallel region.
+  nn::AdamHyperparameters hyper;
+  const std::vector<nn::AdamSlot> adam = nn::native_adam_slots(*optimizer_, hyper);
+  native_->finish_update(scales, gradients, adam, hyper, config_.soft_target_update ? &target : nullptr, online,
+                         static_cast<float>(config_.tau));
   ++updates_;
-  if (config_.soft_target_update)
-    native_->soft_update(nn::native_parameters(*target_), online, static_cast<float>(config_.tau));
-  else if (updates_ % config_.hard_update_every == 0)
-    nn::hard_copy(*target_, *online_);
+  if (!config_.soft_target_update && updates_ % config_.hard_update_every == 0) nn::hard_copy(*target_, *online_);
 
   update_priorities(td_.data());
   double q_sum = 0.0, td_abs_sum = 0.0;

@@ -163,39 +163,70 @@ std::int64_t NativeBatchedMlp::weight_size(int layer) const {
   return static_cast<std::int64_t>(width(layer)) * width(layer + 1);
 }
 
-const float* NativeBatchedMlp::forward(const MlpTensors& parameters, const float* input, int rows,
-                                       MlpWorkspace& workspace) const {
-  const int layers = num_layers();
+namespace {
+
+// Sizes the workspace of a forward pass over `rows` rows per member.
+void prepare_forward(const NativeBatchedMlp& net, const MlpTensors& parameters, int rows, MlpWorkspace& workspace) {
+  const int layers = net.num_layers();
   if (static_cast<int>(parameters.weights.size()) != layers || static_cast<int>(parameters.biases.size()) != layers)
     throw Error(fmt::format("NativeBatchedMlp: {} layers, given parameters for {}", layers, parameters.weights.size()));
   workspace.outputs.resize(static_cast<std::size_t>(layers));
   workspace.rows = rows;
   for (int layer = 0; layer < layers; ++layer) {
-    const std::size_t size = static_cast<std::size_t>(members_) * rows * width(layer + 1);
+    const std::size_t size = static_cast<std::size_t>(net.members()) * rows * net.width(layer + 1);
     if (workspace.outputs[layer].size() < size) workspace.outputs[layer].resize(size);
   }
+}
+
+}  // namespace
+
+void NativeBatchedMlp::forward_member(const MlpTensors& parameters, const float* input, int rows,
+                                      MlpWorkspace& workspace, int member) const {
+  const int layers = num_layers();
+  const float* x = input + static_cast<std::size_t>(member) * rows * width(0);
+  for (int layer = 0; layer < layers; ++layer) {
+    const int in = width(layer), out = width(layer + 1);
+    float* y = workspace.outputs[layer].data() + static_cast<std::size_t>(member) * rows * out;
+    const float* bias = parameters.biases[layer] + static_cast<std::size_t>(member) * out;
+    // y <- x W, then the bias and the activation in one pass over y.
+    gemm(false, false, rows, out, in, x, in, parameters.weights[layer] + member * weight_size(layer), out, 0.0f, y, out);
+    add_bias_and_activate(y, bias, rows, out, activation_, /*activate=*/layer + 1 < layers);
+    x = y;
+  }
+}
+
+const float* NativeBatchedMlp::forward(const MlpTensors& parameters, const float* input, int rows,
+                                       MlpWorkspace& workspace) const {
+  prepare_forward(*this, parameters, rows, workspace);
   // Members are independent: with several threads each runs on its own (the BLAS sees it is
   // inside a parallel region and stays single-threaded), which uses the cores far better than
   // threading each small matrix product. Small passes (acting) stay on the calling thread.
 #pragma omp parallel for schedule(static) if (members_ > 1 && rows >= kParallelRows)
-  for (int member = 0; member < members_; ++member) {
-    const float* x = input + static_cast<std::size_t>(member) * rows * width(0);
-    for (int layer = 0; layer < layers; ++layer) {
-      const int in = width(layer), out = width(layer + 1);
-      float* y = workspace.outputs[layer].data() + static_cast<std::size_t>(member) * rows * out;
-      const float* bias = parameters.biases[layer] + static_cast<std::size_t>(member) * out;
-      // y <- x W, then the bias and the activation in one pass over y.
-      gemm(false, false, rows, out, in, x, in, parameters.weights[layer] + member * weight_size(layer), out, 0.0f, y, out);
-      add_bias_and_activate(y, bias, rows, out, activation_, /*activate=*/layer + 1 < layers);
-      x = y;
-    }
-  }
+  for (int member = 0; member < members_; ++member) forward_member(parameters, input, rows, workspace, member);
   return workspace.outputs.back().data();
+}
+
+void NativeBatchedMlp::forward_pair(const MlpTensors& first_parameters, const float* first_input, int first_rows,
+                                    MlpWorkspace& first_workspace, const MlpTensors& second_parameters,
+                                    const float* second_input, int second_rows, MlpWorkspace& second_workspace) const {
+  prepare_forward(*this, first_parameters, first_rows, first_workspace);
+  prepare_forward(*this, second_parameters, second_rows, second_workspace);
+  // The passes may differ in size (an online pass over [s; s'] against a target pass over s'):
+  // threads take the next member as they finish, the larger pass's first.
+  const int tasks = 2 * members_;
+  const bool first_larger = first_rows >= second_rows;
+#pragma omp parallel for schedule(dynamic, 1) if (std::min(first_rows, second_rows) >= kParallelRows)
+  for (int task = 0; task < tasks; ++task) {
+    const bool first = (task < members_) == first_larger;
+    const int member = task % members_;
+    if (first) forward_member(first_parameters, first_input, first_rows, first_workspace, member);
+    else forward_member(second_parameters, second_input, second_rows, second_workspace, member);
+  }
 }
 
 void NativeBatchedMlp::backward(const MlpTensors& parameters, const float* input, int rows,
                                 const MlpWorkspace& workspace, std::span<const float> grad_output,
-                                const MlpTensors& gradients) const {
+                                const MlpTensors& gradients, std::span<double> member_norms) const {
   const int layers = num_layers();
   const int forward_rows = workspace.rows;
   if (rows > forward_rows || static_cast<int>(workspace.outputs.size()) != layers)
@@ -205,6 +236,8 @@ void NativeBatchedMlp::backward(const MlpTensors& parameters, const float* input
   if (grad_output.size() != static_cast<std::size_t>(members_) * output_size)
     throw Error(fmt::format("NativeBatchedMlp: grad_output has {} values, expected {}", grad_output.size(),
                             static_cast<std::size_t>(members_) * output_size));
+  if (!member_norms.empty() && member_norms.size() != static_cast<std::size_t>(members_))
+    throw Error(fmt::format("NativeBatchedMlp: {} norms for {} members", member_norms.size(), members_));
   int widest = 0;
   for (const int width : widths_) widest = std::max(widest, width);
   // The workspace's scratch is logically part of this pass, not of the cached forward; each
@@ -232,42 +265,44 @@ void NativeBatchedMlp::backward(const MlpTensors& parameters, const float* input
       multiply_by_derivative(next, x, static_cast<std::size_t>(rows) * in, activation_);
       std::swap(g, next);
     }
-  }
-}
-
-std::vector<double> NativeBatchedMlp::member_norms(const MlpTensors& tensors) const {
-  std::vector<double> norms(static_cast<std::size_t>(members_), 0.0);
-#pragma omp parallel for schedule(static) if (members_ > 1)
-  for (int member = 0; member < members_; ++member) {
-    double squared = 0.0;
-    for (int layer = 0; layer < num_layers(); ++layer) {
-      squared += sum_of_squares(tensors.weights[layer] + member * weight_size(layer), weight_size(layer));
-      squared += sum_of_squares(tensors.biases[layer] + member * bias_size(layer), bias_size(layer));
+    if (!member_norms.empty()) {
+      double squared = 0.0;
+      for (int layer = 0; layer < layers; ++layer) {
+        squared += sum_of_squares(gradients.weights[layer] + member * weight_size(layer), weight_size(layer));
+        squared += sum_of_squares(gradients.biases[layer] + member * bias_size(layer), bias_size(layer));
+      }
+      member_norms[member] = std::sqrt(squared);
     }
-    norms[member] = std::sqrt(squared);
   }
-  return norms;
 }
 
-void NativeBatchedMlp::scale_members(const MlpTensors& tensors, std::span<const float> scales) const {
-  if (scales.size() != static_cast<std::size_t>(members_))
+void NativeBatchedMlp::finish_update(std::span<const float> scales, const MlpTensors& gradients,
+                                     std::span<const AdamSlot> adam, const AdamHyperparameters& hyper,
+                                     const MlpTensors* target, const MlpTensors& online, float tau) const {
+  if (!scales.empty() && scales.size() != static_cast<std::size_t>(members_))
     throw Error(fmt::format("NativeBatchedMlp: {} scales for {} members", scales.size(), members_));
+  // Nothing may throw inside the parallel region: check what adam_step would refuse first.
+  for (const AdamSlot& slot : adam)
+    if (slot.step < 1 || slot.member_size < 0)
+      throw Error(fmt::format("NativeBatchedMlp: an Adam slot with step {} and {} floats per member", slot.step,
+                              slot.member_size));
 #pragma omp parallel for schedule(static) if (members_ > 1)
   for (int member = 0; member < members_; ++member) {
-    for (int layer = 0; layer < num_layers(); ++layer) {
-      scale_values(tensors.weights[layer] + member * weight_size(layer), weight_size(layer), scales[member]);
-      scale_values(tensors.biases[layer] + member * bias_size(layer), bias_size(layer), scales[member]);
+    for (int layer = 0; layer < num_layers() && !scales.empty(); ++layer) {
+      scale_values(gradients.weights[layer] + member * weight_size(layer), weight_size(layer), scales[member]);
+      scale_values(gradients.biases[layer] + member * bias_size(layer), bias_size(layer), scales[member]);
     }
-  }
-}
-
-void NativeBatchedMlp::soft_update(const MlpTensors& target, const MlpTensors& online, float tau) const {
-#pragma omp parallel for schedule(static) if (members_ > 1)
-  for (int member = 0; member < members_; ++member) {
-    for (int layer = 0; layer < num_layers(); ++layer) {
-      lerp_values(target.weights[layer] + member * weight_size(layer), online.weights[layer] + member * weight_size(layer),
+    for (const AdamSlot& slot : adam) {
+      const std::int64_t offset = member * slot.member_size;
+      const auto count = static_cast<std::size_t>(slot.member_size);
+      adam_step(std::span<float>(slot.values + offset, count), std::span<const float>(slot.gradients + offset, count),
+                std::span<float>(slot.first_moment + offset, count), std::span<float>(slot.second_moment + offset, count),
+                slot.step, hyper);
+    }
+    for (int layer = 0; layer < num_layers() && target != nullptr; ++layer) {
+      lerp_values(target->weights[layer] + member * weight_size(layer), online.weights[layer] + member * weight_size(layer),
                   weight_size(layer), tau);
-      lerp_values(target.biases[layer] + member * bias_size(layer), online.biases[layer] + member * bias_size(layer),
+      lerp_values(target->biases[layer] + member * bias_size(layer), online.biases[layer] + member * bias_size(layer),
                   bias_size(layer), tau);
     }
   }

@@ -42,6 +42,20 @@ struct MlpWorkspace {
   int rows = 0;
 };
 
+struct AdamHyperparameters;
+
+// One tensor of parameters an Adam optimiser steps, member-major ([M, ...]), with its gradients
+// and moments, and the step this update takes (made by nn::native_adam_slots, torch_modules.h).
+struct AdamSlot {
+  float* values = nullptr;
+  const float* gradients = nullptr;
+  float* first_moment = nullptr;
+  float* second_moment = nullptr;
+  std::int64_t size = 0;         // floats in all
+  std::int64_t member_size = 0;  // floats per member
+  std::int64_t step = 1;         // t of this step (>= 1)
+};
+
 class NativeBatchedMlp {
  public:
   NativeBatchedMlp(int members, MlpShape shape, Activation activation);
@@ -54,27 +68,38 @@ class NativeBatchedMlp {
   // input [M, rows, in] -> the output layer's values [M, rows, out] (a pointer into workspace).
   // Every layer's output stays in the workspace for backward().
   const float* forward(const MlpTensors& parameters, const float* input, int rows, MlpWorkspace& workspace) const;
+  // Two forward passes of networks of this shape (an update's online and target network) in one
+  // parallel region: each wake-up of the thread pool costs tens of microseconds.
+  void forward_pair(const MlpTensors& first_parameters, const float* first_input, int first_rows,
+                    MlpWorkspace& first_workspace, const MlpTensors& second_parameters, const float* second_input,
+                    int second_rows, MlpWorkspace& second_workspace) const;
 
   // The gradients of a loss with respect to every parameter, written (not accumulated) into
   // `gradients`, for the first `rows` rows of each member of the latest forward() on `input`
   // (rows <= the forward's rows: a forward over [s; s'] serves a loss on s alone).
   // grad_output [M, rows, out] is dLoss/dOutput for those rows.
+  // With `member_norms` (M values) it also gives each member's gradient L2 norm over all its
+  // layers, summed in double while the gradients are still in cache.
   void backward(const MlpTensors& parameters, const float* input, int rows, const MlpWorkspace& workspace,
-                std::span<const float> grad_output, const MlpTensors& gradients) const;
+                std::span<const float> grad_output, const MlpTensors& gradients,
+                std::span<double> member_norms = {}) const;
 
-  // Each member's L2 norm over all its layers (of the gradients, when given gradients), summed
-  // in double.
-  std::vector<double> member_norms(const MlpTensors& tensors) const;
-  // Multiplies member m's values by scales[m] (per-network gradient clipping).
-  void scale_members(const MlpTensors& tensors, std::span<const float> scales) const;
-  // target <- target + tau * (online - target), every parameter (a soft target update).
-  void soft_update(const MlpTensors& target, const MlpTensors& online, float tau) const;
+  // The rest of an update, member by member in one parallel region: member m's gradients times
+  // scales[m] (per-network clipping; empty: none), the Adam step of member m's part of every
+  // slot, and, with a target, target <- target + tau * (online - target) for member m.
+  void finish_update(std::span<const float> scales, const MlpTensors& gradients, std::span<const AdamSlot> adam,
+                     const AdamHyperparameters& hyper, const MlpTensors* target, const MlpTensors& online,
+                     float tau) const;
 
   // Floats in one member's layer-l weights (in * out) and biases (out).
   std::int64_t weight_size(int layer) const;
   std::int64_t bias_size(int layer) const { return width(layer + 1); }
 
  private:
+  // Member `member`'s layers, one after the other, into the (sized) workspace.
+  void forward_member(const MlpTensors& parameters, const float* input, int rows, MlpWorkspace& workspace,
+                      int member) const;
+
   int members_;
   MlpShape shape_;
   Activation activation_;

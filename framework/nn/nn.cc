@@ -403,34 +403,48 @@ auto optimizer_state_key(const torch::Tensor& parameter) {
 
 }  // namespace
 
-void native_adam_step(torch::optim::Adam& optimizer) {
-  for (auto& group : optimizer.param_groups()) {
-    const auto& options = static_cast<const torch::optim::AdamOptions&>(group.options());
-    if (options.weight_decay() != 0.0 || options.amsgrad())
-      throw Error("native_adam_step: weight decay and amsgrad are not implemented");
-    const AdamHyperparameters hyper{.learning_rate = options.lr(),
-                                    .beta1 = std::get<0>(options.betas()),
-                                    .beta2 = std::get<1>(options.betas()),
-                                    .eps = options.eps()};
-    for (torch::Tensor& parameter : group.params()) {
-      if (!parameter.grad().defined()) continue;
-      auto& slot = optimizer.state()[optimizer_state_key(parameter)];
-      if (!slot) {
-        auto state = std::make_unique<torch::optim::AdamParamState>();
-        state->step(0);
-        state->exp_avg(torch::zeros_like(parameter, torch::MemoryFormat::Preserve));
-        state->exp_avg_sq(torch::zeros_like(parameter, torch::MemoryFormat::Preserve));
-        slot = std::move(state);
-      }
-      auto& state = static_cast<torch::optim::AdamParamState&>(*slot);
-      state.step(state.step() + 1);
-      const auto count = static_cast<std::size_t>(parameter.numel());
-      const auto span_of = [&](const torch::Tensor& tensor, const char* what) {
-        return std::span<float>(native_pointer(tensor, what), count);
-      };
-      adam_step(span_of(parameter, "parameters"), span_of(parameter.grad(), "gradients"),
-                span_of(state.exp_avg(), "Adam moments"), span_of(state.exp_avg_sq(), "Adam moments"), state.step(), hyper);
+std::vector<AdamSlot> native_adam_slots(torch::optim::Adam& optimizer, AdamHyperparameters& hyper) {
+  if (optimizer.param_groups().size() != 1) throw Error("native_adam_slots: one parameter group is supported");
+  auto& group = optimizer.param_groups().front();
+  const auto& options = static_cast<const torch::optim::AdamOptions&>(group.options());
+  if (options.weight_decay() != 0.0 || options.amsgrad())
+    throw Error("native Adam: weight decay and amsgrad are not implemented");
+  hyper = AdamHyperparameters{.learning_rate = options.lr(),
+                              .beta1 = std::get<0>(options.betas()),
+                              .beta2 = std::get<1>(options.betas()),
+                              .eps = options.eps()};
+  std::vector<AdamSlot> slots;
+  for (torch::Tensor& parameter : group.params()) {
+    if (!parameter.grad().defined()) continue;
+    auto& entry = optimizer.state()[optimizer_state_key(parameter)];
+    if (!entry) {
+      auto state = std::make_unique<torch::optim::AdamParamState>();
+      state->step(0);
+      state->exp_avg(torch::zeros_like(parameter, torch::MemoryFormat::Preserve));
+      state->exp_avg_sq(torch::zeros_like(parameter, torch::MemoryFormat::Preserve));
+      entry = std::move(state);
     }
+    auto& state = static_cast<torch::optim::AdamParamState&>(*entry);
+    state.step(state.step() + 1);
+    AdamSlot slot;
+    slot.values = native_pointer(parameter, "parameters");
+    slot.gradients = native_pointer(parameter.grad(), "gradients");
+    slot.first_moment = native_pointer(state.exp_avg(), "Adam moments");
+    slot.second_moment = native_pointer(state.exp_avg_sq(), "Adam moments");
+    slot.size = parameter.numel();
+    slot.member_size = parameter.dim() > 0 && parameter.size(0) > 0 ? parameter.numel() / parameter.size(0) : slot.size;
+    slot.step = state.step();
+    slots.push_back(slot);
+  }
+  return slots;
+}
+
+void native_adam_step(torch::optim::Adam& optimizer) {
+  AdamHyperparameters hyper;
+  for (const AdamSlot& slot : native_adam_slots(optimizer, hyper)) {
+    const auto count = static_cast<std::size_t>(slot.size);
+    adam_step(std::span<float>(slot.values, count), std::span<const float>(slot.gradients, count),
+              std::span<float>(slot.first_moment, count), std::span<float>(slot.second_moment, count), slot.step, hyper);
   }
 }
 

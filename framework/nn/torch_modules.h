@@ -121,6 +121,11 @@ torch::Device resolve_device(const std::string& device);
 // creates them, so save_optimizer_bytes and a later optimizer.step() carry on from it. CPU
 // float parameters only; weight decay and amsgrad are refused (marl::Error).
 void native_adam_step(torch::optim::Adam& optimizer);
+// The same preparation for code that steps the parameters itself (NativeBatchedMlp::finish_update,
+// member by member): each parameter's state is created if missing and its step count advanced,
+// and the slots say where values, gradients and moments are (member_size: numel / size(0)).
+// `hyper` receives the optimiser's options (one parameter group; marl::Error otherwise).
+std::vector<AdamSlot> native_adam_slots(torch::optim::Adam& optimizer, AdamHyperparameters& hyper);
 
 std::vector<std::uint8_t> save_optimizer_bytes(const torch::optim::Optimizer& optimizer);
 void load_optimizer_bytes(torch::optim::Optimizer& optimizer, std::span<const std::uint8_t> bytes);

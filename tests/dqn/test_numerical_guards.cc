@@ -110,6 +110,22 @@ TEST_F(DqnGuards, AnOverflowingLossStopsTrainingAndKeepsTheLastGoodCheckpoint) {
   for (const auto& result : evaluate(*env, *learner, 1000, 2)) EXPECT_TRUE(std::isfinite(result.return_mean));
 }
 
+// The native backend (network.backend = "native", its own loss and gradient code) guards its
+// updates the same way: the overflowing loss is named, with its agent, before any step.
+TEST_F(DqnGuards, TheNativeBackendNamesTheOverflowingLossToo) {
+  TempDir dir;
+  const auto config = dir.write("dqn.toml", dqn_config("huge_reward", 7, 3, "network.backend = \"native\"\n"));
+  const fs::path run = dir.path() / "run";
+  const auto seen = train_until_fault(config, run);
+  ASSERT_TRUE(seen) << "training finished although agent 1 got a reward of 3e38 in episode 7";
+  EXPECT_EQ(seen->fault.where, "update");
+  EXPECT_EQ(seen->fault.quantity, "loss");
+  EXPECT_EQ(seen->fault.agent, 1);
+  EXPECT_FALSE(std::isfinite(seen->fault.values.at("agent_loss")));
+  EXPECT_TRUE(fs::exists(run / "failure.json"));
+  EXPECT_FALSE(fs::exists(run / "summary.json"));
+}
+
 TEST_F(DqnGuards, ANanRewardIsCaughtWhenObservedAtItsExactStep) {
   TempDir dir;
   const auto config = dir.write("dqn.toml", dqn_config("nan_reward", 7, 3));

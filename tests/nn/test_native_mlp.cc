@@ -92,13 +92,20 @@ TEST(NativeMlp, GradientsEqualTorchAutogradOnTheLeadingRowsOfAForward) {
       bias_grads.push_back(torch::full_like(net->bias(layer), 7.0f));
     }
     const std::vector<float> upstream_values = values_of(upstream);
+    std::vector<double> norms(3);
     native.backward(parameters_of(net), input.data_ptr<float>(), 8, workspace, upstream_values,
-                    views_of(weight_grads, bias_grads));
+                    views_of(weight_grads, bias_grads), norms);
+    torch::Tensor squared = torch::zeros({3}, torch::kDouble);
     for (int layer = 0; layer < net->num_layers(); ++layer) {
       const std::string what = fmt::format("{} layer {}", activation_name(activation), layer);
       expect_near_relative(values_of(weight_grads[layer]), net->weight(layer).grad(), what + " weight");
       expect_near_relative(values_of(bias_grads[layer]), net->bias(layer).grad(), what + " bias");
+      squared += net->weight(layer).grad().to(torch::kDouble).pow(2).sum({1, 2});
+      squared += net->bias(layer).grad().to(torch::kDouble).pow(2).sum({1, 2});
     }
+    // Each member's gradient norm over all its layers, as clipping uses it.
+    for (int member = 0; member < 3; ++member)
+      EXPECT_NEAR(norms[member], std::sqrt(squared[member].item<double>()), 1e-5 * norms[member]) << member;
   }
 }
 
