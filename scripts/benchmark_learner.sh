@@ -27,7 +27,7 @@ while (($#)); do
     --out) out=$2; shift 2 ;;
     --skip-peer) skip_peer=1; shift ;;
     --only) only=$2; shift 2 ;;
-    -h | --help) sed -n '2,16p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h | --help) sed -n '2,17p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "benchmark_learner.sh: unknown argument '$1' (allowed: --out DIR, --skip-peer, --only wait_policy)" >&2; exit 2 ;;
   esac
 done
