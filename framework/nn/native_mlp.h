@@ -42,7 +42,16 @@ struct MlpWorkspace {
   int rows = 0;
 };
 
-struct AdamHyperparameters;
+// Adam (Kingma and Ba), as torch::optim::Adam computes it with no weight decay and no amsgrad:
+//   m <- beta1 m + (1 - beta1) g,  v <- beta2 v + (1 - beta2) g^2,
+//   p <- p - lr / (1 - beta1^t) * m / (sqrt(v) / sqrt(1 - beta2^t) + eps),
+// over one contiguous array of parameters, `step` being t after this step (>= 1).
+struct AdamHyperparameters {
+  double learning_rate = 1e-3;
+  double beta1 = 0.9;
+  double beta2 = 0.999;
+  double eps = 1e-8;
+};
 
 // One tensor of parameters an Adam optimiser steps, member-major ([M, ...]), with its gradients
 // and moments, and the step this update takes (made by nn::native_adam_slots, torch_modules.h).
@@ -106,16 +115,7 @@ class NativeBatchedMlp {
   std::vector<int> widths_;
 };
 
-// Adam (Kingma and Ba), as torch::optim::Adam computes it with no weight decay and no amsgrad:
-//   m <- beta1 m + (1 - beta1) g,  v <- beta2 v + (1 - beta2) g^2,
-//   p <- p - lr / (1 - beta1^t) * m / (sqrt(v) / sqrt(1 - beta2^t) + eps),
-// over one contiguous array of parameters, `step` being t after this step (>= 1).
-struct AdamHyperparameters {
-  double learning_rate = 1e-3;
-  double beta1 = 0.9;
-  double beta2 = 0.999;
-  double eps = 1e-8;
-};
+// One Adam step (AdamHyperparameters above) over one contiguous array.
 void adam_step(std::span<float> parameters, std::span<const float> gradients, std::span<float> first_moment,
                std::span<float> second_moment, std::int64_t step, const AdamHyperparameters& hyper);
 
