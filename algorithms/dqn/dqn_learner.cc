@@ -359,10 +359,11 @@ Stats DqnLearner<TargetRule, Sampler>::native_update() {
   }
 
   const nn::MlpTensors gradients = nn::native_gradients(*online_);
-  std::vector<double> member_norms(static_cast<std::size_t>(members_));
-  native_->backward(online, online_input_.data(), block_rows, online_workspace_, grad_output_, gradients, member_norms);
+  member_norms_.resize(static_cast<std::size_t>(members_));
+  native_->backward(online, online_input_.data(), block_rows, online_workspace_, grad_output_, gradients, member_norms_);
   // Each member's gradient norm over all its layers (what clipping and the guard use).
-  std::vector<float> norms(member_norms.begin(), member_norms.end());
+  std::vector<float>& norms = clip_scales_;  // the norms first, then (clipping) the scales in place
+  norms.assign(member_norms_.begin(), member_norms_.end());
   double norm_sum = 0.0;
   for (const float norm : norms) norm_sum += norm;
   const double grad_norm_mean = norm_sum / static_cast<double>(members_);
@@ -373,11 +374,10 @@ Stats DqnLearner<TargetRule, Sampler>::native_update() {
     report_update_fault(as_tensor(q_taken_, {agents, batch}), as_tensor(targets_, {agents, batch}),
                         as_tensor(agent_losses_, {agents}), as_tensor(norms, {members_}), loss_value);
   }
-  std::vector<float> scales;
+  std::span<const float> scales;  // empty: no clipping
   if (config_.grad_clip_norm > 0) {
-    scales.resize(norms.size());
-    for (std::size_t member = 0; member < norms.size(); ++member)
-      scales[member] = std::min(1.0f, static_cast<float>(config_.grad_clip_norm) / (norms[member] + 1e-6f));
+    for (float& norm : norms) norm = std::min(1.0f, static_cast<float>(config_.grad_clip_norm) / (norm + 1e-6f));
+    scales = norms;
   }
   // Clipping, Adam and the soft target update, member by member in one parallel region.
   nn::AdamHyperparameters hyper;

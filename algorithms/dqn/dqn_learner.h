@@ -120,6 +120,8 @@ class DqnLearner final : public Learner {
   nn::MlpWorkspace online_workspace_, target_workspace_, act_workspace_;
   std::vector<float> online_input_, target_input_, act_input_, grad_output_;
   std::vector<float> q_taken_, targets_, td_, agent_losses_;
+  std::vector<double> member_norms_;
+  std::vector<float> clip_scales_;
 };
 
 // Builds the learner for the configured target rule and sampler.

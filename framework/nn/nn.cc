@@ -408,7 +408,9 @@ std::vector<AdamSlot> native_adam_slots(torch::optim::Adam& optimizer, AdamHyper
   auto& group = optimizer.param_groups().front();
   const auto& options = static_cast<const torch::optim::AdamOptions&>(group.options());
   if (options.weight_decay() != 0.0 || options.amsgrad())
-    throw Error("native Adam: weight decay and amsgrad are not implemented");
+    throw Error("native Adam steps plain Adam (weight_decay = 0, amsgrad = false), the options every marl learner "
+                "builds its optimiser with; this optimiser has weight_decay = " + std::to_string(options.weight_decay()) +
+                ", amsgrad = " + (options.amsgrad() ? "true" : "false"));
   hyper = AdamHyperparameters{.learning_rate = options.lr(),
                               .beta1 = std::get<0>(options.betas()),
                               .beta2 = std::get<1>(options.betas()),

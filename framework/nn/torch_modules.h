@@ -119,7 +119,8 @@ torch::Device resolve_device(const std::string& device);
 // of libtorch's several passes and temporaries), on the gradients in each parameter's grad().
 // The moments and step counts are the optimiser's own state, created as torch::optim::Adam
 // creates them, so save_optimizer_bytes and a later optimizer.step() carry on from it. CPU
-// float parameters only; weight decay and amsgrad are refused (marl::Error).
+// float parameters only. Plain Adam only, which is what every learner builds: an optimiser with
+// weight decay or amsgrad is refused (marl::Error), rather than stepped as something else.
 void native_adam_step(torch::optim::Adam& optimizer);
 // The same preparation for code that steps the parameters itself (NativeBatchedMlp::finish_update,
 // member by member): each parameter's state is created if missing and its step count advanced,

@@ -48,6 +48,16 @@ void expect_near_relative(const std::vector<float>& actual, const torch::Tensor&
     ASSERT_NEAR(actual[i], reference[i], 2e-5f * scale) << what << " at " << i;
 }
 
+// Gradient buffers shaped like the network's parameters, every value `fill`.
+std::pair<std::vector<torch::Tensor>, std::vector<torch::Tensor>> gradient_buffers(BatchedMlp& net, float fill) {
+  std::vector<torch::Tensor> weights, biases;
+  for (int layer = 0; layer < net->num_layers(); ++layer) {
+    weights.push_back(torch::full_like(net->weight(layer), fill));
+    biases.push_back(torch::full_like(net->bias(layer), fill));
+  }
+  return {weights, biases};
+}
+
 BatchedMlpOptions options_for(Activation activation) {
   BatchedMlpOptions options;
   options.members = 3;
@@ -86,11 +96,7 @@ TEST(NativeMlp, GradientsEqualTorchAutogradOnTheLeadingRowsOfAForward) {
 
     MlpWorkspace workspace;
     native.forward(parameters_of(net), input.data_ptr<float>(), 16, workspace);
-    std::vector<torch::Tensor> weight_grads, bias_grads;
-    for (int layer = 0; layer < net->num_layers(); ++layer) {
-      weight_grads.push_back(torch::full_like(net->weight(layer), 7.0f));  // overwritten, not accumulated
-      bias_grads.push_back(torch::full_like(net->bias(layer), 7.0f));
-    }
+    auto [weight_grads, bias_grads] = gradient_buffers(net, 7.0f);  // overwritten, not accumulated
     const std::vector<float> upstream_values = values_of(upstream);
     std::vector<double> norms(3);
     native.backward(parameters_of(net), input.data_ptr<float>(), 8, workspace, upstream_values,
@@ -115,11 +121,7 @@ TEST(NativeMlp, RefusesABackwardOverMoreRowsThanTheForwardAndMisSizedGradients) 
   const torch::Tensor input = torch::zeros({3, 4, 9});
   MlpWorkspace workspace;
   native.forward(parameters_of(net), input.data_ptr<float>(), 4, workspace);
-  std::vector<torch::Tensor> weight_grads, bias_grads;
-  for (int layer = 0; layer < net->num_layers(); ++layer) {
-    weight_grads.push_back(torch::zeros_like(net->weight(layer)));
-    bias_grads.push_back(torch::zeros_like(net->bias(layer)));
-  }
+  auto [weight_grads, bias_grads] = gradient_buffers(net, 0.0f);
   const std::vector<float> upstream(3 * 6 * 5, 1.0f);
   EXPECT_THROW(native.backward(parameters_of(net), input.data_ptr<float>(), 6, workspace, upstream,
                                views_of(weight_grads, bias_grads)),
