@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "algorithms/dqn/epsilon_greedy.h"
 #include "framework/core/archive.h"
 #include "framework/core/error.h"
 #include "framework/core/registry.h"
@@ -57,13 +58,7 @@ Sampler DqnLearner<TargetRule, Sampler>::make_sampler() const {
 
 template <typename TargetRule, typename Sampler>
 torch::Tensor DqnLearner<TargetRule, Sampler>::q_values(const torch::Tensor& observations, bool target) {
-  nn::BatchedMlp& net = target ? target_ : online_;
-  if (!config_.share_parameters) return net->forward(observations);
-  // One shared network: append each agent's one-hot id and run all agents as one batch.
-  const auto agents = observations.size(0), batch = observations.size(1);
-  const torch::Tensor ids = torch::eye(agents, observations.options()).unsqueeze(1).expand({agents, batch, agents});
-  const torch::Tensor input = torch::cat({observations, ids}, -1).reshape({1, agents * batch, -1});
-  return net->forward(input).reshape({agents, batch, -1});
+  return nn::agent_network_forward(*(target ? target_ : online_), observations, config_.share_parameters);
 }
 
 template <typename TargetRule, typename Sampler>
@@ -73,23 +68,14 @@ double DqnLearner<TargetRule, Sampler>::epsilon() const {
 
 template <typename TargetRule, typename Sampler>
 double DqnLearner<TargetRule, Sampler>::beta() const {
-  const double progress = context_.total_episodes > 0
-                              ? std::min(1.0, static_cast<double>(episodes_) / static_cast<double>(context_.total_episodes))
-                              : 1.0;
-  return config_.beta_start + (config_.beta_end - config_.beta_start) * progress;
+  return annealed_beta(config_.beta_start, config_.beta_end, episodes_, context_.total_episodes);
 }
 
 template <typename TargetRule, typename Sampler>
 void DqnLearner<TargetRule, Sampler>::act(const StepView& view, ActMode mode, Rng& rng, std::span<int> actions) {
-  const int agents = spec_.num_agents, num_actions = spec_.num_actions;
+  const int agents = spec_.num_agents;
   // Decide first which agents explore, so that the network runs only when someone is greedy.
-  std::vector<char> explore(agents, 0);
-  bool any_greedy = false;
-  const double eps = mode == ActMode::Explore ? epsilon() : 0.0;
-  for (int agent = 0; agent < agents; ++agent) {
-    explore[agent] = eps > 0.0 && rng.uniform() < eps;
-    any_greedy |= !explore[agent];
-  }
+  const bool any_greedy = draw_explorers(agents, mode == ActMode::Explore ? epsilon() : 0.0, rng, explore_);
   torch::Tensor q;
   const float* q_host = nullptr;  // [agents, A]
   if (any_greedy && native_) {
@@ -107,35 +93,7 @@ void DqnLearner<TargetRule, Sampler>::act(const StepView& view, ActMode mode, Rn
     q = q_values(observations.to(device_)).to(torch::kCPU).contiguous();
     q_host = q.data_ptr<float>();
   }
-  for (int agent = 0; agent < agents; ++agent) {
-    const std::uint8_t* mask = view.mask(agent).data();
-    if (explore[agent]) {
-      legal_.clear();
-      for (int a = 0; a < num_actions; ++a)
-        if (mask[a]) legal_.push_back(a);
-      if (legal_.empty()) throw Error(fmt::format("{}: agent {} has no legal action at step {}", spec_.name, agent, view.step));
-      actions[agent] = legal_[rng.uniform_int(legal_.size())];
-      continue;
-    }
-    const float* values = q_host + static_cast<std::size_t>(agent) * num_actions;
-    int best = -1;
-    for (int a = 0; a < num_actions; ++a) {
-      if (!std::isfinite(values[a])) {
-        // Numerical guard: a NaN would make the comparison below pick an arbitrary action.
-        NumericalFault fault;
-        fault.quantity = "q_value";
-        fault.where = mode == ActMode::Greedy ? "greedy act" : "act";
-        fault.agent = agent;
-        if (mode == ActMode::Explore) fault.total_step = steps_ + 1;
-        fault.episode_step = view.step + 1;
-        fault.values[fmt::format("q[{}]", a)] = values[a];
-        throw NumericalError(fault);
-      }
-      if (mask[a] && (best < 0 || values[a] > values[best])) best = a;
-    }
-    if (best < 0) throw Error(fmt::format("{}: agent {} has no legal action at step {}", spec_.name, agent, view.step));
-    actions[agent] = best;
-  }
+  choose_epsilon_greedy(spec_, view, explore_, q_host, mode, steps_, rng, actions, legal_);
 }
 
 template <typename TargetRule, typename Sampler>

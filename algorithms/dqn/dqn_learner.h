@@ -115,6 +115,7 @@ class DqnLearner final : public Learner {
   SampledIndices indices_;
   ReplayBatch batch_;
   std::vector<int> legal_;
+  std::vector<char> explore_;
   // The native backend's kernels and buffers (allocated once, reused by every update).
   std::optional<nn::NativeBatchedMlp> native_;
   nn::MlpWorkspace online_workspace_, target_workspace_, act_workspace_;

@@ -156,6 +156,14 @@ float* native_pointer(const torch::Tensor& tensor, const char* what) {
 
 }  // namespace
 
+torch::Tensor agent_network_forward(BatchedMlpImpl& net, const torch::Tensor& observations, bool shared) {
+  if (!shared) return net.forward(observations);
+  const auto agents = observations.size(0), batch = observations.size(1);
+  const torch::Tensor ids = torch::eye(agents, observations.options()).unsqueeze(1).expand({agents, batch, agents});
+  const torch::Tensor input = torch::cat({observations, ids}, -1).reshape({1, agents * batch, -1});
+  return net.forward(input).reshape({agents, batch, -1});
+}
+
 MlpTensors native_parameters(BatchedMlpImpl& net) {
   MlpTensors views;
   for (int layer = 0; layer < net.num_layers(); ++layer) {

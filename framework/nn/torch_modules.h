@@ -56,6 +56,11 @@ class BatchedMlpImpl : public torch::nn::Cloneable<BatchedMlpImpl> {
 };
 TORCH_MODULE(BatchedMlp);
 
+// Per-agent outputs [M, B, out] of observations [M, B, in] (M agents): member m of a network of
+// M members takes agent m's rows; a one-member network shared by the agents takes all of them
+// in one batch, each row with the agent's one-hot id appended (input width in + M).
+torch::Tensor agent_network_forward(BatchedMlpImpl& net, const torch::Tensor& observations, bool shared);
+
 // The parameters of a CPU BatchedMlp as NativeBatchedMlp sees them (the same memory), and their
 // gradients (each parameter's grad(), allocated as zeros on first use), for code that computes
 // the network without libtorch's dispatch (native_mlp.h). marl::Error when the network is not a

@@ -17,6 +17,18 @@ const config::BoundSchema<MatrixGameConfig>& matrix_game_parameters() {
            "game)");
     s.bind("steps", &C::steps, "one-shot games per episode (the horizon)").range(1, 100000);
     s.bind("noise_std", &C::noise_std, "standard deviation of Gaussian noise added to each payoff").at_least(0);
+    s.bind("terminal", &C::terminal,
+           "the last step ends the episode in a terminal state (a finite game: no bootstrapping past it) instead of "
+           "the horizon truncating a repeated game");
+    static const config::BoundSchema<MatrixGameTable> table = [] {
+      config::BoundSchema<MatrixGameTable> t;
+      t.bind("payoff", &MatrixGameTable::payoff, "payoff[row][col] of this game");
+      return t;
+    }();
+    s.bind_table_list("other_games", &C::other_games, table,
+                      "more games ([[scenario.other_games]] payoff = ...): each episode then opens with a choice step, "
+                      "paid nothing, in which agent 0's action picks the game played for `steps` steps (0: payoff, k: "
+                      "the k-th other game); the QMIX paper's two-step game is configs/matrix_game/two_step.toml");
     return s;
   }();
   return bound;
@@ -29,29 +41,49 @@ const config::Schema& matrix_game_schema() {
 
 MatrixGameConfig MatrixGameConfig::from_params(const config::Params& params) {
   MatrixGameConfig config = matrix_game_parameters().make(params);
-  if (config.payoff.empty()) params.fail("payoff", "needs at least one row");
-  for (const auto& row : config.payoff)
-    if (row.size() != config.payoff.front().size() || row.empty())
-      params.fail("payoff", "every row needs the same, non-zero number of columns");
+  for (int game = 0; game < config.game_count(); ++game) {
+    const std::string key = game == 0 ? "payoff" : "other_games";
+    const std::string which = game == 0 ? "" : fmt::format("game {}: ", game);
+    const auto& payoff = config.table(game);
+    if (payoff.empty()) params.fail(key, which + "needs at least one row");
+    for (const auto& row : payoff)
+      if (row.size() != payoff.front().size() || row.empty())
+        params.fail(key, which + "every row needs the same, non-zero number of columns");
+  }
   return config;
 }
 
 MatrixGame::MatrixGame(MatrixGameConfig config) : config_(std::move(config)) {
-  const int rows = static_cast<int>(config_.payoff.size());
-  const int cols = static_cast<int>(config_.payoff.front().size());
+  const int games = config_.game_count();
+  int num_actions = games > 1 ? games : 1;
+  best_payoff_ = config_.payoff[0][0];
+  for (int game = 0; game < games; ++game) {
+    const auto& payoff = config_.table(game);
+    num_actions = std::max({num_actions, static_cast<int>(payoff.size()), static_cast<int>(payoff.front().size())});
+    for (const auto& row : payoff)
+      for (double p : row) best_payoff_ = std::max(best_payoff_, p);
+  }
   spec_.name = "matrix_game";
   spec_.num_agents = 2;
-  spec_.obs_dim = 2;
-  spec_.num_actions = std::max(rows, cols);
-  spec_.state_dim = 0;
-  spec_.horizon = config_.steps;
+  spec_.num_actions = num_actions;
+  spec_.observation_fields = {{"bias", 0, 1, "constant 1"}, {"time", 1, 1, "step / horizon"}};
+  // With a choice step, every agent sees which stage it is in (the choice, or the game chosen),
+  // and so does the global state a mixer or a centralised critic reads.
+  spec_.obs_dim = games > 1 ? 2 + 1 + games : 2;
+  spec_.state_dim = games > 1 ? 1 + games : 0;
+  if (games > 1) spec_.observation_fields.push_back({"stage", 2, 1 + games, "one-hot: the choice step, then game 0, 1, ..."});
+  spec_.horizon = config_.steps + (games > 1 ? 1 : 0);
   spec_.seed_dependent = config_.noise_std > 0;
-  spec_.observation_fields = {{"bias", 0, 1, "constant 1"}, {"time", 1, 1, "step / steps"}};
-  best_payoff_ = config_.payoff[0][0];
-  for (const auto& row : config_.payoff)
-    for (double p : row) best_payoff_ = std::max(best_payoff_, p);
   buffers_.resize(spec_);
-  // A non-square game masks the extra actions of the agent with fewer choices.
+  write_masks();
+}
+
+void MatrixGame::write_masks() {
+  // A non-square game masks the extra actions of the agent with fewer choices; in the choice
+  // step agent 0 picks among the games and agent 1's (ignored) action ranges over game 0's columns.
+  const auto& payoff = config_.table(game_);
+  const int rows = choosing() ? config_.game_count() : static_cast<int>(payoff.size());
+  const int cols = static_cast<int>(choosing() ? config_.payoff.front().size() : payoff.front().size());
   for (int a = 0; a < spec_.num_actions; ++a) {
     buffers_.masks[a] = a < rows;
     buffers_.masks[spec_.num_actions + a] = a < cols;
@@ -59,10 +91,17 @@ MatrixGame::MatrixGame(MatrixGameConfig config) : config_(std::move(config)) {
 }
 
 void MatrixGame::write_observations() {
+  const int games = config_.game_count();
+  const int width = spec_.obs_dim;
+  const int stage = choosing() ? 0 : 1 + game_;
   for (int agent = 0; agent < 2; ++agent) {
-    buffers_.observations[agent * 2] = 1.0f;
-    buffers_.observations[agent * 2 + 1] = static_cast<float>(step_) / static_cast<float>(config_.steps);
+    float* row = buffers_.observations.data() + agent * width;
+    row[0] = 1.0f;
+    row[1] = static_cast<float>(step_) / static_cast<float>(spec_.horizon);
+    if (games > 1)
+      for (int k = 0; k <= games; ++k) row[2 + k] = k == stage ? 1.0f : 0.0f;
   }
+  for (int k = 0; k < spec_.state_dim; ++k) buffers_.state[k] = k == stage ? 1.0f : 0.0f;
 }
 
 StepView MatrixGame::view() const { return buffers_.view(step_, terminated_, truncated_); }
@@ -70,10 +109,13 @@ StepView MatrixGame::view() const { return buffers_.view(step_, terminated_, tru
 StepView MatrixGame::reset(std::uint64_t seed) {
   rng_.seed(seed);
   step_ = 0;
+  game_ = 0;
+  plays_ = 0;
   payoff_sum_ = 0.0;
   optimal_count_ = 0;
   terminated_ = truncated_ = false;
   std::fill(buffers_.rewards.begin(), buffers_.rewards.end(), 0.0f);
+  write_masks();
   write_observations();
   return view();
 }
@@ -81,22 +123,32 @@ StepView MatrixGame::reset(std::uint64_t seed) {
 StepView MatrixGame::step(std::span<const int> actions) {
   if (terminated_ || truncated_) throw Error("matrix_game: step() after the episode ended; call reset()");
   check_joint_action(spec_, buffers_.masks, actions, step_);
-  const double payoff = config_.payoff[actions[0]][actions[1]];
-  const double reward = payoff + (config_.noise_std > 0 ? rng_.normal(0.0, config_.noise_std) : 0.0);
-  buffers_.rewards[0] = buffers_.rewards[1] = static_cast<float>(reward);
-  payoff_sum_ += payoff;
-  optimal_count_ += payoff == best_payoff_;
+  if (choosing()) {
+    game_ = actions[0];
+    buffers_.rewards[0] = buffers_.rewards[1] = 0.0f;
+  } else {
+    const double payoff = config_.table(game_)[actions[0]][actions[1]];
+    const double reward = payoff + (config_.noise_std > 0 ? rng_.normal(0.0, config_.noise_std) : 0.0);
+    buffers_.rewards[0] = buffers_.rewards[1] = static_cast<float>(reward);
+    payoff_sum_ += payoff;
+    optimal_count_ += payoff == best_payoff_;
+    ++plays_;
+  }
   ++step_;
-  truncated_ = step_ >= config_.steps;
+  const bool last = step_ >= spec_.horizon;
+  terminated_ = last && config_.terminal;
+  truncated_ = last && !config_.terminal;
+  write_masks();
   write_observations();
   return view();
 }
 
 EpisodeMetrics MatrixGame::metrics() const {
   EpisodeMetrics metrics;
-  const double steps = std::max(step_, 1);
-  metrics.scalars["payoff_mean"] = payoff_sum_ / steps;
-  metrics.scalars["optimal_rate"] = optimal_count_ / steps;
+  const double plays = std::max(plays_, 1);
+  metrics.scalars["payoff_mean"] = payoff_sum_ / plays;
+  metrics.scalars["optimal_rate"] = optimal_count_ / plays;
+  if (config_.game_count() > 1) metrics.scalars["game"] = game_;
   return metrics;
 }
 

@@ -10,9 +10,13 @@
 #include <gtest/gtest.h>
 
 #include "framework/cli/check_env.h"
+#include "framework/config/loader.h"
+#include "framework/core/archive.h"
 #include "framework/core/plugin.h"
 #include "framework/core/registry.h"
+#include "framework/train/episode.h"
 #include "framework/train/experiment.h"
+#include "tests/framework/test_helpers.h"
 
 namespace marl {
 namespace {
@@ -51,6 +55,61 @@ TEST(Conformance, APluginScenarioIsCheckedTheSameWay) {
   load_plugin(MARL_EXAMPLE_PLUGIN_PATH, local);
   ASSERT_FALSE(local.scenarios.entries().empty());
   for (const auto& [name, info] : local.scenarios.entries()) expect_conformant(info);
+}
+
+// The learner contract: every registered algorithm builds for every registered scenario with its
+// declared defaults (networks shrunk where it declares their widths, replay warm-up shortened so
+// that updates run), trains one episode (act, observe, the updates due, end_episode, then one
+// more update), acts greedily, and round-trips a checkpoint. The one refusal allowed is the
+// full-information baselines' (cbba, planner) on a scenario that offers neither their view nor
+// an adapter (or, for the planner on uavbs, not the action space it needs), and it must be the
+// error that says so. A new scenario or algorithm is covered
+// without writing a test; every scenario here has the discrete, masked action space all the
+// registered learners support.
+TEST(Conformance, EveryLearnerTrainsOneEpisodeOnEveryScenario) {
+  int trained = 0, refused = 0;
+  for (const auto& [scenario_name, scenario] : registries().scenarios.entries()) {
+    const config::Params scenario_params = validate_scenario_table(scenario, {});
+    for (const auto& [algorithm_name, algorithm] : registries().algorithms.entries()) {
+      SCOPED_TRACE(algorithm_name + " on " + scenario_name);
+      config::Table overrides;
+      const std::vector<std::string> sets = marl::testing::small_learner_overrides(algorithm.params);
+      config::apply_overrides(overrides, sets);
+      const config::Params params = config::validate_section("algo", algorithm.params, overrides);
+      const auto env = scenario.make(scenario_params, 1);
+      LearnerContext context;
+      context.seed = 1;
+      context.total_episodes = 2;
+      try {
+        auto learner = make_learner(algorithm, env->spec(), params, context);
+        Rng rng(2);
+        const EpisodeResult result = run_episode(*env, *learner, ActMode::Explore, rng, 3, /*learning=*/true);
+        EXPECT_GT(result.steps, 0);
+        learner->end_episode();
+        learner->update();
+        const EpisodeResult greedy = run_episode(*env, *learner, ActMode::Greedy, rng, 4, /*learning=*/false);
+        EXPECT_GT(greedy.steps, 0);
+        BinaryWriter writer;
+        learner->save(writer);
+        auto reloaded = make_learner(algorithm, env->spec(), params, context);
+        BinaryReader reader(writer.bytes(), "checkpoint");
+        reloaded->load(reader);
+        ++trained;
+      } catch (const Error& error) {
+        // The generic baselines plan on a TaskUtilityView; the planner's uavbs adapter needs an
+        // action space in which a UAV can be kept from requesting.
+        const std::string message = error.what();
+        const bool allowed =
+            message.find("offers no TaskUtilityView and no " + algorithm_name + " adapter") != std::string::npos ||
+            (algorithm_name == "planner" && scenario_name == "uavbs" && message.find("needs action_space") != std::string::npos);
+        EXPECT_TRUE(allowed) << message;
+        EXPECT_TRUE(algorithm_name == "cbba" || algorithm_name == "planner") << message;
+        ++refused;
+      }
+    }
+  }
+  std::printf("learner contract: %d (algorithm, scenario) pairs trained, %d refused as unsupported\n", trained, refused);
+  EXPECT_GE(trained, static_cast<int>(registries().scenarios.entries().size() * (registries().algorithms.entries().size() - 2)));
 }
 
 }  // namespace

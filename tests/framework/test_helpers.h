@@ -6,8 +6,10 @@
 #include <filesystem>
 #include <fstream>
 #include <string>
+#include <vector>
 #include <unistd.h>
 
+#include "framework/config/params.h"
 #include "framework/core/error.h"
 #include "framework/train/table_file.h"
 
@@ -46,6 +48,22 @@ std::string error_of(Body&& body) {
   }
   ADD_FAILURE() << "expected a marl::Error";
   return "";
+}
+
+// --set overrides that make any learner small and quick to warm up, chosen from the keys its
+// schema declares (keys relative to [algo]): 16-unit networks, a replay warm-up and batches of 4,
+// short on-policy rollouts. For contract tests that run every registered algorithm.
+inline std::vector<std::string> small_learner_overrides(const std::vector<config::ParamSpec>& schema) {
+  std::vector<std::string> sets;
+  for (const auto& spec : schema) {
+    if (spec.key == "network.hidden" || spec.key == "actor.hidden" || spec.key == "critic.hidden")
+      sets.push_back(spec.key + "=[16]");
+    if (spec.key == "replay.warmup") sets.push_back("replay.warmup=4");
+    if (spec.key == "batch_size") sets.push_back("batch_size=4");
+    if (spec.key == "minibatches") sets.push_back("minibatches=2");
+    if (spec.key == "rollout_steps") sets.push_back("rollout_steps=8");
+  }
+  return sets;
 }
 
 // A CSV without its wall-clock column, which differs between runs by nature.

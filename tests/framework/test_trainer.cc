@@ -96,6 +96,37 @@ TEST(Trainer, ResumeAfterAKillMatchesAnUninterruptedRun) {
   EXPECT_EQ(a["train_return_last_tenth"], b["train_return_last_tenth"]);
 }
 
+// Exact resume for every registered learner (the baselines that plan on a TaskUtilityView
+// excepted: the noisy matrix game offers none), made small (test_helpers.h): a run stopped after
+// 70 episodes and resumed from its checkpoint at 60 (the one at 70 lost, as if killed) ends with
+// the training and evaluation records of a run that was never stopped.
+TEST(Trainer, EveryLearnerResumesToTheUninterruptedResult) {
+  int learners = 0;
+  for (const auto& [name, algorithm] : registries().algorithms.entries()) {
+    if (name == "cbba" || name == "planner") continue;
+    SCOPED_TRACE(name);
+    TempDir dir;
+    const auto config = dir.write("noisy.toml", noisy_config(100));
+    std::vector<std::string> sets = {"trainer.eval_every=30", "trainer.checkpoint_every=30", "algo.name=\"" + name + "\""};
+    for (const auto& set : marl::testing::small_learner_overrides(algorithm.params)) sets.push_back("algo." + set);
+    TrainOptions straight;
+    straight.run_dir = dir.path() / "straight";
+    Trainer(load_experiment(config.string(), sets), straight).run();
+    TrainOptions interrupted;
+    interrupted.run_dir = dir.path() / "interrupted";
+    interrupted.stop_after_episodes = 70;
+    Trainer(load_experiment(config.string(), sets), interrupted).run();
+    fs::remove(interrupted.run_dir / "checkpoints" / "episode_000000070.ckpt");
+    interrupted.resume = true;
+    interrupted.stop_after_episodes = -1;
+    EXPECT_TRUE(Trainer(load_experiment(config.string(), sets), interrupted).run().finished);
+    EXPECT_EQ(without_wall_clock(straight.run_dir / "train.csv"), without_wall_clock(interrupted.run_dir / "train.csv"));
+    EXPECT_EQ(read_text_file(straight.run_dir / "eval.csv"), read_text_file(interrupted.run_dir / "eval.csv"));
+    ++learners;
+  }
+  EXPECT_GE(learners, 6);  // random, dqn, iac, maddpg, vdn, qmix, ...
+}
+
 // Checkpoints of the previous format (version 2, without the inference timings) still load:
 // the fuzzers' seed checkpoint is one (the climbing game with the random learner, 4 episodes).
 TEST(Trainer, ReadsCheckpointsOfTheOlderFormatVersion) {

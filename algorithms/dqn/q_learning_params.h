@@ -1,0 +1,89 @@
+#pragma once
+// The parameters every replay-based Q-learner declares the same way (dqn; vdn and qmix in
+// algorithms/value_decomposition/): bootstrap target, replay, network, optimiser, TD loss,
+// target-network updates, epsilon-greedy exploration and the device. Torch-free, like the
+// configs. Each Config has members of the same names as DqnConfig's.
+
+#include <string>
+
+#include "algorithms/dqn/dqn_config.h"
+#include "framework/config/bound_schema.h"
+
+namespace marl::algorithms {
+
+struct QLearningParamsOptions {
+  // replay.priority: whether PER may keep one priority per agent. Learners whose TD error is
+  // joint (a mixing network's) have one priority per transition and do not declare the key.
+  bool priority_modes = true;
+  std::string batch_help = "minibatch per agent (Table V: 256)";
+  std::string clip_help = "clip each agent's gradient to this L2 norm (0: no clipping)";
+  std::string share_help = "one network for all agents with a one-hot agent id input (default: one network per agent, theta_m)";
+};
+
+template <typename Config>
+void bind_q_learning_params(config::BoundSchema<Config>& s, const QLearningParamsOptions& options = {}) {
+  using C = Config;
+  s.bind_choice("target", &C::target, {{"dqn", TargetRuleKind::Dqn}, {"double", TargetRuleKind::Double}},
+                "bootstrap target: \"dqn\" (eq. 34, max of the target network) or \"double\" (eq. 35, online argmax "
+                "evaluated by the target network)");
+  s.bind_choice("replay.kind", &C::replay, {{"uniform", ReplayKind::Uniform}, {"prioritized", ReplayKind::Prioritized}},
+                "replay sampling: uniform, or proportional prioritized (PER)");
+  s.bind("replay.capacity", &C::capacity, "transitions kept (Table V: 50,000)").at_least(1);
+  s.bind("replay.warmup", &C::warmup_transitions, "transitions stored before the first update (Table V: 1,000)")
+      .at_least(1);
+  if (options.priority_modes)
+    s.bind_choice("replay.priority", [](C& c) -> auto& { return c.per.mode; },
+                  {{"per_agent", PriorityMode::kPerAgent}, {"max", PriorityMode::kSharedMax},
+                   {"mean", PriorityMode::kSharedMean}},
+                  "PER priorities: one per agent (\"per_agent\"), or one per transition from the agents' TD errors "
+                  "(\"max\", \"mean\")");
+  s.bind("replay.alpha", [](C& c) -> auto& { return c.per.alpha; }, "PER priority exponent (Table V: 0.6)").range(0, 10);
+  s.bind("replay.beta_start", &C::beta_start, "PER importance-sampling exponent at the start (Table V: 0.4)").range(0, 1);
+  s.bind("replay.beta_end", &C::beta_end, "PER beta at the end of training (annealed linearly over episodes)").range(0, 1);
+  s.bind("replay.priority_epsilon", [](C& c) -> auto& { return c.per.epsilon; },
+         "added to |TD error| so that no priority is zero")
+      .above(0);
+  s.bind("network.hidden", &C::hidden, "hidden layer widths (Section V-A: 4 x 1024)").at_least(1);
+  s.bind_choice("network.activation", &C::activation, nn::activation_choices(), "hidden activation");
+  s.bind("network.share_parameters", &C::share_parameters, options.share_help);
+  s.bind("learning_rate", &C::learning_rate, "Adam learning rate (Table V: 0.0001)").above(0).at_most(1);
+  s.bind("gamma", &C::gamma, "discount factor (Table V: 0.99)").range(0, 1);
+  s.bind("batch_size", &C::batch_size, options.batch_help).range(1, 1 << 20);
+  s.bind("train_every", &C::train_every, "environment steps between update rounds").at_least(1);
+  s.bind("updates_per_step", &C::updates_per_step, "gradient steps per update round").range(1, 1000);
+  s.bind_choice("loss", &C::loss, {{"mse", LossKind::Mse}, {"huber", LossKind::Huber}},
+                "TD loss, weighted by the importance weights (the paper's is squared error)");
+  s.bind("huber_delta", &C::huber_delta, "Huber loss threshold").above(0);
+  s.bind("grad_clip_norm", &C::grad_clip_norm, options.clip_help).at_least(0);
+  s.bind_choice("target_update", &C::soft_target_update, {{"soft", true}, {"hard", false}},
+                "target network update: soft (tau every update) or hard copies");
+  s.bind("tau", &C::tau, "soft update factor (Section V-A: 0.01)").above(0).at_most(1);
+  s.bind("hard_update_every", &C::hard_update_every, "updates between hard target copies").at_least(1);
+  s.bind_choice("epsilon.schedule", [](C& c) -> auto& { return c.epsilon.kind; },
+                {{"linear_rate", Schedule::Kind::LinearRate}, {"exponential", Schedule::Kind::Exponential},
+                 {"linear", Schedule::Kind::Linear}},
+                "epsilon decay: linear_rate (start - decay * t), exponential (start * decay^t), linear (start to "
+                "end over duration)");
+  s.bind_choice("epsilon.unit", &C::epsilon_unit, {{"episode", ScheduleUnit::Episode}, {"step", ScheduleUnit::Step}},
+                "what t counts in the epsilon schedule (spec ambiguity 8: episodes)");
+  s.bind("epsilon.start", [](C& c) -> auto& { return c.epsilon.start; }, "initial exploration rate (Section V-A: 0.7)")
+      .range(0, 1);
+  s.bind("epsilon.end", [](C& c) -> auto& { return c.epsilon.end; }, "final exploration rate").range(0, 1);
+  s.bind("epsilon.decay", [](C& c) -> auto& { return c.epsilon.rate; },
+         "decrement (linear_rate) or factor (exponential) per unit")
+      .at_least(0);
+  s.bind("epsilon.duration", [](C& c) -> auto& { return c.epsilon.duration; }, "units from start to end (linear)")
+      .above(0);
+  s.bind("device", &C::device, "where tensors live: cpu, cuda (needs a CUDA build of libtorch), auto")
+      .one_of({"cpu", "cuda", "auto"});
+}
+
+// The cross-key checks of those parameters: marl::Error naming the key.
+template <typename Config>
+void check_q_learning_params(const Config& c, const config::Params& p) {
+  if (c.epsilon.kind == Schedule::Kind::Exponential && c.epsilon.rate > 1.0)
+    p.fail("epsilon.decay", "an exponential decay factor must be in [0, 1]");
+  if (c.warmup_transitions > c.capacity) p.fail("replay.warmup", "must not exceed replay.capacity");
+}
+
+}  // namespace marl::algorithms

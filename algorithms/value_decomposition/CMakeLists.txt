@@ -1,0 +1,2 @@
+marl_add_component(marl_algorithm_value_decomposition TORCH SOURCES
+  value_decomposition_config.cc mixers.cc value_decomposition_learner.cc)

@@ -1,0 +1,351 @@
+#include "algorithms/value_decomposition/value_decomposition_learner.h"
+
+#include <fmt/format.h>
+
+#include <cmath>
+
+#include "algorithms/dqn/dqn_learner.h"
+#include "algorithms/dqn/epsilon_greedy.h"
+#include "framework/core/archive.h"
+#include "framework/core/error.h"
+#include "framework/core/registry.h"
+
+namespace marl::algorithms {
+namespace {
+
+template <typename T>
+torch::Tensor to_tensor(const std::vector<T>& values, torch::IntArrayRef shape, torch::ScalarType type,
+                        const torch::Device& device) {
+  auto host = torch::from_blob(const_cast<T*>(values.data()), shape, type);
+  return device.is_cpu() ? host.clone() : host.to(device);
+}
+
+const char* mixer_name(MixerKind mixer) { return mixer == MixerKind::Qmix ? "qmix" : "vdn"; }
+
+}  // namespace
+
+template <typename Sampler>
+ValueDecompositionLearner<Sampler>::ValueDecompositionLearner(const EnvSpec& spec, ValueDecompositionConfig config,
+                                                              const LearnerContext& context)
+    : spec_(spec),
+      config_(std::move(config)),
+      context_(context),
+      device_(nn::resolve_device(config_.device)),
+      members_(config_.share_parameters ? 1 : spec.num_agents),
+      buffer_(ReplayStorage(static_cast<std::size_t>(config_.capacity), spec), make_sampler()),
+      sample_rng_(derive_seed(context.seed, 2)) {
+  nn::BatchedMlpOptions options;
+  options.members = members_;
+  options.shape.input_dim = spec_.obs_dim + (config_.share_parameters ? spec_.num_agents : 0);
+  options.shape.hidden = config_.hidden;
+  options.shape.output_dim = spec_.num_actions;
+  options.activation = config_.activation;
+  options.seed = derive_seed(context.seed, 1);
+  online_ = nn::BatchedMlp(options);
+  target_ = nn::BatchedMlp(options);
+  nn::hard_copy(*target_, *online_);
+  online_->to(device_);
+  target_->to(device_);
+  for (auto& parameter : target_->parameters()) parameter.set_requires_grad(false);
+  parameters_ = online_->parameters();
+  if (config_.mixer == MixerKind::Qmix) {
+    QmixMixerOptions mixing;
+    mixing.agents = spec_.num_agents;
+    mixing.state_dim = mixer_input_dim();
+    mixing.embed_dim = config_.mixing_embed;
+    mixing.hypernet_hidden = config_.hypernet_hidden;
+    mixing.seed = derive_seed(context.seed, 3);
+    mixer_ = QmixMixer(mixing);
+    target_mixer_ = QmixMixer(mixing);
+    nn::hard_copy(*target_mixer_, *mixer_);
+    mixer_->to(device_);
+    target_mixer_->to(device_);
+    for (auto& parameter : target_mixer_->parameters()) parameter.set_requires_grad(false);
+    for (const auto& parameter : mixer_->parameters()) parameters_.push_back(parameter);
+  }
+  optimizer_ = std::make_unique<torch::optim::Adam>(parameters_, torch::optim::AdamOptions(config_.learning_rate));
+}
+
+template <typename Sampler>
+Sampler ValueDecompositionLearner<Sampler>::make_sampler() const {
+  if constexpr (Sampler::kPrioritized) return Sampler(static_cast<std::size_t>(config_.capacity), spec_.num_agents, config_.per);
+  else return Sampler();
+}
+
+template <typename Sampler>
+int ValueDecompositionLearner<Sampler>::mixer_input_dim() const {
+  return spec_.state_dim > 0 ? spec_.state_dim : spec_.num_agents * spec_.obs_dim;
+}
+
+template <typename Sampler>
+torch::Tensor ValueDecompositionLearner<Sampler>::agent_q_values(const torch::Tensor& observations, bool target) {
+  return nn::agent_network_forward(*(target ? target_ : online_), observations, config_.share_parameters);
+}
+
+template <typename Sampler>
+torch::Tensor ValueDecompositionLearner<Sampler>::mix(const torch::Tensor& agent_values, const torch::Tensor& inputs,
+                                                      bool target) {
+  if (config_.mixer == MixerKind::Vdn) return vdn_mix(agent_values);
+  return (target ? target_mixer_ : mixer_)->forward(agent_values, inputs);
+}
+
+template <typename Sampler>
+double ValueDecompositionLearner<Sampler>::epsilon() const {
+  return config_.epsilon.value(static_cast<double>(config_.epsilon_unit == ScheduleUnit::Episode ? episodes_ : steps_));
+}
+
+template <typename Sampler>
+double ValueDecompositionLearner<Sampler>::beta() const {
+  return annealed_beta(config_.beta_start, config_.beta_end, episodes_, context_.total_episodes);
+}
+
+template <typename Sampler>
+void ValueDecompositionLearner<Sampler>::act(const StepView& view, ActMode mode, Rng& rng, std::span<int> actions) {
+  const int agents = spec_.num_agents;
+  const bool any_greedy = draw_explorers(agents, mode == ActMode::Explore ? epsilon() : 0.0, rng, explore_);
+  torch::Tensor q;
+  if (any_greedy) {
+    torch::NoGradGuard no_grad;
+    auto observations = torch::from_blob(const_cast<float*>(view.observations.data()), {agents, 1, spec_.obs_dim});
+    q = agent_q_values(observations.to(device_)).to(torch::kCPU).contiguous();
+  }
+  choose_epsilon_greedy(spec_, view, explore_, any_greedy ? q.data_ptr<float>() : nullptr, mode, steps_, rng, actions,
+                        legal_);
+}
+
+template <typename Sampler>
+void ValueDecompositionLearner<Sampler>::observe(const TransitionView& transition) {
+  check_transition_finite(transition, steps_ + 1);
+  buffer_.add(transition);
+  ++steps_;
+}
+
+template <typename Sampler>
+int ValueDecompositionLearner<Sampler>::updates_due() {
+  if (buffer_.size() < static_cast<std::size_t>(config_.warmup_transitions)) return 0;
+  return steps_ % config_.train_every == 0 ? config_.updates_per_step : 0;
+}
+
+template <typename Sampler>
+torch::Tensor ValueDecompositionLearner<Sampler>::mixer_inputs(const std::vector<float>& state,
+                                                               const torch::Tensor& observations) const {
+  const auto batch = observations.size(1);
+  if (spec_.state_dim > 0) return to_tensor(state, {batch, spec_.state_dim}, torch::kFloat, device_);
+  return observations.transpose(0, 1).reshape({batch, -1});  // [B, M * obs_dim]
+}
+
+template <typename Sampler>
+double ValueDecompositionLearner<Sampler>::gradient_norm() const {
+  torch::NoGradGuard no_grad;
+  double squared = 0.0;
+  for (const auto& parameter : parameters_)
+    if (parameter.grad().defined()) squared += parameter.grad().pow(2).sum().item<double>();
+  return std::sqrt(squared);
+}
+
+template <typename Sampler>
+Stats ValueDecompositionLearner<Sampler>::update() {
+  const int agents = spec_.num_agents, batch = config_.batch_size;
+  buffer_.sample(static_cast<std::size_t>(batch), sample_rng_, BatchLayout::kAgentMajor, indices_, batch_, beta());
+
+  const torch::Tensor observations = to_tensor(batch_.observations, {agents, batch, spec_.obs_dim}, torch::kFloat, device_);
+  const torch::Tensor next_observations =
+      to_tensor(batch_.next_observations, {agents, batch, spec_.obs_dim}, torch::kFloat, device_);
+  const torch::Tensor actions = to_tensor(batch_.actions, {agents, batch}, torch::kInt, device_).to(torch::kLong);
+  const torch::Tensor rewards = to_tensor(batch_.rewards, {agents, batch}, torch::kFloat, device_);
+  const torch::Tensor next_masks = to_tensor(batch_.next_masks, {agents, batch, spec_.num_actions}, torch::kUInt8, device_);
+  const torch::Tensor terminated = to_tensor(batch_.terminated, {batch}, torch::kFloat, device_);
+  const torch::Tensor weights = to_tensor(indices_.weights, {batch}, torch::kFloat, device_);
+  const torch::Tensor states = mixer_inputs(batch_.state, observations);
+  const torch::Tensor next_states = mixer_inputs(batch_.next_state, next_observations);
+
+  const torch::Tensor q_taken = agent_q_values(observations).gather(2, actions.unsqueeze(-1)).squeeze(-1);  // [M, B]
+  const torch::Tensor q_total = mix(q_taken.transpose(0, 1), states);                                      // [B]
+  torch::Tensor targets;
+  {
+    torch::NoGradGuard no_grad;
+    const torch::Tensor mask = usable_next_mask(next_masks);
+    const torch::Tensor target_next = agent_q_values(next_observations, /*target=*/true);
+    const torch::Tensor next_values = config_.target == TargetRuleKind::Double
+                                          ? DoubleDqnTarget::next_value(agent_q_values(next_observations), target_next, mask)
+                                          : DqnTarget::next_value(torch::Tensor(), target_next, mask);  // [M, B]
+    const torch::Tensor next_total = mix(next_values.transpose(0, 1), next_states, /*target=*/true);
+    const torch::Tensor team_rewards = config_.team_reward == TeamReward::Sum ? rewards.sum(0) : rewards.mean(0);
+    targets = bootstrap_targets(team_rewards, next_total, terminated, config_.gamma);
+  }
+  const torch::Tensor td = targets - q_total;
+  const torch::Tensor elementwise = config_.loss == LossKind::Huber
+                                        ? torch::huber_loss(q_total, targets, at::Reduction::None, config_.huber_delta)
+                                        : td.pow(2);
+  const torch::Tensor loss = (weights * elementwise).mean();
+
+  optimizer_->zero_grad();
+  loss.backward();
+  const double grad_norm = gradient_norm();
+  // Numerical guard, before the step: the loss carries every value and target of the batch.
+  const double loss_value = loss.item<double>();
+  if (!std::isfinite(loss_value) || !std::isfinite(grad_norm))
+    report_update_fault(q_taken, q_total, targets, loss_value, grad_norm);
+  if (config_.grad_clip_norm > 0 && grad_norm > config_.grad_clip_norm) {
+    torch::NoGradGuard no_grad;
+    const double scale = config_.grad_clip_norm / (grad_norm + 1e-6);
+    for (auto& parameter : parameters_)
+      if (parameter.grad().defined()) parameter.mutable_grad().mul_(scale);
+  }
+  optimizer_->step();
+  ++updates_;
+  const bool copy = !config_.soft_target_update && updates_ % config_.hard_update_every == 0;
+  if (config_.soft_target_update) nn::soft_update(*target_, *online_, config_.tau);
+  else if (copy) nn::hard_copy(*target_, *online_);
+  if (mixer_) {
+    if (config_.soft_target_update) nn::soft_update(*target_mixer_, *mixer_, config_.tau);
+    else if (copy) nn::hard_copy(*target_mixer_, *mixer_);
+  }
+
+  const torch::Tensor td_host = td.detach().to(torch::kCPU).contiguous();
+  if constexpr (Sampler::kPrioritized)
+    buffer_.update_priorities(0, indices_.group_slots(0),
+                              std::span<const float>(td_host.data_ptr<float>(), static_cast<std::size_t>(batch)));
+  return {{"loss", loss_value},
+          {"q_total_mean", q_total.detach().mean().item<double>()},
+          {"q_mean", q_taken.detach().mean().item<double>()},
+          {"td_abs_mean", td_host.abs().mean().item<double>()},
+          {"grad_norm", grad_norm}};
+}
+
+template <typename Sampler>
+void ValueDecompositionLearner<Sampler>::report_update_fault(const torch::Tensor& q_taken, const torch::Tensor& q_total,
+                                                             const torch::Tensor& targets, double loss_value,
+                                                             double grad_norm) const {
+  NumericalFault fault;
+  fault.where = "update";
+  fault.update = updates_ + 1;
+  fault.total_step = steps_;
+  fault.values["loss"] = loss_value;
+  fault.values["grad_norm"] = grad_norm;
+  // The most specific cause first: a bootstrap target (a reward or a next-state value), an
+  // agent's Q-value (naming the agent), the mixed value, the loss, then the gradient.
+  const std::int64_t q_agent = nn::first_non_finite_row(q_taken.detach());
+  if (nn::first_non_finite_row(targets.unsqueeze(0)) >= 0) {
+    fault.quantity = "bootstrap_target";
+    fault.values["target_abs_max"] = nn::row_abs_max(targets.unsqueeze(0), 0);
+  } else if (q_agent >= 0) {
+    fault.quantity = "q_value";
+    fault.agent = static_cast<int>(q_agent);
+    fault.values["q_abs_max"] = nn::row_abs_max(q_taken.detach(), q_agent);
+  } else if (nn::first_non_finite_row(q_total.detach().unsqueeze(0)) >= 0) {
+    fault.quantity = "q_total";
+    fault.values["q_total_abs_max"] = nn::row_abs_max(q_total.detach().unsqueeze(0), 0);
+  } else if (!std::isfinite(loss_value)) {
+    fault.quantity = "loss";
+  } else {
+    fault.quantity = "gradient_norm";
+  }
+  throw NumericalError(fault);
+}
+
+template <typename Sampler>
+InferenceCost ValueDecompositionLearner<Sampler>::inference_cost() const {
+  const nn::MlpShape& shape = online_->options().shape;
+  InferenceCost cost;
+  cost.flops_per_step = static_cast<std::int64_t>(spec_.num_agents) * nn::mlp_inference_flops(shape);
+  cost.parameters = nn::parameter_count(*online_);
+  cost.networks = fmt::format("q_network {} x {}", members_, nn::mlp_shape_text(shape));
+  return cost;
+}
+
+template <typename Sampler>
+Stats ValueDecompositionLearner<Sampler>::end_episode() {
+  ++episodes_;
+  return {};
+}
+
+template <typename Sampler>
+Stats ValueDecompositionLearner<Sampler>::diagnostics() const {
+  Stats stats{{"epsilon", epsilon()}, {"replay_size", static_cast<double>(buffer_.size())}};
+  if constexpr (Sampler::kPrioritized) stats["beta"] = beta();
+  return stats;
+}
+
+template <typename Sampler>
+void ValueDecompositionLearner<Sampler>::save(BinaryWriter& out) const {
+  out.write_tag(fmt::format("{}/{}", mixer_name(config_.mixer), Sampler::kPrioritized ? "prioritized" : "uniform"));
+  out.write<std::int32_t>(spec_.num_agents);
+  out.write<std::int32_t>(spec_.obs_dim);
+  out.write<std::int32_t>(spec_.num_actions);
+  out.write<std::int32_t>(mixer_input_dim());
+  out.write_vector(config_.hidden);
+  out.write<std::int64_t>(steps_);
+  out.write<std::int64_t>(episodes_);
+  out.write<std::int64_t>(updates_);
+  write_rng_state(out, sample_rng_.state());
+  out.write_vector(nn::save_module_bytes(*online_));
+  out.write_vector(nn::save_module_bytes(*target_));
+  if (mixer_) {
+    out.write_vector(nn::save_module_bytes(*mixer_));
+    out.write_vector(nn::save_module_bytes(*target_mixer_));
+  }
+  out.write_vector(nn::save_optimizer_bytes(*optimizer_));
+  buffer_.save(out);
+}
+
+template <typename Sampler>
+void ValueDecompositionLearner<Sampler>::load(BinaryReader& in) {
+  in.expect_tag(fmt::format("{}/{}", mixer_name(config_.mixer), Sampler::kPrioritized ? "prioritized" : "uniform"));
+  const auto agents = in.read<std::int32_t>(), obs_dim = in.read<std::int32_t>(), num_actions = in.read<std::int32_t>();
+  const auto mixer_inputs = in.read<std::int32_t>();
+  if (agents != spec_.num_agents || obs_dim != spec_.obs_dim || num_actions != spec_.num_actions ||
+      mixer_inputs != mixer_input_dim())
+    in.fail(fmt::format("checkpoint is for {} agents, obs {}, {} actions, state {}; this learner has {}, {}, {}, {}",
+                        agents, obs_dim, num_actions, mixer_inputs, spec_.num_agents, spec_.obs_dim, spec_.num_actions,
+                        mixer_input_dim()));
+  if (in.read_vector<int>() != config_.hidden) in.fail("checkpoint has other hidden layer widths");
+  steps_ = in.read<std::int64_t>();
+  episodes_ = in.read<std::int64_t>();
+  updates_ = in.read<std::int64_t>();
+  sample_rng_.set_state(read_rng_state(in));
+  nn::load_module_bytes(*online_, in.read_vector<std::uint8_t>());
+  nn::load_module_bytes(*target_, in.read_vector<std::uint8_t>());
+  if (mixer_) {
+    nn::load_module_bytes(*mixer_, in.read_vector<std::uint8_t>());
+    nn::load_module_bytes(*target_mixer_, in.read_vector<std::uint8_t>());
+  }
+  nn::load_optimizer_bytes(*optimizer_, in.read_vector<std::uint8_t>());
+  buffer_.load(in);
+}
+
+template class ValueDecompositionLearner<UniformSampler>;
+template class ValueDecompositionLearner<PrioritizedSampler>;
+
+std::unique_ptr<Learner> make_value_decomposition_learner(const EnvSpec& spec, const ValueDecompositionConfig& config,
+                                                          const LearnerContext& context) {
+  if (config.replay == ReplayKind::Prioritized)
+    return std::make_unique<ValueDecompositionLearner<PrioritizedSampler>>(spec, config, context);
+  return std::make_unique<ValueDecompositionLearner<UniformSampler>>(spec, config, context);
+}
+
+namespace {
+
+AlgorithmInfo value_decomposition_info(MixerKind mixer) {
+  AlgorithmInfo info;
+  info.name = mixer_name(mixer);
+  info.description = mixer == MixerKind::Qmix
+                         ? "QMIX: per-agent Q-networks mixed monotonically by hypernetworks of the global state, "
+                           "trained on the team reward"
+                         : "VDN: per-agent Q-networks whose sum is trained on the team reward";
+  info.params = mixer == MixerKind::Qmix ? qmix_schema() : vdn_schema();
+  info.make = [mixer](const EnvSpec& spec, const config::Params& params, const LearnerContext& context) {
+    return make_value_decomposition_learner(spec, ValueDecompositionConfig::from_params(params, mixer), context);
+  };
+  return info;
+}
+
+AlgorithmInfo vdn_info() { return value_decomposition_info(MixerKind::Vdn); }
+AlgorithmInfo qmix_info() { return value_decomposition_info(MixerKind::Qmix); }
+
+}  // namespace
+
+MARL_REGISTER_ALGORITHM(vdn_info);
+MARL_REGISTER_ALGORITHM(qmix_info);
+
+}  // namespace marl::algorithms

@@ -1,0 +1,1 @@
+marl_add_test(marl_matrix_game_tests SOURCES test_matrix_game.cc)
