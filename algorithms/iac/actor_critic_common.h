@@ -10,6 +10,7 @@
 #include <cmath>
 #include <cstdint>
 #include <initializer_list>
+#include <span>
 #include <string>
 #include <utility>
 #include <vector>
@@ -105,6 +106,54 @@ inline bool attribute_fault(NumericalFault& fault,
   return false;
 }
 
+// What one actor-and-critic step saw: the losses (summed over agents) and the mean of the
+// members' gradient norms, before clipping.
+struct ActorCriticStepScalars {
+  double actor_loss = 0, critic_loss = 0, actor_grad_norm = 0, critic_grad_norm = 0;
+};
+
+// One optimiser step of an actor and a critic on their losses (each a sum over agents of
+// per-agent means): both backward passes, each member's gradient norm, the numerical guard
+// before anything steps, per-member clipping to `grad_clip_norm` (0: none), both Adam steps.
+// On a non-finite loss or norm it throws the NumericalError of update `update` after
+// `total_step` steps, with the per-agent means of the scalars and the quantity and agent that
+// `attribute(fault, actor_norms, critic_norms)` names (it returns false when it finds none:
+// "loss"). `attribute` runs only then, so it may compute what the healthy path never needs.
+template <typename Attribute>
+ActorCriticStepScalars step_actor_and_critic(nn::BatchedMlp& actor, nn::BatchedMlp& critic,
+                                             torch::optim::Optimizer& actor_optimizer,
+                                             torch::optim::Optimizer& critic_optimizer, const torch::Tensor& actor_loss,
+                                             const torch::Tensor& critic_loss, int agents, double grad_clip_norm,
+                                             std::int64_t update, std::int64_t total_step, Attribute&& attribute) {
+  actor_optimizer.zero_grad();
+  critic_optimizer.zero_grad();
+  actor_loss.backward();
+  critic_loss.backward();
+  const torch::Tensor actor_norms = member_gradient_norms(actor);
+  const torch::Tensor critic_norms = member_gradient_norms(critic);
+  // The losses carry every value, logit and return of the batch; the norms are those clipping uses.
+  ActorCriticStepScalars scalars;
+  scalars.actor_loss = actor_loss.item<double>();
+  scalars.critic_loss = critic_loss.item<double>();
+  scalars.actor_grad_norm = actor_norms.mean().item<double>();
+  scalars.critic_grad_norm = critic_norms.mean().item<double>();
+  if (!std::isfinite(scalars.actor_loss) || !std::isfinite(scalars.critic_loss) ||
+      !std::isfinite(scalars.actor_grad_norm) || !std::isfinite(scalars.critic_grad_norm)) {
+    NumericalFault fault = update_fault(update, total_step);
+    fault.values = {{"actor_loss", scalars.actor_loss / agents}, {"critic_loss", scalars.critic_loss / agents},
+                    {"actor_grad_norm", scalars.actor_grad_norm}, {"critic_grad_norm", scalars.critic_grad_norm}};
+    if (!attribute(fault, actor_norms, critic_norms)) fault.quantity = "loss";
+    throw NumericalError(fault);
+  }
+  if (grad_clip_norm > 0) {
+    clip_member_gradients(actor, actor_norms, grad_clip_norm);
+    clip_member_gradients(critic, critic_norms, grad_clip_norm);
+  }
+  actor_optimizer.step();
+  critic_optimizer.step();
+  return scalars;
+}
+
 // Draws an index from `probabilities[0..n)` (illegal entries are 0) with one uniform draw; the
 // last legal entry absorbs rounding. Throws when no entry is legal.
 inline int sample_legal(const float* probabilities, const std::uint8_t* mask, int n, Rng& rng) {
@@ -119,6 +168,27 @@ inline int sample_legal(const float* probabilities, const std::uint8_t* mask, in
   }
   if (last < 0) throw Error("actor-critic: an agent has no legal action");
   return last;
+}
+
+// The joint action of masked-softmax actors from their logits [agents, 1, A] and the view's
+// masks [agents, 1, A] (on the logits' device): the legal argmax when greedy, else one draw
+// per agent from the masked softmax. Non-finite logits throw first (check_finite_logits).
+inline void act_from_logits(const torch::Tensor& logits, const torch::Tensor& masks, const StepView& view, ActMode mode,
+                            std::int64_t steps_done, Rng& rng, std::span<int> actions) {
+  const int agents = static_cast<int>(logits.size(0)), num_actions = static_cast<int>(logits.size(2));
+  {
+    const torch::Tensor host_logits = logits.to(torch::kCPU).contiguous();
+    check_finite_logits(host_logits.data_ptr<float>(), agents, num_actions, view, mode, steps_done);
+  }
+  if (mode == ActMode::Greedy) {
+    const torch::Tensor best = nn::masked_argmax(logits, masks).to(torch::kCPU).contiguous();
+    for (int agent = 0; agent < agents; ++agent) actions[agent] = static_cast<int>(best.data_ptr<std::int64_t>()[agent]);
+    return;
+  }
+  const torch::Tensor probabilities = nn::masked_softmax(logits, masks).to(torch::kCPU).contiguous();
+  for (int agent = 0; agent < agents; ++agent)
+    actions[agent] = sample_legal(probabilities.data_ptr<float>() + static_cast<std::size_t>(agent) * num_actions,
+                                  view.mask(agent).data(), num_actions, rng);
 }
 
 }  // namespace marl::algorithms::ac

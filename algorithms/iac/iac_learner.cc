@@ -66,20 +66,7 @@ void IacLearner::act(const StepView& view, ActMode mode, Rng& rng, std::span<int
       torch::from_blob(const_cast<std::uint8_t*>(view.action_masks.data()), {agents, 1, num_actions}, torch::kUInt8)
           .to(device_);
   const torch::Tensor logits = actor_->forward(observations);
-  {
-    const torch::Tensor host_logits = logits.to(torch::kCPU).contiguous();
-    ac::check_finite_logits(host_logits.data_ptr<float>(), agents, num_actions, view, mode, steps_);
-  }
-  if (mode == ActMode::Greedy) {
-    const torch::Tensor best = nn::masked_argmax(logits, masks).to(torch::kCPU).contiguous();
-    for (int agent = 0; agent < agents; ++agent) actions[agent] = static_cast<int>(best.data_ptr<std::int64_t>()[agent]);
-    return;
-  }
-  const torch::Tensor probabilities = nn::masked_softmax(logits, masks).to(torch::kCPU).contiguous();
-  for (int agent = 0; agent < agents; ++agent)
-    actions[agent] = ac::sample_legal(probabilities.data_ptr<float>() + static_cast<std::size_t>(agent) * num_actions,
-                                      view.mask(agent).data(),
-                                      num_actions, rng);
+  ac::act_from_logits(logits, masks, view, mode, steps_, rng, actions);
 }
 
 void IacLearner::observe(const TransitionView& t) {
@@ -145,43 +132,25 @@ Stats IacLearner::update_segment() {
       -(advantages * log_probabilities).mean(1).sum() - config_.entropy_coef * entropy.mean(1).sum();
   const torch::Tensor critic_loss = config_.value_coef * (returns - values).pow(2).mean(1).sum();
 
-  actor_optimizer_->zero_grad();
-  critic_optimizer_->zero_grad();
-  actor_loss.backward();
-  critic_loss.backward();
-  const torch::Tensor actor_norms = ac::member_gradient_norms(actor_);
-  const torch::Tensor critic_norms = ac::member_gradient_norms(critic_);
-  // Numerical guard, before the steps: the losses carry the values, logits and returns of the
-  // segment, the norms are the ones clipping uses; these scalars are read for the statistics.
-  const double actor_loss_value = actor_loss.item<double>(), critic_loss_value = critic_loss.item<double>();
-  const double actor_norm_mean = actor_norms.mean().item<double>(), critic_norm_mean = critic_norms.mean().item<double>();
-  if (!std::isfinite(actor_loss_value) || !std::isfinite(critic_loss_value) || !std::isfinite(actor_norm_mean) ||
-      !std::isfinite(critic_norm_mean)) {
-    NumericalFault fault = ac::update_fault(updates_ + 1, steps_);
-    fault.values = {{"actor_loss", actor_loss_value / agents}, {"critic_loss", critic_loss_value / agents},
-                    {"actor_grad_norm", actor_norm_mean}, {"critic_grad_norm", critic_norm_mean}};
-    // Per-agent losses, computed only now, to say whose they are.
-    const torch::Tensor agent_actor_losses =
-        -(advantages * log_probabilities).mean(1) - config_.entropy_coef * entropy.mean(1);
-    const torch::Tensor agent_critic_losses = config_.value_coef * (returns - values).pow(2).mean(1);
-    // The most specific cause first: the return (a reward or the bootstrap value), the
-    // critic's value, the actor's logits, the losses, then the gradients.
-    if (!ac::attribute_fault(fault, {{"return", &returns},
-                                     {"value", &values},
-                                     {"policy_logit", &logits},
-                                     {"actor_loss", &agent_actor_losses},
-                                     {"critic_loss", &agent_critic_losses},
-                                     {"actor_gradient_norm", &actor_norms},
-                                     {"critic_gradient_norm", &critic_norms}}))
-      fault.quantity = "loss";
-    throw NumericalError(fault);
-  }
-  if (config_.grad_clip_norm > 0) {
-    ac::clip_member_gradients(actor_, actor_norms, config_.grad_clip_norm);
-    ac::clip_member_gradients(critic_, critic_norms, config_.grad_clip_norm);
-  }
-  actor_optimizer_->step();
-  critic_optimizer_->step();
+  const ac::ActorCriticStepScalars step = ac::step_actor_and_critic(
+      actor_, critic_, *actor_optimizer_, *critic_optimizer_, actor_loss, critic_loss, agents, config_.grad_clip_norm,
+      updates_ + 1, steps_, [&](NumericalFault& fault, const torch::Tensor& actor_norms, const torch::Tensor& critic_norms) {
+        // Per-agent losses, computed only now, to say whose they are.
+        const torch::Tensor agent_actor_losses =
+            -(advantages * log_probabilities).mean(1) - config_.entropy_coef * entropy.mean(1);
+        const torch::Tensor agent_critic_losses = config_.value_coef * (returns - values).pow(2).mean(1);
+        // The most specific cause first: the return (a reward or the bootstrap value), the
+        // critic's value, the actor's logits, the losses, then the gradients.
+        return ac::attribute_fault(fault, {{"return", &returns},
+                                           {"value", &values},
+                                           {"policy_logit", &logits},
+                                           {"actor_loss", &agent_actor_losses},
+                                           {"critic_loss", &agent_critic_losses},
+                                           {"actor_gradient_norm", &actor_norms},
+                                           {"critic_gradient_norm", &critic_norms}});
+      });
+  const double actor_loss_value = step.actor_loss, critic_loss_value = step.critic_loss;
+  const double actor_norm_mean = step.actor_grad_norm, critic_norm_mean = step.critic_grad_norm;
   ++updates_;
   last_entropy_ = entropy.detach().mean().item<double>();
 

@@ -17,6 +17,7 @@
 
 #include "algorithms/iac/iac_learner.h"
 #include "algorithms/maddpg/maddpg_learner.h"
+#include "benchmarks/common/synthetic_transitions.h"
 #include "framework/nn/threads.h"
 
 namespace marl::algorithms {
@@ -25,46 +26,14 @@ namespace {
 const bool kMallocTuned = nn::tune_malloc_for_tensors();
 const int kThreads = std::getenv("MARL_BENCH_THREADS") ? std::atoi(std::getenv("MARL_BENCH_THREADS")) : 1;
 
+// The observation-only spec the actor-critic benchmarks have always used (no global state).
 EnvSpec bench_spec() {
-  EnvSpec spec;
-  spec.name = "bench";
-  spec.num_agents = 4;
-  spec.obs_dim = 126;
-  spec.num_actions = 47;
-  spec.horizon = 60;
+  EnvSpec spec = benchmarks::uavbs_sized_spec();
+  spec.state_dim = 0;
   return spec;
 }
 
-// Random transitions with every action legal except a random ~third.
-struct Synthetic {
-  explicit Synthetic(const EnvSpec& spec) : spec(spec), rng(7) {
-    observations.resize(spec.observation_size());
-    next_observations.resize(spec.observation_size());
-    masks.resize(spec.mask_size());
-    next_masks.resize(spec.mask_size());
-    actions.resize(spec.num_agents);
-    rewards.resize(spec.num_agents);
-  }
-  TransitionView next(bool last) {
-    for (auto& v : observations) v = static_cast<float>(rng.uniform(-1, 1));
-    for (auto& v : next_observations) v = static_cast<float>(rng.uniform(-1, 1));
-    for (auto* m : {&masks, &next_masks})
-      for (std::size_t i = 0; i < m->size(); ++i) (*m)[i] = i % spec.num_actions == 0 || rng.uniform() < 0.67;
-    for (int a = 0; a < spec.num_agents; ++a) {
-      int action;
-      do action = static_cast<int>(rng.uniform_int(spec.num_actions));
-      while (!masks[static_cast<std::size_t>(a) * spec.num_actions + action]);
-      actions[a] = action;
-      rewards[a] = static_cast<float>(rng.uniform(-1, 1));
-    }
-    return {observations, masks, {}, actions, rewards, next_observations, next_masks, {}, false, last};
-  }
-  EnvSpec spec;
-  Rng rng;
-  std::vector<float> observations, next_observations, rewards;
-  std::vector<std::uint8_t> masks, next_masks;
-  std::vector<int> actions;
-};
+using Synthetic = benchmarks::SyntheticTransitions;
 
 const char* label(std::int64_t which) { return which == 0 ? "paper: actor 4x1024, critic 2x512" : "cpu presets: actor 2x128, critic 2x128"; }
 

@@ -150,6 +150,10 @@ struct TransitionView {
   std::span<const float> next_state;          // state_dim (may be empty)
   bool terminated = false;
   bool truncated = false;
+  // Which environment copy it came from: 0, or 0..K-1 when the trainer steps the K copies a
+  // learner asks for (Learner::parallel_envs) in lockstep. On-policy learners keep each copy's
+  // transitions as a trajectory of its own; replay learners may ignore it.
+  int stream = 0;
 };
 
 // Checks a joint action against the mask of the current step; throws IllegalActionError naming

@@ -71,6 +71,13 @@ class Learner {
   // learners that update from whole episodes).
   virtual Stats end_episode() { return {}; }
 
+  // How many environment copies the trainer steps in lockstep for this learner's training
+  // (framework/train/episode.h, run_episodes_in_lockstep): K > 1 plays training episodes in
+  // rounds of K, one per copy, each copy's transitions marked with its TransitionView::stream,
+  // and end_episode() is called for each of the round's episodes after the round. 1 (the
+  // default): one episode at a time.
+  virtual int parallel_envs() const { return 1; }
+
   // Scalars reported with each training episode (epsilon, beta, buffer size, ...).
   virtual Stats diagnostics() const { return {}; }
 

@@ -8,6 +8,7 @@
 // training.
 
 #include <cstdint>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -32,6 +33,14 @@ struct EpisodeResult {
 // appended to it (nothing when the scenario writes no trace).
 EpisodeResult run_episode(MultiAgentEnv& env, Learner& learner, ActMode mode, Rng& rng, std::uint64_t seed,
                           bool learning, std::vector<std::string>* trace = nullptr);
+
+// Plays one training episode in each of `envs` at once, in lockstep: at every step each copy
+// still running acts (in copy order, drawing from `rng`) and steps, its transition reaches the
+// learner with stream = its copy's index, and then the updates due run. Copy k starts from
+// seeds[k]; a copy whose episode has ended waits for the others. Returns one result per copy.
+// For learners with parallel_envs() > 1; end_episode() is the caller's, after the round.
+std::vector<EpisodeResult> run_episodes_in_lockstep(std::span<MultiAgentEnv* const> envs, Learner& learner, Rng& rng,
+                                                    std::span<const std::uint64_t> seeds);
 
 // Greedy evaluation: episode i uses environment seed first_seed + i. With `first_episode_trace`,
 // episode 0's trace records are collected into it (see run_episode).

@@ -27,6 +27,8 @@ struct Trainer::State {
   TrainOptions options;
   fs::path run_dir;
   std::unique_ptr<MultiAgentEnv> train_env, eval_env;
+  // The learner's further training copies (parallel_envs() - 1), built as train_env is.
+  std::vector<std::unique_ptr<MultiAgentEnv>> train_env_copies;
   std::unique_ptr<Learner> learner;
   TableFile train_table{{"episode", "steps", "total_steps", "return"}};
   TrainerCheckpoint progress;
@@ -132,6 +134,7 @@ Trainer::Trainer(Experiment experiment, TrainOptions options) : state_(std::make
   context.total_episodes = e.trainer.episodes;
   context.threads = threads;
   s.learner = make_learner(*e.algorithm, s.train_env->spec(), e.algo_params, context);
+  for (int k = 1; k < s.learner->parallel_envs(); ++k) s.train_env_copies.push_back(e.scenario->make(e.scenario_params, e.seed));
   s.explore_rng.seed(derive_seed(e.seed, 0xE8B1));
   s.evaluations = std::make_unique<EvaluationLog>(static_cast<std::size_t>(s.eval_env->spec().horizon));
 
@@ -195,51 +198,71 @@ TrainOutcome Trainer::run() {
   // The untrained policy's evaluation (train_episode 0): the "before training" of a comparison.
   if (settings.eval_at_start && s.progress.episodes_done == 0 && !s.evaluations->any()) s.run_evaluation(false);
   std::int64_t ran = 0;
+  // Episodes run in rounds of the learner's parallel_envs() (one at a time for most learners):
+  // a round's episodes are played side by side, then recorded in order; evaluations and
+  // checkpoints come between rounds, so that a resumed run replays whole rounds.
+  const std::int64_t copies = s.learner->parallel_envs();
   while (s.progress.episodes_done < settings.episodes) {
     if (s.options.stop_after_episodes >= 0 && ran >= s.options.stop_after_episodes) break;
-    const std::int64_t episode = s.progress.episodes_done;
-    const std::uint64_t seed = training_episode_seed(e.seed, episode, settings);
-    EpisodeResult result;
-    Stats end_stats;
+    const std::int64_t first = s.progress.episodes_done;
+    const std::int64_t round = std::min(copies, settings.episodes - first);
+    std::vector<EpisodeResult> results;
+    std::vector<Stats> end_stats(static_cast<std::size_t>(round));
     try {
-      result = run_episode(*s.train_env, *s.learner, ActMode::Explore, s.explore_rng, seed, true);
-      end_stats = s.learner->end_episode();
+      if (copies == 1) {
+        results.push_back(run_episode(*s.train_env, *s.learner, ActMode::Explore, s.explore_rng,
+                                      training_episode_seed(e.seed, first, settings), true));
+      } else {
+        std::vector<MultiAgentEnv*> envs{s.train_env.get()};
+        for (std::int64_t k = 1; k < round; ++k) envs.push_back(s.train_env_copies[static_cast<std::size_t>(k - 1)].get());
+        std::vector<std::uint64_t> seeds;
+        for (std::int64_t k = 0; k < round; ++k) seeds.push_back(training_episode_seed(e.seed, first + k, settings));
+        results = run_episodes_in_lockstep(envs, *s.learner, s.explore_rng, seeds);
+      }
+      for (auto& stats : end_stats) stats = s.learner->end_episode();
     } catch (const NumericalError& error) {
-      throw s.numerical_failure(error, /*evaluation=*/false, episode + 1, s.progress.total_steps);
+      throw s.numerical_failure(error, /*evaluation=*/false, first + 1, s.progress.total_steps);
     }
-    s.progress.episodes_done = episode + 1;
-    s.progress.total_steps += result.steps;
-    ++ran;
+    for (std::size_t i = 0; i < results.size(); ++i) {
+      const EpisodeResult& result = results[i];
+      s.progress.episodes_done = first + static_cast<std::int64_t>(i) + 1;
+      s.progress.total_steps += result.steps;
+      ++ran;
 
-    auto numbers = result_numbers(result);
-    numbers["episode"] = static_cast<double>(s.progress.episodes_done);
-    numbers["total_steps"] = static_cast<double>(s.progress.total_steps);
-    numbers["updates"] = result.updates;
-    for (const auto& [key, value] : result.update_means) numbers[key] = value;
-    for (const auto& [key, value] : end_stats) numbers[key] = value;
-    for (const auto& [key, value] : s.learner->diagnostics()) numbers[key] = value;
-    s.progress.wall_s = wall_now();
-    numbers["wall_s"] = s.progress.wall_s;
-    s.train_table.add_row(numbers);
-    if (s.tensorboard) {
-      std::map<std::string, double> scalars;
-      for (const auto& [key, value] : numbers)
-        if (key != "episode" && key != "wall_s") scalars["train/" + key] = value;
-      s.tensorboard->write_scalars(s.progress.episodes_done, scalars);
+      auto numbers = result_numbers(result);
+      numbers["episode"] = static_cast<double>(s.progress.episodes_done);
+      numbers["total_steps"] = static_cast<double>(s.progress.total_steps);
+      numbers["updates"] = result.updates;
+      for (const auto& [key, value] : result.update_means) numbers[key] = value;
+      for (const auto& [key, value] : end_stats[i]) numbers[key] = value;
+      for (const auto& [key, value] : s.learner->diagnostics()) numbers[key] = value;
+      s.progress.wall_s = wall_now();
+      numbers["wall_s"] = s.progress.wall_s;
+      s.train_table.add_row(numbers);
+      if (s.tensorboard) {
+        std::map<std::string, double> scalars;
+        for (const auto& [key, value] : numbers)
+          if (key != "episode" && key != "wall_s") scalars["train/" + key] = value;
+        s.tensorboard->write_scalars(s.progress.episodes_done, scalars);
+      }
     }
 
+    // Whether the round reached a multiple of `every` (0: never).
+    const auto reached = [&](std::int64_t every) {
+      return every > 0 && s.progress.episodes_done / every > first / every;
+    };
     const bool last = s.progress.episodes_done == settings.episodes;
-    if (last || (settings.eval_every > 0 && s.progress.episodes_done % settings.eval_every == 0)) {
+    if (last || reached(settings.eval_every)) {
       // The final evaluation also times every greedy act (summary.json "inference").
       if (last) s.inference.measure(s.learner, [&] { s.run_evaluation(true); });
       else s.run_evaluation(false);
     }
-    if (last || (settings.checkpoint_every > 0 && s.progress.episodes_done % settings.checkpoint_every == 0)) {
+    if (last || reached(settings.checkpoint_every)) {
       s.progress.wall_s = wall_now();
       s.save_checkpoint();
     }
     display.update(s.progress.episodes_done,
-                   fmt::format("return {:.3f}{}", result.return_mean,
+                   fmt::format("return {:.3f}{}", results.back().return_mean,
                                s.progress.last_eval.empty() ? "" : " | " + s.progress.last_eval));
   }
   const bool finished = s.progress.episodes_done >= settings.episodes;

@@ -66,9 +66,9 @@ struct Invocation {
 
 std::map<long, fs::path> checkpoints(const fs::path& run_dir);
 
-// Runs `marl train kConfig --out run_dir [--resume]` with the fault's hook in its environment.
+// Runs `marl train <config> --out run_dir [--resume]` with the fault's hook in its environment.
 Invocation run_train(const fs::path& run_dir, bool resume, const Fault& fault, const fs::path& log_file,
-                     const std::vector<std::string>& sets = {}) {
+                     const std::vector<std::string>& sets = {}, const std::string& config = kConfig) {
   const pid_t pid = ::fork();
   if (pid < 0) return {};
   if (pid == 0) {
@@ -83,7 +83,7 @@ Invocation run_train(const fs::path& run_dir, bool resume, const Fault& fault, c
       if (fault.after_bytes >= 0) ::setenv("MARL_FAULT_KILL_AFTER_BYTES", std::to_string(fault.after_bytes).c_str(), 1);
     }
     ::setenv("OMP_WAIT_POLICY", "PASSIVE", 1);
-    std::vector<std::string> arguments = {MARL_BINARY_PATH, "train", kConfig, "--out", run_dir.string()};
+    std::vector<std::string> arguments = {MARL_BINARY_PATH, "train", config, "--out", run_dir.string()};
     if (resume) arguments.push_back("--resume");
     for (const auto& set : sets) {
       arguments.push_back("--set");
@@ -386,6 +386,54 @@ TEST(FaultInjection, RunKilledAtRandomPointsResumesToTheUninterruptedResult) {
   ASSERT_EQ(run_train(run, true, Fault{}, dir.path() / "more.log", more).exit_code, 0);
   ASSERT_EQ(run_train(straight, true, Fault{}, dir.path() / "straight_more.log", more).exit_code, 0);
   expect_same_record(record_of(run), record_of(straight), "both runs continued for 6 episodes");
+}
+
+// The learners added after the schedule above was written (VDN, QMIX, IPPO, MAPPO: replay of
+// joint transitions with a mixer; on-policy rollouts from two environment copies, whose
+// checkpoints hold a half-collected round), each killed inside a checkpoint, inside train.csv, at
+// a random time while training and inside the summary, then resumed until it finishes: each
+// finished run has the results and checkpoints of the run that was never stopped.
+TEST(FaultInjection, EveryNewLearnerResumesToTheUninterruptedResultAfterKills) {
+  struct Case {
+    std::string config, algorithm;
+  };
+  const std::vector<Case> cases = {{"configs/tests/fault_injection_value_decomposition.toml", "vdn"},
+                                   {"configs/tests/fault_injection_value_decomposition.toml", "qmix"},
+                                   {"configs/tests/fault_injection_ppo.toml", "ippo"},
+                                   {"configs/tests/fault_injection_ppo.toml", "mappo"}};
+  Rng rng(20261218);
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.algorithm);
+    TempDir dir;
+    const std::vector<std::string> sets = {"algo.name=\"" + c.algorithm + "\""};
+    const fs::path straight = dir.path() / "straight";
+    ASSERT_EQ(run_train(straight, false, Fault{}, dir.path() / "straight.log", sets, c.config).exit_code, 0);
+    Fault timer{"summary.json", 1, static_cast<long long>(rng.uniform_int(0, 400))};
+    timer.after_progress = true;
+    timer.kill_after_s = rng.uniform(0.005, 0.2);
+    const std::vector<Fault> schedule = {Fault{".ckpt", 2, rng.uniform_int(0, 4096)}, Fault{"train.csv", 2}, timer,
+                                         Fault{"summary.json", 1}};
+    const fs::path run = dir.path() / "interrupted";
+    int kills = 0;
+    bool done = false;
+    for (std::size_t round = 0; !done && round < 20; ++round) {
+      const Fault fault = round < schedule.size() ? schedule[round] : Fault{};
+      const std::string when = c.algorithm + " round " + std::to_string(round) + " (" + fault.describe() + ")";
+      const Invocation result =
+          run_train(run, round > 0, fault, dir.path() / ("round" + std::to_string(round) + ".log"), sets, c.config);
+      if (!result.killed) {
+        ASSERT_EQ(result.exit_code, 0) << when << "\n" << result.log;
+        done = true;
+        break;
+      }
+      ++kills;
+      expect_only_complete_files(run, "after the kill of " + when);
+    }
+    ASSERT_TRUE(done);
+    EXPECT_GE(kills, 3) << "the hooks inside the checkpoint, train.csv and summary.json writes all strike";
+    std::printf("[ fault injection ] %s: %d kills survived\n", c.algorithm.c_str(), kills);
+    expect_same_record(record_of(run), record_of(straight), c.algorithm + ": the finished runs");
+  }
 }
 
 }  // namespace

@@ -5,13 +5,18 @@
 
 #include <filesystem>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 #include <unistd.h>
 
 #include "framework/config/params.h"
 #include "framework/core/error.h"
+#include "framework/core/env.h"
+#include "framework/core/io.h"
+#include "framework/core/learner.h"
 #include "framework/train/table_file.h"
+#include "framework/train/trainer.h"
 
 namespace marl::testing {
 
@@ -52,7 +57,7 @@ std::string error_of(Body&& body) {
 
 // --set overrides that make any learner small and quick to warm up, chosen from the keys its
 // schema declares (keys relative to [algo]): 16-unit networks, a replay warm-up and batches of 4,
-// short on-policy rollouts. For contract tests that run every registered algorithm.
+// two minibatches per epoch. For contract tests that run every registered algorithm.
 inline std::vector<std::string> small_learner_overrides(const std::vector<config::ParamSpec>& schema) {
   std::vector<std::string> sets;
   for (const auto& spec : schema) {
@@ -61,9 +66,39 @@ inline std::vector<std::string> small_learner_overrides(const std::vector<config
     if (spec.key == "replay.warmup") sets.push_back("replay.warmup=4");
     if (spec.key == "batch_size") sets.push_back("batch_size=4");
     if (spec.key == "minibatches") sets.push_back("minibatches=2");
-    if (spec.key == "rollout_steps") sets.push_back("rollout_steps=8");
   }
   return sets;
+}
+
+// What a learner under test is told: its seed, and 10 planned episodes.
+inline LearnerContext learner_context(std::uint64_t seed) {
+  LearnerContext context;
+  context.seed = seed;
+  context.total_episodes = 10;
+  return context;
+}
+
+// A scenario's spec as a learner sees it (horizon 10).
+inline EnvSpec learner_test_spec(int agents, int obs_dim, int actions, int state_dim = 0) {
+  EnvSpec spec;
+  spec.name = "test";
+  spec.num_agents = agents;
+  spec.obs_dim = obs_dim;
+  spec.num_actions = actions;
+  spec.state_dim = state_dim;
+  spec.horizon = 10;
+  return spec;
+}
+
+// Trains `config` (with --set `sets`) into `dir` and returns the mean return of its final greedy
+// evaluation (summary.json "final_eval").
+inline double final_greedy_return(const std::string& config, const std::vector<std::string>& sets,
+                                  const std::filesystem::path& dir) {
+  TrainOptions options;
+  options.run_dir = dir;
+  Trainer(load_experiment(config, sets), options).run();
+  const auto summary = nlohmann::json::parse(read_text_file(dir / "summary.json"));
+  return summary["final_eval"]["return"]["mean"].get<double>();
 }
 
 // A CSV without its wall-clock column, which differs between runs by nature.

@@ -12,6 +12,7 @@
 #include "framework/core/io.h"
 #include "framework/core/learner.h"
 #include "framework/core/registry.h"
+#include "framework/train/run_folder.h"
 #include "framework/train/statistics.h"
 #include "framework/train/table_file.h"
 #include "framework/train/trainer.h"
@@ -98,8 +99,8 @@ TEST(Trainer, ResumeAfterAKillMatchesAnUninterruptedRun) {
 
 // Exact resume for every registered learner (the baselines that plan on a TaskUtilityView
 // excepted: the noisy matrix game offers none), made small (test_helpers.h): a run stopped after
-// 70 episodes and resumed from its checkpoint at 60 (the one at 70 lost, as if killed) ends with
-// the training and evaluation records of a run that was never stopped.
+// 70 episodes and resumed from the checkpoint before its newest (which is lost, as if killed)
+// ends with the training and evaluation records of a run that was never stopped.
 TEST(Trainer, EveryLearnerResumesToTheUninterruptedResult) {
   int learners = 0;
   for (const auto& [name, algorithm] : registries().algorithms.entries()) {
@@ -116,7 +117,11 @@ TEST(Trainer, EveryLearnerResumesToTheUninterruptedResult) {
     interrupted.run_dir = dir.path() / "interrupted";
     interrupted.stop_after_episodes = 70;
     Trainer(load_experiment(config.string(), sets), interrupted).run();
-    fs::remove(interrupted.run_dir / "checkpoints" / "episode_000000070.ckpt");
+    // The newest checkpoint is lost, as if killed (a learner that collects several episodes per
+    // round stops at the round's end and checkpoints at round ends).
+    const auto saved = list_checkpoints(interrupted.run_dir);
+    ASSERT_GE(saved.size(), 2u);
+    fs::remove(saved.front().second);
     interrupted.resume = true;
     interrupted.stop_after_episodes = -1;
     EXPECT_TRUE(Trainer(load_experiment(config.string(), sets), interrupted).run().finished);

@@ -18,14 +18,10 @@
 namespace marl::algorithms {
 namespace {
 
-using ::testing::HasSubstr;
+using marl::testing::learner_context;
+using marl::testing::learner_test_spec;
 
-LearnerContext context_with_seed(std::uint64_t seed) {
-  LearnerContext context;
-  context.seed = seed;
-  context.total_episodes = 10;
-  return context;
-}
+using ::testing::HasSubstr;
 
 ValueDecompositionConfig config_of(MixerKind mixer, const std::vector<std::string>& sets) {
   config::Table table;
@@ -35,23 +31,12 @@ ValueDecompositionConfig config_of(MixerKind mixer, const std::vector<std::strin
   return ValueDecompositionConfig::from_params(params, mixer);
 }
 
-EnvSpec spec_of(int agents, int obs_dim, int actions, int state_dim) {
-  EnvSpec spec;
-  spec.name = "test";
-  spec.num_agents = agents;
-  spec.obs_dim = obs_dim;
-  spec.num_actions = actions;
-  spec.state_dim = state_dim;
-  spec.horizon = 10;
-  return spec;
-}
-
 TEST(Vdn, TheTeamValueIsTheSumOfTheAgentValues) {
   const torch::Tensor values = torch::tensor({{1.0f, -2.0f, 4.5f}, {0.0f, 3.0f, -1.0f}});
   EXPECT_TRUE(torch::allclose(vdn_mix(values), torch::tensor({3.5f, 2.0f})));
   // Through the learner: mix() ignores the state and sums.
-  ValueDecompositionLearner<UniformSampler> learner(spec_of(3, 2, 2, 4), config_of(MixerKind::Vdn, {"network.hidden=[4]"}),
-                                                    context_with_seed(1));
+  ValueDecompositionLearner<UniformSampler> learner(learner_test_spec(3, 2, 2, 4), config_of(MixerKind::Vdn, {"network.hidden=[4]"}),
+                                                    learner_context(1));
   EXPECT_TRUE(torch::allclose(learner.mix(values, torch::randn({2, 4})), torch::tensor({3.5f, 2.0f})));
   EXPECT_FALSE(learner.mixer());
 }
@@ -98,9 +83,9 @@ TEST(Qmix, MixingWeightsAreNonNegativeAndQTotalIsMonotonicInEveryAgentValue) {
 
 TEST(Qmix, TheMixerReadsTheStateOrTheObservationsSideBySide) {
   const auto config = config_of(MixerKind::Qmix, {"network.hidden=[4]", "mixer.embed_dim=4", "mixer.hypernet_hidden=0"});
-  ValueDecompositionLearner<UniformSampler> with_state(spec_of(2, 3, 2, 5), config, context_with_seed(1));
+  ValueDecompositionLearner<UniformSampler> with_state(learner_test_spec(2, 3, 2, 5), config, learner_context(1));
   EXPECT_EQ(with_state.mixer_input_dim(), 5);
-  ValueDecompositionLearner<UniformSampler> without_state(spec_of(2, 3, 2, 0), config, context_with_seed(1));
+  ValueDecompositionLearner<UniformSampler> without_state(learner_test_spec(2, 3, 2, 0), config, learner_context(1));
   EXPECT_EQ(without_state.mixer_input_dim(), 6);
   EXPECT_EQ(without_state.mixer()->options().hypernet_hidden, 0);
 }
@@ -114,13 +99,13 @@ TEST(Qmix, TheMixerReadsTheStateOrTheObservationsSideBySide) {
 void expect_update_loss_by_hand(MixerKind mixer, const std::string& team_reward) {
   SCOPED_TRACE(std::string(mixer == MixerKind::Qmix ? "qmix" : "vdn") + ", team reward " + team_reward);
   const int M = 3, D = 2, A = 3, S = 4, batch = 5, stored = 12;
-  const EnvSpec spec = spec_of(M, D, A, S);
+  const EnvSpec spec = learner_test_spec(M, D, A, S);
   const auto config = config_of(mixer, {"network.hidden=[8]", "replay.capacity=32", "replay.warmup=4", "batch_size=5",
                                         "gamma=0.9", "replay.kind=\"prioritized\"", "target_update=\"hard\"",
                                         "hard_update_every=1000", "grad_clip_norm=0", "target=\"double\"",
                                         "team_reward=\"" + team_reward + "\""});
   using Learner = ValueDecompositionLearner<PrioritizedSampler>;
-  Learner learner(spec, config, context_with_seed(5)), twin(spec, config, context_with_seed(5));
+  Learner learner(spec, config, learner_context(5)), twin(spec, config, learner_context(5));
   Rng rng(11);
   for (Learner* l : {&learner, &twin}) {
     Rng data(11);
@@ -201,10 +186,10 @@ TEST(ValueDecomposition, OneUpdatesLossIsTheMixedTdErrorByHand) {
 // A checkpoint restores everything: the loaded learner acts and updates as the saved one does.
 TEST(ValueDecomposition, ACheckpointContinuesExactly) {
   for (const MixerKind mixer : {MixerKind::Vdn, MixerKind::Qmix}) {
-    const EnvSpec spec = spec_of(2, 3, 3, 4);
+    const EnvSpec spec = learner_test_spec(2, 3, 3, 4);
     const auto config = config_of(mixer, {"network.hidden=[8]", "replay.capacity=64", "replay.warmup=8", "batch_size=4",
                                           "replay.kind=\"prioritized\""});
-    ValueDecompositionLearner<PrioritizedSampler> a(spec, config, context_with_seed(3));
+    ValueDecompositionLearner<PrioritizedSampler> a(spec, config, learner_context(3));
     Rng data(4);
     const auto feed = [&](Learner& learner, Rng& stream, int count) {
       for (int t = 0; t < count; ++t) {
@@ -220,7 +205,7 @@ TEST(ValueDecomposition, ACheckpointContinuesExactly) {
     feed(a, data, 20);
     BinaryWriter saved;
     a.save(saved);
-    ValueDecompositionLearner<PrioritizedSampler> b(spec, config, context_with_seed(99));
+    ValueDecompositionLearner<PrioritizedSampler> b(spec, config, learner_context(99));
     BinaryReader reader(saved.bytes(), "checkpoint");
     b.load(reader);
     Rng more_a = data, more_b = data;
@@ -232,17 +217,19 @@ TEST(ValueDecomposition, ACheckpointContinuesExactly) {
     // (The optimiser's archive names parameters by address, so whole checkpoints are compared
     // through what they restore, not byte for byte.)
     EXPECT_EQ(nn::save_module_bytes(*a.online()), nn::save_module_bytes(*b.online()));
-    if (mixer == MixerKind::Qmix) EXPECT_EQ(nn::save_module_bytes(*a.mixer()), nn::save_module_bytes(*b.mixer()));
+    if (mixer == MixerKind::Qmix) {
+      EXPECT_EQ(nn::save_module_bytes(*a.mixer()), nn::save_module_bytes(*b.mixer()));
+    }
     EXPECT_EQ(a.diagnostics(), b.diagnostics());
   }
 }
 
 // A non-finite Q-value in an update stops it before the optimiser step, naming the agent.
 TEST(ValueDecomposition, ANonFiniteAgentValueStopsTheUpdateNamingTheAgent) {
-  const EnvSpec spec = spec_of(2, 2, 2, 0);
+  const EnvSpec spec = learner_test_spec(2, 2, 2, 0);
   ValueDecompositionLearner<UniformSampler> learner(
       spec, config_of(MixerKind::Qmix, {"network.hidden=[4]", "replay.warmup=2", "batch_size=2", "replay.kind=\"uniform\""}),
-      context_with_seed(1));
+      learner_context(1));
   for (int t = 0; t < 4; ++t) {
     const std::vector<float> obs{0.1f, 0.2f, 0.3f, 0.4f}, rewards{1.0f, 0.0f};
     const std::vector<std::uint8_t> masks(4, 1);

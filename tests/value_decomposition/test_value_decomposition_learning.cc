@@ -6,31 +6,20 @@
 
 #include <gtest/gtest.h>
 
-#include <nlohmann/json.hpp>
-
-#include "framework/core/io.h"
-#include "framework/train/trainer.h"
 #include "tests/framework/test_helpers.h"
 
 namespace marl {
 namespace {
 
+using marl::testing::final_greedy_return;
 using marl::testing::TempDir;
-
-double final_greedy_return(const std::string& config, int seed, const std::filesystem::path& dir) {
-  TrainOptions options;
-  options.run_dir = dir;
-  Trainer(load_experiment(config, {"run.seed=" + std::to_string(seed)}), options).run();
-  const auto history = nlohmann::json::parse(read_text_file(dir / "eval_history.json"));
-  return history.back()["return"].get<double>();
-}
 
 TEST(ValueDecompositionLearning, QmixFindsTheOptimumOfTheTwoStepGameWhereVdnSettlesForSeven) {
   TempDir dir;
   for (int seed = 1; seed <= 3; ++seed) {
-    const double vdn = final_greedy_return("configs/tests/two_step_vdn.toml", seed, dir.path() / ("vdn" + std::to_string(seed)));
-    const double qmix =
-        final_greedy_return("configs/tests/two_step_qmix.toml", seed, dir.path() / ("qmix" + std::to_string(seed)));
+    const std::string s = std::to_string(seed);
+    const double vdn = final_greedy_return("configs/tests/two_step_vdn.toml", {"run.seed=" + s}, dir.path() / ("vdn" + s));
+    const double qmix = final_greedy_return("configs/tests/two_step_qmix.toml", {"run.seed=" + s}, dir.path() / ("qmix" + s));
     std::printf("two-step game, seed %d: greedy return VDN %.1f, QMIX %.1f\n", seed, vdn, qmix);
     EXPECT_EQ(vdn, 7.0) << "seed " << seed;
     EXPECT_EQ(qmix, 8.0) << "seed " << seed;

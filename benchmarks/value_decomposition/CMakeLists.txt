@@ -1,0 +1,1 @@
+marl_add_benchmark(marl_value_decomposition_bench SOURCES bench_value_decomposition.cc LINK marl_torch)

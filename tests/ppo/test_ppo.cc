@@ -1,0 +1,254 @@
+// IPPO and MAPPO: GAE against hand-computed values, masked actions (probability 0, never
+// sampled), what each critic reads, one update's losses recomputed by hand, the lockstep
+// collector's rounds (one update per round of num_envs episodes), the checkpoint of a
+// half-collected rollout, and the acting guard.
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <limits>
+#include <set>
+
+#include "algorithms/ppo/ppo_learner.h"
+
+#include "framework/config/loader.h"
+#include "framework/core/archive.h"
+#include "framework/core/registry.h"
+#include "tests/framework/test_helpers.h"
+#include "framework/train/episode.h"
+#include "framework/train/experiment.h"
+
+namespace marl::algorithms {
+namespace {
+
+using marl::testing::learner_context;
+using marl::testing::learner_test_spec;
+
+PpoConfig config_of(CriticInput input, const std::vector<std::string>& sets) {
+  config::Table table;
+  config::apply_overrides(table, sets);
+  return PpoConfig::from_params(config::validate_section("algo", ippo_schema(), table), input);
+}
+
+TEST(Ppo, GeneralizedAdvantagesMatchAHandComputation) {
+  const std::vector<float> rewards{1.0f, 0.0f, 2.0f}, values{0.5f, 0.2f, 0.1f}, next{0.2f, 0.1f, 0.7f};
+  // gamma 0.9, lambda 0.8 (gamma * lambda = 0.72). Truncated at the end, so the last step
+  // bootstraps from V(s_3) = 0.7:
+  //   delta = (1 + 0.18 - 0.5, 0 + 0.09 - 0.2, 2 + 0.63 - 0.1) = (0.68, -0.11, 2.53)
+  //   A_2 = 2.53, A_1 = -0.11 + 0.72 * 2.53 = 1.7116, A_0 = 0.68 + 0.72 * 1.7116 = 1.912352
+  const auto truncated = generalized_advantages(rewards, values, next, {0, 0, 0}, 0.9, 0.8);
+  EXPECT_NEAR(truncated[2], 2.53, 1e-5);
+  EXPECT_NEAR(truncated[1], 1.7116, 1e-5);
+  EXPECT_NEAR(truncated[0], 1.912352, 1e-5);
+  // Terminated at the end: no bootstrap, delta_2 = 2 - 0.1 = 1.9; A_1 = -0.11 + 0.72 * 1.9 = 1.258;
+  // A_0 = 0.68 + 0.72 * 1.258 = 1.58576.
+  const auto terminated = generalized_advantages(rewards, values, next, {0, 0, 1}, 0.9, 0.8);
+  EXPECT_NEAR(terminated[2], 1.9, 1e-5);
+  EXPECT_NEAR(terminated[1], 1.258, 1e-5);
+  EXPECT_NEAR(terminated[0], 1.58576, 1e-5);
+  // lambda = 1, gamma = 1: the Monte-Carlo return minus the value.
+  const auto monte_carlo = generalized_advantages(rewards, values, next, {0, 0, 1}, 1.0, 1.0);
+  EXPECT_NEAR(monte_carlo[0], 3.0 - 0.5, 1e-5);
+  EXPECT_NEAR(monte_carlo[1], 2.0 - 0.2, 1e-5);
+  // lambda = 0: the one-step TD error.
+  const auto td = generalized_advantages(rewards, values, next, {0, 0, 0}, 0.9, 0.0);
+  EXPECT_NEAR(td[0], 0.68, 1e-5);
+  EXPECT_NEAR(td[1], -0.11, 1e-5);
+}
+
+TEST(Ppo, MaskedActionsGetZeroProbabilityAndAreNeverSampled) {
+  for (const bool shared : {false, true}) {
+    const EnvSpec spec = learner_test_spec(3, 4, 5, 0);
+    PpoLearner learner(spec, config_of(CriticInput::State, {"actor.hidden=[8]", "critic.hidden=[8]",
+                                                            std::string("network.share_parameters=") + (shared ? "true" : "false")}),
+                       learner_context(1));
+    std::vector<float> observations(12, 0.3f);
+    std::vector<std::uint8_t> masks = {0, 0, 0, 1, 0, 1, 1, 1, 1, 1, 0, 1, 0, 0, 1};
+    const torch::Tensor probabilities =
+        learner.policy(torch::from_blob(observations.data(), {3, 1, 4}).clone(),
+                       torch::from_blob(masks.data(), {3, 1, 5}, torch::kUInt8).clone());
+    for (int agent = 0; agent < 3; ++agent)
+      for (int a = 0; a < 5; ++a) {
+        const float p = probabilities[agent][0][a].item<float>();
+        if (masks[agent * 5 + a]) EXPECT_GT(p, 0.0f);
+        else EXPECT_EQ(p, 0.0f) << "agent " << agent << " action " << a;
+      }
+    const std::vector<float> rewards(3, 0.0f);
+    StepView view;
+    view.observations = observations;
+    view.action_masks = masks;
+    view.rewards = rewards;
+    std::vector<int> actions(3);
+    Rng rng(2);
+    std::set<int> agent1_actions;
+    for (int i = 0; i < 300; ++i) {
+      learner.act(view, ActMode::Explore, rng, actions);
+      EXPECT_EQ(actions[0], 3);
+      EXPECT_TRUE(actions[2] == 1 || actions[2] == 4);
+      agent1_actions.insert(actions[1]);
+    }
+    EXPECT_EQ(agent1_actions.size(), 5u) << "agent 1 may do anything and explores all of it";
+    learner.act(view, ActMode::Greedy, rng, actions);
+    EXPECT_EQ(actions[0], 3);
+  }
+}
+
+TEST(Ppo, MappoCriticReadsTheStateIppoTheObservation) {
+  const EnvSpec spec = learner_test_spec(2, 3, 2, 5);
+  PpoLearner ippo(spec, config_of(CriticInput::Observation, {"critic.hidden=[8]"}), learner_context(1));
+  PpoLearner mappo(spec, config_of(CriticInput::State, {"critic.hidden=[8]"}), learner_context(1));
+  EXPECT_EQ(ippo.critic_input_dim(), 3);
+  EXPECT_EQ(mappo.critic_input_dim(), 5);
+  PpoLearner without_state(learner_test_spec(2, 3, 2, 0), config_of(CriticInput::State, {"critic.hidden=[8]"}), learner_context(1));
+  EXPECT_EQ(without_state.critic_input_dim(), 6);  // the observations side by side
+  torch::NoGradGuard no_grad;
+  const torch::Tensor states = torch::randn({4, 5});
+  const torch::Tensor a = torch::randn({2, 4, 3}), b = torch::randn({2, 4, 3});
+  EXPECT_TRUE(torch::equal(mappo.values(a, states), mappo.values(b, states)));
+  EXPECT_FALSE(torch::equal(ippo.values(a, states), ippo.values(b, states)));
+}
+
+// One rollout fed to a learner and to its twin (the same seed: the same networks), one epoch of
+// one minibatch: the reported losses are those computed by hand from the twin's networks. On the
+// first pass the ratio is exactly 1 and the values are the old ones, so
+//   actor  = sum_m (-mean_t A_mt - c mean_t H_mt) / M, A standardised over the whole rollout,
+//   critic = sum_m mean_t huber(V_mt - (R_mt - mu) / sigma) / M, R = GAE + V, mu and sigma the
+//            running moments after this rollout's returns.
+TEST(Ppo, OneUpdatesLossesAreThoseComputedByHand) {
+  const int M = 2, D = 3, A = 3, S = 4, T = 6;
+  const EnvSpec spec = learner_test_spec(M, D, A, S);
+  const auto config = config_of(CriticInput::State, {"actor.hidden=[8]", "critic.hidden=[8]", "epochs=1", "minibatches=1",
+                                                     "num_envs=1", "gamma=0.9", "gae_lambda=0.8", "entropy_coef=0.05"});
+  PpoLearner learner(spec, config, learner_context(4)), twin(spec, config, learner_context(4));
+  Rng data(9);
+  std::vector<float> obs(T * M * D), next(T * M * D), states(T * S), next_states(T * S), rewards(T * M);
+  std::vector<std::uint8_t> masks(T * M * A, 1);
+  std::vector<int> actions(T * M);
+  for (auto* field : {&obs, &next, &states, &next_states, &rewards})
+    for (auto& x : *field) x = static_cast<float>(data.uniform(-1.0, 1.0));
+  for (int i = 0; i < T * M; ++i) actions[i] = i % A;
+  masks[2] = 0;  // agent 0 at t = 0 may not take action 2 (it takes action 0)
+  for (int t = 0; t < T; ++t) {
+    const auto slice = [&](auto& v, int width) { return std::span(v).subspan(static_cast<std::size_t>(t) * width, width); };
+    learner.observe({slice(obs, M * D), slice(masks, M * A), slice(states, S), slice(actions, M), slice(rewards, M),
+                     slice(next, M * D), slice(masks, M * A), slice(next_states, S), false, t == T - 1});
+  }
+  const Stats stats = learner.end_episode();
+  ASSERT_EQ(stats.at("rollout_steps"), T);
+
+  torch::NoGradGuard no_grad;
+  const torch::Tensor o = torch::from_blob(obs.data(), {T, M, D}).transpose(0, 1).contiguous();
+  const torch::Tensor no = torch::from_blob(next.data(), {T, M, D}).transpose(0, 1).contiguous();
+  const torch::Tensor s = torch::from_blob(states.data(), {T, S}).clone();
+  const torch::Tensor ns = torch::from_blob(next_states.data(), {T, S}).clone();
+  const torch::Tensor m = torch::from_blob(masks.data(), {T, M, A}, torch::kUInt8).transpose(0, 1).contiguous();
+  const torch::Tensor v = twin.values(o, s), nv = twin.values(no, ns);  // moments empty: sigma 1, mu 0
+  std::vector<float> all_returns, all_advantages;
+  for (int agent = 0; agent < M; ++agent) {
+    std::vector<float> r(T), values(T), next_values(T);
+    for (int t = 0; t < T; ++t) {
+      r[t] = rewards[t * M + agent];
+      values[t] = v[agent][t].item<float>();
+      next_values[t] = nv[agent][t].item<float>();
+    }
+    const auto advantages = generalized_advantages(r, values, next_values, std::vector<std::uint8_t>(T, 0), 0.9, 0.8);
+    for (int t = 0; t < T; ++t) {
+      all_advantages.push_back(advantages[t]);
+      all_returns.push_back(advantages[t] + values[t]);
+    }
+  }
+  RunningMoments moments;
+  moments.add(all_returns.data(), all_returns.size());
+  const torch::Tensor adv = torch::from_blob(all_advantages.data(), {M, T}).clone();
+  const torch::Tensor standardised = (adv - adv.mean()) / (adv.std() + 1e-8);
+  const torch::Tensor logits = nn::agent_network_forward(*twin.actor(), o, false);
+  const torch::Tensor entropy = nn::masked_entropy(logits, m);
+  const double actor = (-standardised.mean(1) - 0.05 * entropy.mean(1)).sum().item<double>() / M;
+  const torch::Tensor targets = (torch::from_blob(all_returns.data(), {M, T}).clone() - moments.mean) / moments.stddev();
+  const double critic = (0.5 * (v - targets).pow(2)).mean(1).sum().item<double>() / M;  // |error| < 10: Huber's square
+  EXPECT_NEAR(stats.at("actor_loss"), actor, 1e-5);
+  EXPECT_NEAR(stats.at("critic_loss"), critic, 1e-5);
+  EXPECT_EQ(stats.at("clip_fraction"), 0.0);
+  EXPECT_NEAR(stats.at("approx_kl"), 0.0, 1e-7);
+  EXPECT_EQ(learner.value_moments().count, M * T);
+}
+
+// The trainer's rounds: num_envs copies stepped in lockstep fill one stream each, and the
+// round's first end_episode() updates on all of it; the others find nothing left.
+TEST(Ppo, ARoundOfLockstepEpisodesIsOneUpdateOnEveryCopysTrajectory) {
+  const Experiment experiment = load_experiment("configs/tests/spread_mappo.toml", {"algo.num_envs=3"});
+  std::vector<std::unique_ptr<MultiAgentEnv>> envs;
+  for (int k = 0; k < 3; ++k) envs.push_back(experiment.scenario->make(experiment.scenario_params, 1));
+  auto learner = make_learner(*experiment.algorithm, envs[0]->spec(), experiment.algo_params, learner_context(1));
+  ASSERT_EQ(learner->parallel_envs(), 3);
+  auto& ppo = dynamic_cast<PpoLearner&>(*learner);
+  const std::vector<MultiAgentEnv*> pointers{envs[0].get(), envs[1].get(), envs[2].get()};
+  const std::vector<std::uint64_t> seeds{5, 6, 7};
+  Rng rng(3);
+  const auto results = run_episodes_in_lockstep(pointers, *learner, rng, seeds);
+  ASSERT_EQ(results.size(), 3u);
+  const int horizon = envs[0]->spec().horizon;
+  for (const auto& result : results) EXPECT_EQ(result.steps, horizon);
+  EXPECT_NE(results[0].return_mean, results[1].return_mean) << "each copy plays its own seed";
+  EXPECT_EQ(ppo.rollout_length(), static_cast<std::size_t>(3 * horizon));
+  const Stats first = learner->end_episode();
+  EXPECT_EQ(first.at("rollout_steps"), 3 * horizon);
+  EXPECT_TRUE(learner->end_episode().empty());
+  EXPECT_EQ(ppo.rollout_length(), 0u);
+  // A transition of a copy the learner does not collect from is refused.
+  const std::vector<float> o(envs[0]->spec().observation_size(), 0.0f), r(3, 0.0f), st(envs[0]->spec().state_dim, 0.0f);
+  const std::vector<std::uint8_t> mk(envs[0]->spec().mask_size(), 1);
+  const std::vector<int> a(3, 0);
+  TransitionView stray{o, mk, st, a, r, o, mk, st, false, false, 3};
+  EXPECT_THROW(learner->observe(stray), Error);
+}
+
+// A checkpoint taken with a rollout half collected continues exactly.
+TEST(Ppo, ACheckpointOfAHalfCollectedRolloutContinuesExactly) {
+  const Experiment experiment = load_experiment("configs/tests/spread_ippo.toml", {"algo.num_envs=2"});
+  auto env = experiment.scenario->make(experiment.scenario_params, 1);
+  auto a = make_learner(*experiment.algorithm, env->spec(), experiment.algo_params, learner_context(2));
+  Rng rng(5);
+  run_episode(*env, *a, ActMode::Explore, rng, 11, true);
+  a->end_episode();  // stream 0 ended, stream 1 never opened: the update runs
+  run_episode(*env, *a, ActMode::Explore, rng, 12, true);  // held, not yet updated on
+  BinaryWriter saved;
+  a->save(saved);
+  auto b = make_learner(*experiment.algorithm, env->spec(), experiment.algo_params, learner_context(77));
+  BinaryReader reader(saved.bytes(), "checkpoint");
+  b->load(reader);
+  Rng rng_a = rng, rng_b = rng;
+  const Stats sa = a->end_episode(), sb = b->end_episode();
+  ASSERT_FALSE(sa.empty());
+  EXPECT_EQ(sa, sb);
+  const auto ra = run_episode(*env, *a, ActMode::Explore, rng_a, 13, true);
+  const auto rb = run_episode(*env, *b, ActMode::Explore, rng_b, 13, true);
+  EXPECT_EQ(ra.agent_returns, rb.agent_returns);
+}
+
+TEST(Ppo, ANonFiniteLogitStopsActingNamingTheAgent) {
+  const EnvSpec spec = learner_test_spec(2, 2, 3, 0);
+  PpoLearner learner(spec, config_of(CriticInput::Observation, {"actor.hidden=[4]"}), learner_context(1));
+  {
+    torch::NoGradGuard no_grad;
+    learner.actor()->parameters().back()[1].fill_(std::numeric_limits<float>::quiet_NaN());
+  }
+  std::vector<float> observations(4, 0.1f), rewards(2, 0.0f);
+  std::vector<std::uint8_t> masks(6, 1);
+  StepView view;
+  view.observations = observations;
+  view.action_masks = masks;
+  view.rewards = rewards;
+  std::vector<int> actions(2);
+  Rng rng(1);
+  try {
+    learner.act(view, ActMode::Explore, rng, actions);
+    FAIL() << "expected a NumericalError";
+  } catch (const NumericalError& error) {
+    EXPECT_EQ(error.fault().quantity, "policy_logit");
+    EXPECT_EQ(error.fault().agent, 1);
+  }
+}
+
+}  // namespace
+}  // namespace marl::algorithms
