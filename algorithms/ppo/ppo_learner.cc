@@ -202,7 +202,8 @@ Stats PpoLearner::update_rollout() {
   torch::Tensor returns = ac::to_tensor(returns_host, {agents, n}, torch::kFloat, device_);
   const torch::Tensor targets =
       config_.value_normalization ? (returns - moments_.mean) / moments_.stddev() : returns;  // what the critic learns
-  torch::Tensor advantages = ac::to_tensor(advantages_host, {agents, n}, torch::kFloat, device_);
+  const torch::Tensor raw_advantages = ac::to_tensor(advantages_host, {agents, n}, torch::kFloat, device_);
+  torch::Tensor advantages = raw_advantages;
   if (config_.normalize_advantage && agents * n > 1)
     advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8);
 
@@ -248,10 +249,19 @@ Stats PpoLearner::update_rollout() {
           actor_, critic_, *actor_optimizer_, *critic_optimizer_, actor_loss, critic_loss, agents, config_.grad_clip_norm,
           updates_ + 1, steps_,
           [&](NumericalFault& fault, const torch::Tensor& actor_norms, const torch::Tensor& critic_norms) {
-            return ac::attribute_fault(fault, {{"return", &returns},
-                                               {"value", &predicted},
-                                               {"policy_logit", &logits},
-                                               {"actor_loss", &agent_actor_losses},
+            if (ac::attribute_fault(fault, {{"return", &returns}, {"value", &predicted}, {"policy_logit", &logits}}))
+              return true;
+            // Finite but huge advantages (a reward near the float range) overflow the
+            // rollout-wide standardisation, which then fails for every agent: name the agent
+            // whose own advantages are the largest.
+            if (!torch::isfinite(advantage).all().item<bool>()) {
+              const torch::Tensor largest = raw_advantages.abs().amax(1);  // [M]
+              fault.quantity = "advantage";
+              fault.agent = static_cast<int>(largest.argmax().item<std::int64_t>());
+              fault.values["advantage_abs_max"] = largest.max().item<double>();
+              return true;
+            }
+            return ac::attribute_fault(fault, {{"actor_loss", &agent_actor_losses},
                                                {"critic_loss", &agent_critic_losses},
                                                {"actor_gradient_norm", &actor_norms},
                                                {"critic_gradient_norm", &critic_norms}});

@@ -36,6 +36,9 @@ struct NumericalFault {
   std::int64_t episode_step = -1;  // 1-based step within that episode
   std::map<std::string, double> values;  // what was seen (loss, grad norm, largest |Q|, ...)
   std::string during;            // where outside training, e.g. "during the evaluation after training episode 4"
+  // In a round of episodes played side by side (Learner::parallel_envs): the environment copy
+  // whose step faulted; -1 otherwise (one episode at a time, or the update after a round).
+  int stream = -1;
 };
 
 // "non-finite critic_loss for agent 1 at update 12 (step 37, episode 7, step 2 of the

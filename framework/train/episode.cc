@@ -30,8 +30,23 @@ class EpisodeInProgress {
   bool done() const { return done_; }
 
   // Acts and steps once; with `learning` the transition (from copy `stream`) reaches the learner
-  // and the updates due run.
-  void step(ActMode mode, Rng& rng, bool learning, int stream) {
+  // and the updates due run. With `mark_stream`, a NumericalError leaves with the copy and the
+  // step of its episode (for the trainer, which sees a round of episodes, not this one).
+  void step(ActMode mode, Rng& rng, bool learning, int stream, bool mark_stream = false) {
+    if (!mark_stream) return step_once(mode, rng, learning, stream);
+    const int steps_before = result_.steps;
+    try {
+      step_once(mode, rng, learning, stream);
+    } catch (const NumericalError& error) {
+      NumericalFault fault = error.fault();
+      fault.stream = stream;
+      if (fault.episode_step < 0) fault.episode_step = steps_before + 1;
+      throw NumericalError(fault);
+    }
+  }
+
+ private:
+  void step_once(ActMode mode, Rng& rng, bool learning, int stream) {
     const EnvSpec& spec = env_.spec();
     learner_.act(view_, mode, rng, actions_);
     // The step overwrites the environment's buffers: keep what the transition needs.
@@ -63,6 +78,8 @@ class EpisodeInProgress {
     view_ = next;
   }
 
+
+ public:
   EpisodeResult finish() {
     double total = 0.0;
     for (double r : result_.agent_returns) total += r;
@@ -112,7 +129,7 @@ std::vector<EpisodeResult> run_episodes_in_lockstep(std::span<MultiAgentEnv* con
     running = false;
     for (std::size_t k = 0; k < episodes.size(); ++k) {
       if (episodes[k].done()) continue;
-      episodes[k].step(ActMode::Explore, rng, /*learning=*/true, static_cast<int>(k));
+      episodes[k].step(ActMode::Explore, rng, /*learning=*/true, static_cast<int>(k), /*mark_stream=*/true);
       running |= !episodes[k].done();
     }
   }

@@ -43,11 +43,21 @@ struct Trainer::State {
   // those of the evaluation episode, or unset). Completes the fault, writes <run>/failure.json
   // and returns the error to throw. Nothing else is written, so the newest checkpoint stays the
   // last one from before the fault.
+  // With a round of `round` episodes played side by side (episode: the round's first), the
+  // fault's episode is its copy's, or the round's last for the update after the round.
   NumericalError numerical_failure(const NumericalError& error, bool evaluation, std::int64_t episode = -1,
-                                   std::int64_t steps_before = 0) {
+                                   std::int64_t steps_before = 0, std::int64_t round = 1) {
     NumericalFault fault = error.fault();
     if (evaluation) {
       fault.during = "during the evaluation after training episode " + std::to_string(progress.episodes_done);
+    } else if (round > 1) {
+      if (fault.stream >= 0) {
+        fault.episode = episode + fault.stream;
+      } else {
+        fault.episode = episode + round - 1;
+        fault.during = fmt::format("after the round of training episodes {} to {}, played side by side", episode,
+                                   episode + round - 1);
+      }
     } else {
       fault.episode = episode;
       if (fault.total_step > steps_before && fault.episode_step < 0) fault.episode_step = fault.total_step - steps_before;
@@ -221,7 +231,7 @@ TrainOutcome Trainer::run() {
       }
       for (auto& stats : end_stats) stats = s.learner->end_episode();
     } catch (const NumericalError& error) {
-      throw s.numerical_failure(error, /*evaluation=*/false, first + 1, s.progress.total_steps);
+      throw s.numerical_failure(error, /*evaluation=*/false, first + 1, s.progress.total_steps, copies > 1 ? round : 1);
     }
     for (std::size_t i = 0; i < results.size(); ++i) {
       const EpisodeResult& result = results[i];

@@ -1,4 +1,4 @@
-// Numerical guards of the actor-critic learners (iac, maddpg) and their inference cost: a
+// Numerical guards of the actor-critic learners (iac, maddpg, ippo, mappo) and their inference cost: a
 // non-finite loss, value, policy logit or transition stops training with an error naming the
 // step, the episode and the agent, writes failure.json and keeps the newest checkpoint from
 // before the fault, from which --resume continues.
@@ -38,6 +38,8 @@ std::string config_text(const std::string& algo, const std::string& poison, int 
                      "[algo]\nname = \"" + algo + "\"\nactor.hidden = [16]\ncritic.hidden = [16]\n";
   // MADDPG: the replay holds the last 32 transitions and each update samples 32 of them.
   if (algo == "maddpg") text += "batch_size = 32\nreplay.capacity = 32\nreplay.warmup = 8\n";
+  // IPPO and MAPPO: rounds of two episodes side by side, one update after each.
+  if (algo == "ippo" || algo == "mappo") text += "num_envs = 2\n";
   return text;
 }
 
@@ -147,6 +149,60 @@ config::Params small_params(const config::Schema& schema) {
   config::Table table;
   config::apply_overrides(table, {"actor.hidden=[8, 6]", "critic.hidden=[32, 32]"});
   return config::validate_section("algo", schema, table);
+}
+
+// A round of episodes played side by side: the fault names the episode of the copy that saw it.
+// Episode 6 is the second copy of the round 5-6; its first observation is NaN, so its first act
+// faults after copy 0's first step of the round (4 * 5 + 1 steps before).
+TEST_F(ActorCriticGuards, MappoNamesTheEpisodeOfTheCopyWhoseObservationWasNan) {
+  TempDir dir;
+  const auto config = dir.write("mappo.toml", config_text("mappo", "nan_observation", 6, 0));
+  const fs::path run = dir.path() / "run";
+  const auto seen = train_until_fault(config, run);
+  ASSERT_TRUE(seen);
+  EXPECT_EQ(seen->fault.where, "act");
+  EXPECT_EQ(seen->fault.quantity, "policy_logit");
+  EXPECT_EQ(seen->fault.agent, 1);
+  EXPECT_EQ(seen->fault.episode, 6);
+  EXPECT_EQ(seen->fault.episode_step, 1);
+  EXPECT_EQ(seen->fault.total_step, 4 * 5 + 2);
+  expect_fault_handled(config, run, *seen);
+}
+
+// A reward of 3e38 in episode 7 (the first copy of the round 7-8) overflows the update after
+// the round: the rollout-wide standardisation of the advantages fails for every agent, and the
+// fault names agent 1, whose advantages are the huge ones, the round's last episode, and that it
+// came after the round.
+TEST_F(ActorCriticGuards, MappoStopsAtTheUpdateAfterThePoisonedRound) {
+  TempDir dir;
+  const auto config = dir.write("mappo.toml", config_text("mappo", "huge_reward", 7, 3));
+  const fs::path run = dir.path() / "run";
+  const auto seen = train_until_fault(config, run);
+  ASSERT_TRUE(seen) << "training finished although agent 1 got a reward of 3e38";
+  EXPECT_EQ(seen->fault.where, "update");
+  EXPECT_EQ(seen->fault.quantity, "advantage");
+  EXPECT_EQ(seen->fault.agent, 1);
+  EXPECT_GT(seen->fault.values.at("advantage_abs_max"), 1e37);
+  EXPECT_EQ(seen->fault.episode, 8);
+  EXPECT_EQ(seen->fault.episode_step, -1);
+  EXPECT_EQ(seen->fault.total_step, 8 * 5);
+  EXPECT_THAT(seen->message, HasSubstr("after the round of training episodes 7 to 8, played side by side"));
+  expect_fault_handled(config, run, *seen);
+}
+
+// A NaN reward in episode 7 (the first copy of the round 7-8) is refused when observed.
+TEST_F(ActorCriticGuards, IppoCatchesANanRewardInItsCopyWhenObserved) {
+  TempDir dir;
+  const auto config = dir.write("ippo.toml", config_text("ippo", "nan_reward", 7, 2));
+  const fs::path run = dir.path() / "run";
+  const auto seen = train_until_fault(config, run);
+  ASSERT_TRUE(seen);
+  EXPECT_EQ(seen->fault.where, "observe");
+  EXPECT_EQ(seen->fault.quantity, "reward");
+  EXPECT_EQ(seen->fault.agent, 1);
+  EXPECT_EQ(seen->fault.episode, 7);
+  EXPECT_EQ(seen->fault.episode_step, 2);  // poison_step counts steps from 1, as episode_step does
+  expect_fault_handled(config, run, *seen);
 }
 
 TEST(ActorCriticInferenceCost, CountsTheActorsOnly) {

@@ -1,4 +1,4 @@
-// Numerical guards of the value-based learner and its inference cost: a non-finite loss,
+// Numerical guards of the value-based learners (dqn, vdn, qmix) and dqn's inference cost: a non-finite loss,
 // Q-value or transition stops training with an error naming the step, the episode and the
 // agent, writes failure.json, and leaves the newest checkpoint from before the fault, from which
 // --resume continues (and meets the same fault again: training is deterministic).
@@ -108,6 +108,36 @@ TEST_F(DqnGuards, AnOverflowingLossStopsTrainingAndKeepsTheLastGoodCheckpoint) {
   auto learner = make_learner(*experiment.algorithm, env->spec(), experiment.algo_params, context);
   EXPECT_EQ(load_latest_checkpoint(run, *learner), checkpoints.back());
   for (const auto& result : evaluate(*env, *learner, 1000, 2)) EXPECT_TRUE(std::isfinite(result.return_mean));
+}
+
+// Value decomposition trains one team value: agent 1's reward of 3e38 enters the team reward
+// (the mean), whose squared TD error overflows. The loss is the team's, so the fault names no
+// agent; the run stops before the optimiser steps, keeps its last checkpoint, and --resume meets
+// the same fault.
+TEST_F(DqnGuards, VdnAndQmixStopAtTheOverflowingTeamLoss) {
+  for (const std::string algorithm : {"vdn", "qmix"}) {
+    SCOPED_TRACE(algorithm);
+    TempDir dir;
+    std::string text = dqn_config("huge_reward", 7, 3, "team_reward = \"mean\"\n");
+    text.replace(text.find("name = \"dqn\""), std::string("name = \"dqn\"").size(), "name = \"" + algorithm + "\"");
+    const auto config = dir.write(algorithm + ".toml", text);
+    const fs::path run = dir.path() / "run";
+    const auto seen = train_until_fault(config, run);
+    ASSERT_TRUE(seen) << "training finished although agent 1 got a reward of 3e38 in episode 7";
+    EXPECT_EQ(seen->fault.where, "update");
+    EXPECT_EQ(seen->fault.quantity, "loss");
+    EXPECT_EQ(seen->fault.agent, -1);
+    EXPECT_THAT(seen->fault.episode, AnyOf(7, 8));
+    EXPECT_FALSE(std::isfinite(seen->fault.values.at("loss")));
+    EXPECT_THAT(seen->message, HasSubstr("non-finite loss (not attributable to one agent) at update"));
+    const auto checkpoints = checkpoint_episodes(run);
+    ASSERT_FALSE(checkpoints.empty());
+    EXPECT_EQ(checkpoints.back(), (seen->fault.episode - 1) / 2 * 2);
+    const auto again = train_until_fault(config, run, /*resume=*/true);
+    ASSERT_TRUE(again);
+    EXPECT_EQ(again->fault.total_step, seen->fault.total_step);
+    EXPECT_EQ(again->fault.update, seen->fault.update);
+  }
 }
 
 // The native backend (network.backend = "native", its own loss and gradient code) guards its
