@@ -1,5 +1,5 @@
 marl_add_component(marl_framework_core SOURCES
-  core/env.cc core/io.cc core/registry.cc core/plugin.cc
+  core/env.cc core/io.cc core/folder_lock.cc core/stop_signal.cc core/registry.cc core/plugin.cc
   config/value.cc config/params.cc config/loader.cc
   io/tensorboard.cc
   train/experiment.cc train/table_file.cc train/progress.cc train/statistics.cc train/episode.cc

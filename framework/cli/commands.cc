@@ -15,9 +15,11 @@
 
 #include "framework/config/loader.h"
 #include "framework/core/error.h"
+#include "framework/core/folder_lock.h"
 #include "framework/core/io.h"
 #include "framework/core/plugin.h"
 #include "framework/core/registry.h"
+#include "framework/core/stop_signal.h"
 #include "framework/nn/threads.h"
 #include "framework/train/experiment.h"
 #include "framework/experiments/marl_eval_export.h"
@@ -173,7 +175,22 @@ int train_population_command(const std::string& config, const std::vector<std::s
   }
   std::printf("%zu runs in %.1f s; marl compare <run folders> sets them side by side\n", runs.size(), wall_s);
   if (failed > 0) throw Error(fmt::format("{} of {} runs of the population failed (above)", failed, runs.size()));
+  if (const int signal_number = stop_requested(); signal_number != 0) {
+    std::fprintf(stderr, "marl train: stopped by %s; every run is checkpointed: continue with the same command and --resume\n",
+                 stop_signal_name(signal_number));
+    return 128 + signal_number;
+  }
   return 0;
+}
+
+// What `marl train` says and returns when SIGINT or SIGTERM stopped it (between episodes, with
+// a checkpoint): how to continue, and 128 + the signal, as a shell reports a process it killed.
+int stopped_by_signal(const TrainOutcome& outcome, const std::string& config, const std::vector<std::string>& sets) {
+  std::string command = "marl train " + config + " --out " + outcome.run_dir.string();
+  for (const auto& set : sets) command += " --set '" + set + "'";
+  std::fprintf(stderr, "marl train: stopped by %s after episode %lld, checkpoint written; continue with: %s --resume\n",
+               stop_signal_name(outcome.stop_signal), static_cast<long long>(outcome.episodes_done), command.c_str());
+  return 128 + outcome.stop_signal;
 }
 
 const CommandRegistrar train_command({"train", "train a learner on a scenario from a TOML config",
@@ -195,6 +212,7 @@ const CommandRegistrar train_command({"train", "train a learner on a scenario fr
                        "each what --set run.seed=S --out <out>/seed_<S> would write");
     return [o] {
       warn_if_reference_blas();
+      install_stop_handlers();
       if (!o->seeds.empty()) return train_population_command(o->config, o->sets, o->seeds, o->out, o->resume, o->stop_after);
       Experiment experiment = load_experiment(o->config, o->sets);
       TrainOptions options;
@@ -203,6 +221,7 @@ const CommandRegistrar train_command({"train", "train a learner on a scenario fr
       options.stop_after_episodes = o->stop_after;
       Trainer trainer(std::move(experiment), options);
       const TrainOutcome outcome = trainer.run();
+      if (outcome.stop_signal != 0) return stopped_by_signal(outcome, o->config, o->sets);
       const auto summary = nlohmann::json::parse(read_text_file(outcome.run_dir / "summary.json"));
       std::printf("run folder: %s (%lld episodes%s)\n", outcome.run_dir.string().c_str(),
                   static_cast<long long>(outcome.episodes_done), outcome.finished ? "" : ", stopped early; --resume continues");
@@ -229,7 +248,9 @@ const CommandRegistrar eval_command({"eval", "evaluate a trained run greedily on
     command.add_option("--episodes", o->episodes, "evaluation episodes (default: trainer.eval_episodes)")->check(CLI::PositiveNumber);
     command.add_option("--seed", o->seed, "first evaluation seed (default: trainer.eval_seed)")->check(CLI::NonNegativeNumber);
     return [o] {
-      const Experiment e = load_run_experiment(o->run_dir);
+      const Experiment e = load_run_experiment(o->run_dir);  // refuses a folder that holds no run
+      // It writes evaluation.json into the run folder: not while another process writes there.
+      const FolderLock lock(o->run_dir, "an evaluation (marl eval)");
       nn::set_torch_threads(e.trainer.threads);
       auto env = e.scenario->make(e.scenario_params, e.seed);
       LearnerContext context;
@@ -271,6 +292,11 @@ int finish_sweep(const Sweep& sweep, const SweepOutcome& outcome) {
                 outcome.completed_per_rank.size(), counts.c_str());
   }
   for (const auto& failure : outcome.failures) std::printf("  failed: %s\n", failure.c_str());
+  if (outcome.stop_signal != 0) {
+    std::printf("sweep %s: stopped by %s; %d run(s) stopped with a checkpoint; the same marl sweep command continues them\n",
+                sweep.name.c_str(), stop_signal_name(outcome.stop_signal), outcome.interrupted);
+    return 128 + outcome.stop_signal;
+  }
   return outcome.failed ? 1 : 0;
 }
 
@@ -314,6 +340,7 @@ const CommandRegistrar sweep_command({"sweep", "run a grid of runs from a sweep 
             ranks));
 #endif
       }
+      install_stop_handlers();
       const Sweep sweep = load_sweep(o->file);
       return finish_sweep(sweep, run_sweep(sweep, options));
     };

@@ -83,6 +83,24 @@ long long fault_kill_point(const std::filesystem::path& path, std::size_t size) 
   return plan.after_bytes < 0 ? whole / 2 : std::min(plan.after_bytes, whole);
 }
 
+// Testing hook for the full-disk test (docs/reliability.md), off unless the environment sets
+// MARL_FAULT_ENOSPC_ON_WRITE=N: from the N-th atomic write of this process on (counting only
+// paths that contain MARL_FAULT_ENOSPC_MATCHING, when set), every such write fails as on a full
+// disk: half its temporary file is written, then the write reports ENOSPC ("No space left on
+// device") and the temporary file is removed, as a real failed write is. The disk stays full for
+// the rest of the process, as a real one does until space is freed.
+bool disk_full_for(const std::filesystem::path& path) {
+  static const long from_write = std::getenv("MARL_FAULT_ENOSPC_ON_WRITE") != nullptr
+                                     ? static_cast<long>(parse_fault_variable("MARL_FAULT_ENOSPC_ON_WRITE", 1))
+                                     : 0;
+  if (from_write == 0) return false;
+  static const std::string matching =
+      std::getenv("MARL_FAULT_ENOSPC_MATCHING") != nullptr ? std::getenv("MARL_FAULT_ENOSPC_MATCHING") : "";
+  if (!matching.empty() && path.string().find(matching) == std::string::npos) return false;
+  static std::atomic<long> matching_writes{0};
+  return matching_writes.fetch_add(1) + 1 >= from_write;
+}
+
 }  // namespace
 
 void write_file_atomically(const std::filesystem::path& path, std::span<const std::uint8_t> contents) {
@@ -93,6 +111,10 @@ void write_file_atomically(const std::filesystem::path& path, std::span<const st
   const int fd = ::open(temporary.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   if (fd < 0) throw Error("cannot create " + temporary.string() + ": " + std::strerror(errno));
   try {
+    if (disk_full_for(path)) {
+      write_all(fd, contents.data(), contents.size() / 2, temporary);
+      throw Error("cannot write " + temporary.string() + ": " + std::strerror(ENOSPC));
+    }
     if (kill_after_bytes >= 0) {
       write_all(fd, contents.data(), static_cast<std::size_t>(kill_after_bytes), temporary);
       ::fsync(fd);  // the partial file reaches the disk, as a real crash could leave it

@@ -10,6 +10,7 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <chrono>
 #include <cstdlib>
 #include <cstring>
 #include <fmt/format.h>
@@ -22,7 +23,9 @@
 #include "framework/config/loader.h"
 #include "framework/config/params.h"
 #include "framework/core/error.h"
+#include "framework/core/folder_lock.h"
 #include "framework/core/io.h"
+#include "framework/core/stop_signal.h"
 #include "framework/experiments/report.h"
 #include "framework/train/experiment.h"
 #include "framework/train/table_file.h"
@@ -284,13 +287,32 @@ SweepRunPool::SweepRunPool(const Sweep& sweep, const SweepOptions& options) : sw
 
 void SweepRunPool::start(const SweepTask& task) {
   const SweepRun& run = sweep_.runs.at(task.run);
-  running_[start_child(run, log_path(sweep_, run), options_, threads_, task.resume)] = task.run;
+  const pid_t pid = start_child(run, log_path(sweep_, run), options_, threads_, task.resume);
+  running_[pid] = task.run;
+  // After a stop request (an MPI rank still handed runs by its coordinator): stopped at once,
+  // resumable like the others.
+  if (forwarded_ != 0) ::kill(pid, forwarded_);
+}
+
+void SweepRunPool::forward_stop_request() {
+  const int signal_number = stop_requested();
+  if (signal_number == 0 || forwarded_ == signal_number) return;
+  forwarded_ = signal_number;
+  // A terminal's Ctrl-C reaches the children too (one process group); a scheduler's SIGTERM
+  // reaches this process only. A second copy of the signal would kill a child at once.
+  for (const auto& [pid, run] : running_) ::kill(pid, signal_number);
 }
 
 std::optional<SweepTaskResult> SweepRunPool::wait(bool block) {
   while (!running_.empty()) {
+    forward_stop_request();
     int status = 0;
-    const pid_t pid = ::waitpid(-1, &status, block ? 0 : WNOHANG);
+    // Polled, so that a stop request is forwarded while the children run.
+    const pid_t pid = ::waitpid(-1, &status, WNOHANG);
+    if (pid == 0 && block) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      continue;
+    }
     if (pid == 0) return std::nullopt;  // none has ended yet
     if (pid < 0) {
       if (errno == EINTR) continue;
@@ -304,6 +326,7 @@ std::optional<SweepTaskResult> SweepRunPool::wait(bool block) {
     const SweepRun& run = sweep_.runs[result.run];
     result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
     result.finished = result.exit_code == 0 && run_status(run.run_dir) == RunStatus::Finished;
+    result.interrupted = forwarded_ != 0 && result.exit_code == 128 + forwarded_;
     if (!result.finished) {
       result.error = WIFSIGNALED(status) ? fmt::format("killed by signal {} ({})", WTERMSIG(status), ::strsignal(WTERMSIG(status)))
                                          : last_error_line(log_path(sweep_, run));
@@ -317,6 +340,11 @@ std::optional<SweepTaskResult> SweepRunPool::wait(bool block) {
 void note_task_result(SweepOutcome& outcome, const Sweep& sweep, const SweepTaskResult& result, int rank) {
   const SweepRun& run = sweep.runs.at(result.run);
   const std::string where = rank >= 0 ? fmt::format("rank {}: ", rank) : "";
+  if (result.interrupted) {
+    ++outcome.interrupted;
+    std::fprintf(stderr, "sweep %s: %sstopped %s (resumable)\n", sweep.name.c_str(), where.c_str(), run.name.c_str());
+    return;
+  }
   if (result.finished) {
     ++outcome.completed;
     const std::size_t slot = static_cast<std::size_t>(std::max(rank, 0));
@@ -334,6 +362,8 @@ void note_task_result(SweepOutcome& outcome, const Sweep& sweep, const SweepTask
 }
 
 SweepOutcome run_sweep(const Sweep& sweep, const SweepOptions& options) {
+  // One sweep per folder at a time (each run's trainer also locks its own run folder).
+  const FolderLock lock(sweep.folder, "a sweep (marl sweep)");
   SweepOutcome outcome;
   const SweepPlan plan = plan_sweep(sweep);
   outcome.skipped = plan.skipped;
@@ -341,12 +371,14 @@ SweepOutcome run_sweep(const Sweep& sweep, const SweepOptions& options) {
   SweepRunPool pool(sweep, options);
   for (const SweepTask& task : plan.tasks) {
     while (pool.full()) note_task_result(outcome, sweep, *pool.wait(/*block=*/true));
+    if (stop_requested() != 0) break;  // start nothing more; the running ones stop resumably
     std::fprintf(stderr, "sweep %s: %s %s\n", sweep.name.c_str(), task.resume ? "resuming" : "starting",
                  sweep.runs[task.run].name.c_str());
     pool.start(task);
   }
   while (!pool.idle())
     if (auto result = pool.wait(/*block=*/true)) note_task_result(outcome, sweep, *result);
+  outcome.stop_signal = stop_requested();
   return outcome;
 }
 

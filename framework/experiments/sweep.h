@@ -74,6 +74,9 @@ struct SweepOptions {
 
 struct SweepOutcome {
   int skipped = 0, completed = 0, failed = 0;
+  // SIGINT or SIGTERM stopped the sweep (framework/core/stop_signal.h): the signal, forwarded to
+  // every training child, and the runs it stopped resumably (the same command continues them).
+  int stop_signal = 0, interrupted = 0;
   int retrained = 0;  // finished runs whose config no longer matched the sweep (kept as <run>.stale)
   std::vector<std::string> failures;  // "run: exit code N: error (see log)" lines
   std::vector<int> completed_per_rank = {0};  // runs trained to the end by each MPI rank (one entry locally)
@@ -106,6 +109,7 @@ struct SweepTaskResult {
   std::size_t run = 0;
   int exit_code = 0;
   bool finished = false;
+  bool interrupted = false;  // it exited with 128 + the stop signal forwarded to it: resumable
   std::string error;
 };
 
@@ -120,9 +124,13 @@ class SweepRunPool {
   int threads_per_run() const { return threads_; }
   void start(const SweepTask& task);
   // The next task to end: waits for one when `block`, else returns nullopt when none has ended.
+  // A stop request (SIGINT, SIGTERM) that arrives while waiting is forwarded once to every
+  // running child, which checkpoints and exits with 128 + the signal.
   std::optional<SweepTaskResult> wait(bool block);
 
  private:
+  void forward_stop_request();
+  int forwarded_ = 0;  // the signal already forwarded to the children, or 0
   const Sweep& sweep_;
   SweepOptions options_;
   int jobs_ = 1, threads_ = 1;

@@ -23,11 +23,13 @@
 #include <deque>
 #include <fmt/format.h>
 #include <map>
+#include <optional>
 #include <sstream>
 #include <thread>
 #include <vector>
 
 #include "framework/core/error.h"
+#include "framework/core/folder_lock.h"
 #include "framework/core/io.h"
 
 namespace marl {
@@ -314,11 +316,13 @@ int run_sweep_across_ranks(const std::string& sweep_file, const SweepOptions& op
     // Rank 0 plans (moving stale runs aside) and leaves a check file in the sweep folder that
     // every rank must see: the run folders are shared through the filesystem.
     SweepPlan plan;
+    std::optional<FolderLock> lock;  // rank 0 holds the sweep folder's lock; the runs' trainers hold theirs
     std::string fingerprint = sweep_fingerprint(sweep);
     std::string check = fmt::format("written by rank 0 on {}, pid {}, at {}", host_name(), ::getpid(),
                                     std::chrono::steady_clock::now().time_since_epoch().count());
     if (rank == kRoot) {
       try {
+        lock.emplace(sweep.folder, "a sweep (marl sweep under mpirun)");
         plan = plan_sweep(sweep);
         write_file_atomically(sweep.folder / check_file_name, check);
       } catch (const std::exception& e) {

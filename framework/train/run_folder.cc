@@ -1,5 +1,7 @@
 #include "framework/train/run_folder.h"
 
+#include "framework/core/folder_lock.h"
+
 #include <algorithm>
 #include <cmath>
 #include <fmt/format.h>
@@ -95,10 +97,18 @@ void check_same_experiment(const config::Table& stored, const config::Table& cur
                 "); only trainer.episodes, trainer.threads and the progress display may change on resume");
 }
 
+bool holds_nothing_but_its_lock(const fs::path& run_dir) {
+  if (!fs::is_directory(run_dir)) return true;
+  for (const auto& entry : fs::directory_iterator(run_dir))
+    if (entry.path().filename() != FolderLock::kFileName) return false;
+  return true;
+}
+
 bool holds_only_an_interrupted_start(const fs::path& run_dir) {
-  if (!fs::is_directory(run_dir) || fs::is_empty(run_dir)) return false;
+  if (holds_nothing_but_its_lock(run_dir)) return false;
   for (const auto& entry : fs::directory_iterator(run_dir)) {
     const std::string name = entry.path().filename().string();
+    if (name == FolderLock::kFileName) continue;
     if (name == "checkpoints" && entry.is_directory() && fs::is_empty(entry.path())) continue;
     if (name.rfind("config.toml.tmp.", 0) == 0 && entry.is_regular_file()) continue;
     return false;

@@ -56,6 +56,8 @@ void check_same_experiment(const config::Table& stored, const config::Table& cur
 // and a partly written temporary config file. Such a folder starts over, with or without
 // --resume (a missing or empty folder is not one: --resume still refuses a wrong path).
 bool holds_only_an_interrupted_start(const std::filesystem::path& run_dir);
+// Whether the folder is missing, empty, or holds only its FolderLock file (framework/core/folder_lock.h).
+bool holds_nothing_but_its_lock(const std::filesystem::path& run_dir);
 void remove_interrupted_start(const std::filesystem::path& run_dir);
 
 // <run>/failure.json for a numerical fault (atomically), naming the newest checkpoint kept;

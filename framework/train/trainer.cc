@@ -5,9 +5,12 @@
 #include <cmath>
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
+#include <optional>
 
 #include "framework/config/loader.h"
 #include "framework/core/error.h"
+#include "framework/core/folder_lock.h"
+#include "framework/core/stop_signal.h"
 #include "framework/core/io.h"
 #include "framework/io/tensorboard.h"
 #include "framework/nn/threads.h"
@@ -36,6 +39,7 @@ struct Trainer::State {
   std::unique_ptr<EvaluationLog> evaluations;  // sized to the evaluation environment's horizon
   InferenceTiming inference;
   std::unique_ptr<TensorBoardWriter> tensorboard;
+  std::optional<FolderLock> lock;  // one writer per run folder, held from construction to destruction
 
   // A numerical guard fired. In training (`evaluation` false): in training episode `episode`
   // (1-based), which began after `steps_before` steps. In an evaluation: in the greedy episodes
@@ -148,6 +152,8 @@ Trainer::Trainer(Experiment experiment, TrainOptions options) : state_(std::make
   s.explore_rng.seed(derive_seed(e.seed, 0xE8B1));
   s.evaluations = std::make_unique<EvaluationLog>(static_cast<std::size_t>(s.eval_env->spec().horizon));
 
+  // Before the folder is looked at: two processes must not both find it resumable (or empty).
+  s.lock.emplace(s.run_dir, "training (marl train)");
   const fs::path config_path = s.run_dir / "config.toml";
   const bool interrupted_start = !fs::exists(config_path) && holds_only_an_interrupted_start(s.run_dir);
   if (interrupted_start) remove_interrupted_start(s.run_dir);
@@ -178,7 +184,7 @@ Trainer::Trainer(Experiment experiment, TrainOptions options) : state_(std::make
     }
     // With no checkpoint yet, the run starts over in the same folder.
   } else if (!s.options.resume) {
-    if (fs::exists(s.run_dir) && !fs::is_empty(s.run_dir) && !interrupted_start)
+    if (!holds_nothing_but_its_lock(s.run_dir) && !interrupted_start)
       throw Error(s.run_dir.string() + " already holds a run: continue it with --resume, or choose another " +
                   "folder with --out DIR or --set run.name=NAME");
   }
@@ -212,8 +218,11 @@ TrainOutcome Trainer::run() {
   // a round's episodes are played side by side, then recorded in order; evaluations and
   // checkpoints come between rounds, so that a resumed run replays whole rounds.
   const std::int64_t copies = s.learner->parallel_envs();
+  int stop_signal = 0;
   while (s.progress.episodes_done < settings.episodes) {
     if (s.options.stop_after_episodes >= 0 && ran >= s.options.stop_after_episodes) break;
+    // SIGINT or SIGTERM (stop_signal.h): the episodes so far are checkpointed below.
+    if ((stop_signal = stop_requested()) != 0) break;
     const std::int64_t first = s.progress.episodes_done;
     const std::int64_t round = std::min(copies, settings.episodes - first);
     std::vector<EpisodeResult> results;
@@ -283,7 +292,7 @@ TrainOutcome Trainer::run() {
   }
   s.write_summary(finished);
   if (finished) display.finish(s.progress.last_eval);
-  return {s.run_dir, s.progress.episodes_done, finished};
+  return {s.run_dir, s.progress.episodes_done, finished, stop_signal};
 }
 
 }  // namespace marl

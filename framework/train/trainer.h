@@ -3,6 +3,11 @@
 // (config.toml, train.csv, eval.csv, summary.json, checkpoints/), periodic greedy evaluation on
 // fixed evaluation seeds, checkpoints and --resume.
 //
+// One writer per run folder: the trainer holds <run>/.lock (FolderLock) from construction on, so
+// a second trainer of the same folder, in this process or another, is refused at once. A stop
+// request (SIGINT, SIGTERM: stop_signal.h) ends run() after the episode (or round) in progress,
+// with a checkpoint, as --stop-after does.
+//
 // Determinism: episode e of a run uses the environment seed training_episode_seed(run.seed, e)
 // (derive_seed(run.seed, e), never one of the evaluation seeds); the exploration stream is one
 // Rng owned here and saved in every checkpoint; evaluation episode i uses seed eval_seed + i and
@@ -47,6 +52,9 @@ struct TrainOutcome {
   std::filesystem::path run_dir;
   std::int64_t episodes_done = 0;
   bool finished = false;
+  // SIGINT or SIGTERM stopped it between episodes (framework/core/stop_signal.h), checkpointed
+  // and resumable; 0 otherwise.
+  int stop_signal = 0;
 };
 
 class Trainer {

@@ -4,15 +4,18 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <fcntl.h>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <chrono>
+#include <nlohmann/json.hpp>
 #include <regex>
 #include <sstream>
 #include <thread>
 
+#include "framework/core/folder_lock.h"
 #include "framework/core/io.h"
 #include "framework/experiments/sweep.h"
 #include "tests/framework/test_helpers.h"
@@ -119,6 +122,65 @@ TEST(Sweep, AKilledSweepLosesNoFinishedRun) {
   EXPECT_EQ(rest.completed, 5);
   EXPECT_EQ(read_text_file(sweep.runs[0].run_dir / "train.csv"), finished_train);
   for (const auto& run : sweep.runs) EXPECT_EQ(run_status(run.run_dir), RunStatus::Finished) << run.name;
+}
+
+// SIGTERM to the sweep alone (a scheduler's, not a terminal's Ctrl-C, which reaches the whole
+// process group): the sweep forwards it to its training children, which checkpoint and stop;
+// it starts nothing more and exits with 143; the same sweep then finishes every run, the
+// stopped ones resumed, not retrained.
+TEST(Sweep, ASigtermIsForwardedToEveryRunAndTheSameSweepFinishesThem) {
+  TempDir dir;
+  const auto file = dir.write("s.toml", sweep_text(dir.path() / "out", 20000));
+  const Sweep sweep = load_sweep(file.string());
+  const pid_t pid = ::fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    ::setpgid(0, 0);
+    const int null = ::open("/dev/null", O_WRONLY);
+    ::dup2(null, 1);
+    ::dup2(null, 2);
+    ::execl(MARL_BINARY_PATH, MARL_BINARY_PATH, "sweep", file.c_str(), "--jobs", "2", static_cast<char*>(nullptr));
+    ::_exit(127);
+  }
+  ::setpgid(pid, pid);
+  // Both running runs have a checkpoint (at most 60 s).
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+  const auto checkpointed = [&](const SweepRun& run) {
+    return fs::is_directory(run.run_dir / "checkpoints") && !fs::is_empty(run.run_dir / "checkpoints");
+  };
+  while (std::chrono::steady_clock::now() < deadline && !(checkpointed(sweep.runs[0]) && checkpointed(sweep.runs[1])))
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  ::kill(pid, SIGTERM);  // the sweep process only
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 128 + SIGTERM);
+  int stopped = 0, untouched = 0;
+  for (const auto& run : sweep.runs) {
+    if (!fs::exists(run.run_dir / "config.toml")) {
+      ++untouched;
+      continue;
+    }
+    const auto summary = nlohmann::json::parse(read_text_file(run.run_dir / "summary.json"));
+    EXPECT_FALSE(summary["finished"].get<bool>()) << run.name;
+    EXPECT_EQ(run_status(run.run_dir), RunStatus::Started) << run.name;
+    ++stopped;
+  }
+  EXPECT_EQ(stopped, 2) << "the two running runs stop with a checkpoint";
+  EXPECT_EQ(untouched, 4) << "nothing more is started after the signal";
+  const SweepOutcome rest = run_sweep(sweep, options_with(2));
+  EXPECT_EQ(rest.failed, 0) << (rest.failures.empty() ? "" : rest.failures[0]);
+  EXPECT_EQ(rest.completed, 6);
+  for (const auto& run : sweep.runs) EXPECT_EQ(run_status(run.run_dir), RunStatus::Finished) << run.name;
+}
+
+// Two sweeps of one folder at a time are refused, naming the holder.
+TEST(Sweep, ASecondSweepOfTheSameFolderIsRefused) {
+  TempDir dir;
+  const Sweep sweep = load_sweep(dir.write("s.toml", sweep_text(dir.path() / "out", 10)).string());
+  const FolderLock holder(sweep.folder, "a sweep (marl sweep)");
+  EXPECT_THAT(error_of([&] { run_sweep(sweep, options_with(1)); }),
+              HasSubstr(sweep.folder.string() + " is in use: a sweep (marl sweep) by PID " + std::to_string(::getpid())));
 }
 
 }  // namespace

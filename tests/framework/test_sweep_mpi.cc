@@ -147,9 +147,10 @@ std::map<std::string, std::string> sweep_contents(const fs::path& folder) {
     const bool events = file.rfind("events.out.tfevents.", 0) == 0;
     if (events) name = (entry.path().parent_path().lexically_relative(folder) / "events").string();
     std::string& value = contents[name];
-    // Logs hold progress timings, checkpoints and TensorBoard files the wall clock; the store
-    // is compared by rows.
-    if (name.rfind("logs/", 0) == 0 || extension == ".ckpt" || extension == ".sqlite" || events) continue;
+    // Logs hold progress timings, checkpoints and TensorBoard files the wall clock, lock files
+    // their last holder's PID; the store is compared by rows.
+    if (name.rfind("logs/", 0) == 0 || extension == ".ckpt" || extension == ".sqlite" || events || file == ".lock")
+      continue;
     const std::string text = read_text_file(entry.path());
     if (extension == ".csv") {
       value = csv_without_timing(text);

@@ -7,6 +7,7 @@
 #include <cstring>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <unistd.h>
 
 #include "framework/core/archive.h"
 #include "framework/core/io.h"
@@ -67,6 +68,26 @@ TEST(Trainer, RefusesToOverwriteARun) {
   options.run_dir = dir.path() / "run";
   Trainer(load_experiment(config.string(), {}), options).run();
   EXPECT_THAT(error_of([&] { Trainer(load_experiment(config.string(), {}), options); }), HasSubstr("already holds a run"));
+}
+
+// One writer per run folder (FolderLock on <run>/.lock), in one process too (a population's
+// runs, a library user's two trainers): a second trainer of the folder is refused, naming it and
+// the holder, until the first is gone; a folder holding only its lock is still a new run's.
+TEST(Trainer, ASecondTrainerOfTheSameFolderIsRefusedUntilTheFirstIsGone) {
+  TempDir dir;
+  const auto config = dir.write("noisy.toml", noisy_config(10));
+  TrainOptions options;
+  options.run_dir = dir.path() / "run";
+  auto first = std::make_unique<Trainer>(load_experiment(config.string(), {}), options);
+  EXPECT_TRUE(fs::exists(options.run_dir / ".lock"));
+  TrainOptions resume = options;
+  resume.resume = true;
+  EXPECT_THAT(error_of([&] { Trainer(load_experiment(config.string(), {}), resume); }),
+              HasSubstr(options.run_dir.string() + " is in use: training (marl train) by PID " + std::to_string(::getpid())));
+  EXPECT_TRUE(first->run().finished);
+  first.reset();
+  resume.stop_after_episodes = 0;
+  EXPECT_NO_THROW(Trainer(load_experiment(config.string(), {"trainer.episodes=12"}), resume).run());
 }
 
 TEST(Trainer, ResumeAfterAKillMatchesAnUninterruptedRun) {
