@@ -152,6 +152,9 @@ Trainer::Trainer(Experiment experiment, TrainOptions options) : state_(std::make
   s.explore_rng.seed(derive_seed(e.seed, 0xE8B1));
   s.evaluations = std::make_unique<EvaluationLog>(static_cast<std::size_t>(s.eval_env->spec().horizon));
 
+  // A mistyped --resume folder is not created (by the lock) only to be refused.
+  if (s.options.resume && !fs::exists(s.run_dir))
+    throw Error("--resume: " + s.run_dir.string() + " does not exist (no run to continue)");
   // Before the folder is looked at: two processes must not both find it resumable (or empty).
   s.lock.emplace(s.run_dir, "training (marl train)");
   const fs::path config_path = s.run_dir / "config.toml";

@@ -86,6 +86,11 @@ TEST(Trainer, ASecondTrainerOfTheSameFolderIsRefusedUntilTheFirstIsGone) {
               HasSubstr(options.run_dir.string() + " is in use: training (marl train) by PID " + std::to_string(::getpid())));
   EXPECT_TRUE(first->run().finished);
   first.reset();
+  // --resume of a folder that does not exist is refused without creating it.
+  TrainOptions missing = resume;
+  missing.run_dir = dir.path() / "mistyped";
+  EXPECT_THAT(error_of([&] { Trainer(load_experiment(config.string(), {}), missing); }), HasSubstr("does not exist"));
+  EXPECT_FALSE(fs::exists(missing.run_dir));
   resume.stop_after_episodes = 0;
   EXPECT_NO_THROW(Trainer(load_experiment(config.string(), {"trainer.episodes=12"}), resume).run());
 }
