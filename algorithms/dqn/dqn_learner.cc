@@ -11,17 +11,6 @@
 #include "framework/core/registry.h"
 
 namespace marl::algorithms {
-namespace {
-
-// A host buffer as a tensor on `device` (copied).
-template <typename T>
-torch::Tensor to_tensor(const std::vector<T>& values, torch::IntArrayRef shape, torch::ScalarType type,
-                        const torch::Device& device) {
-  auto host = torch::from_blob(const_cast<T*>(values.data()), shape, type);
-  return device.is_cpu() ? host.clone() : host.to(device);
-}
-
-}  // namespace
 
 template <typename TargetRule, typename Sampler>
 DqnLearner<TargetRule, Sampler>::DqnLearner(const EnvSpec& spec, DqnConfig config, const LearnerContext& context)
@@ -32,19 +21,9 @@ DqnLearner<TargetRule, Sampler>::DqnLearner(const EnvSpec& spec, DqnConfig confi
       members_(config_.share_parameters ? 1 : spec.num_agents),
       buffer_(ReplayStorage(static_cast<std::size_t>(config_.capacity), spec), make_sampler()),
       sample_rng_(derive_seed(context.seed, 2)) {
-  nn::BatchedMlpOptions options;
-  options.members = members_;
-  options.shape.input_dim = spec_.obs_dim + (config_.share_parameters ? spec_.num_agents : 0);
-  options.shape.hidden = config_.hidden;
-  options.shape.output_dim = spec_.num_actions;
-  options.activation = config_.activation;
-  options.seed = derive_seed(context.seed, 1);
-  online_ = nn::BatchedMlp(options);
-  target_ = nn::BatchedMlp(options);
-  nn::hard_copy(*target_, *online_);
-  online_->to(device_);
-  target_->to(device_);
-  for (auto& parameter : target_->parameters()) parameter.set_requires_grad(false);
+  const nn::BatchedMlpOptions options = agent_q_network_options(spec_, config_.hidden, config_.activation,
+                                                                config_.share_parameters, context.seed);
+  nn::make_online_and_target(options, device_, online_, target_);
   optimizer_ = std::make_unique<torch::optim::Adam>(online_->parameters(),
                                                     torch::optim::AdamOptions(config_.learning_rate));
   if (config_.backend == NetworkBackend::Native) native_.emplace(members_, options.shape, options.activation);
@@ -135,14 +114,14 @@ Stats DqnLearner<TargetRule, Sampler>::update() {
   buffer_.sample(static_cast<std::size_t>(batch), sample_rng_, BatchLayout::kAgentMajor, indices_, batch_, beta());
   const auto groups = static_cast<std::int64_t>(batch_.groups);
 
-  const torch::Tensor observations = to_tensor(batch_.observations, {agents, batch, spec_.obs_dim}, torch::kFloat, device_);
+  const torch::Tensor observations = nn::to_tensor(batch_.observations, {agents, batch, spec_.obs_dim}, torch::kFloat, device_);
   const torch::Tensor next_observations =
-      to_tensor(batch_.next_observations, {agents, batch, spec_.obs_dim}, torch::kFloat, device_);
-  const torch::Tensor actions = to_tensor(batch_.actions, {agents, batch}, torch::kInt, device_).to(torch::kLong);
-  const torch::Tensor rewards = to_tensor(batch_.rewards, {agents, batch}, torch::kFloat, device_);
-  const torch::Tensor next_masks = to_tensor(batch_.next_masks, {agents, batch, spec_.num_actions}, torch::kUInt8, device_);
-  const torch::Tensor terminated = to_tensor(batch_.terminated, {groups, batch}, torch::kFloat, device_).expand({agents, batch});
-  const torch::Tensor weights = to_tensor(indices_.weights, {groups, batch}, torch::kFloat, device_).expand({agents, batch});
+      nn::to_tensor(batch_.next_observations, {agents, batch, spec_.obs_dim}, torch::kFloat, device_);
+  const torch::Tensor actions = nn::to_tensor(batch_.actions, {agents, batch}, torch::kInt, device_).to(torch::kLong);
+  const torch::Tensor rewards = nn::to_tensor(batch_.rewards, {agents, batch}, torch::kFloat, device_);
+  const torch::Tensor next_masks = nn::to_tensor(batch_.next_masks, {agents, batch, spec_.num_actions}, torch::kUInt8, device_);
+  const torch::Tensor terminated = nn::to_tensor(batch_.terminated, {groups, batch}, torch::kFloat, device_).expand({agents, batch});
+  const torch::Tensor weights = nn::to_tensor(indices_.weights, {groups, batch}, torch::kFloat, device_).expand({agents, batch});
 
   const torch::Tensor q_taken = q_values(observations).gather(2, actions.unsqueeze(-1)).squeeze(-1);  // [M, B]
   torch::Tensor targets;

@@ -54,6 +54,21 @@ inline torch::Tensor usable_next_mask(const torch::Tensor& next_mask) {
   return torch::logical_or(next_mask.to(torch::kBool), any_legal.logical_not());
 }
 
+// The per-agent Q-networks of the replay Q-learners (dqn, vdn, qmix): one member per agent, or
+// one shared member whose input carries the one-hot agent id; seeded from the learner's seed.
+inline nn::BatchedMlpOptions agent_q_network_options(const EnvSpec& spec, const std::vector<int>& hidden,
+                                                     nn::Activation activation, bool share_parameters,
+                                                     std::uint64_t learner_seed) {
+  nn::BatchedMlpOptions options;
+  options.members = share_parameters ? 1 : spec.num_agents;
+  options.shape.input_dim = spec.obs_dim + (share_parameters ? spec.num_agents : 0);
+  options.shape.hidden = hidden;
+  options.shape.output_dim = spec.num_actions;
+  options.activation = activation;
+  options.seed = derive_seed(learner_seed, 1);
+  return options;
+}
+
 template <typename TargetRule, typename Sampler>
 class DqnLearner final : public Learner {
  public:

@@ -34,12 +34,7 @@ inline InferenceCost actor_inference_cost(const nn::BatchedMlp& actor, int num_a
 }
 
 // A host buffer as a tensor on `device` (copied).
-template <typename T>
-torch::Tensor to_tensor(const std::vector<T>& values, torch::IntArrayRef shape, torch::ScalarType type,
-                        const torch::Device& device) {
-  auto host = torch::from_blob(const_cast<T*>(values.data()), shape, type);
-  return device.is_cpu() ? host.clone() : host.to(device);
-}
+using nn::to_tensor;
 
 // [members]: the L2 norm of each member's gradient over all of the network's parameters.
 inline torch::Tensor member_gradient_norms(const nn::BatchedMlp& net) {

@@ -290,10 +290,7 @@ Stats PpoLearner::update_rollout() {
   return stats;
 }
 
-InferenceCost PpoLearner::inference_cost() const {
-  InferenceCost cost = ac::actor_inference_cost(actor_, spec_.num_agents);
-  return cost;
-}
+InferenceCost PpoLearner::inference_cost() const { return ac::actor_inference_cost(actor_, spec_.num_agents); }
 
 Stats PpoLearner::diagnostics() const {
   return {{"policy_entropy", last_entropy_}, {"updates", static_cast<double>(updates_)}};

@@ -13,13 +13,6 @@
 namespace marl::algorithms {
 namespace {
 
-template <typename T>
-torch::Tensor to_tensor(const std::vector<T>& values, torch::IntArrayRef shape, torch::ScalarType type,
-                        const torch::Device& device) {
-  auto host = torch::from_blob(const_cast<T*>(values.data()), shape, type);
-  return device.is_cpu() ? host.clone() : host.to(device);
-}
-
 const char* mixer_name(MixerKind mixer) { return mixer == MixerKind::Qmix ? "qmix" : "vdn"; }
 
 }  // namespace
@@ -34,19 +27,9 @@ ValueDecompositionLearner<Sampler>::ValueDecompositionLearner(const EnvSpec& spe
       members_(config_.share_parameters ? 1 : spec.num_agents),
       buffer_(ReplayStorage(static_cast<std::size_t>(config_.capacity), spec), make_sampler()),
       sample_rng_(derive_seed(context.seed, 2)) {
-  nn::BatchedMlpOptions options;
-  options.members = members_;
-  options.shape.input_dim = spec_.obs_dim + (config_.share_parameters ? spec_.num_agents : 0);
-  options.shape.hidden = config_.hidden;
-  options.shape.output_dim = spec_.num_actions;
-  options.activation = config_.activation;
-  options.seed = derive_seed(context.seed, 1);
-  online_ = nn::BatchedMlp(options);
-  target_ = nn::BatchedMlp(options);
-  nn::hard_copy(*target_, *online_);
-  online_->to(device_);
-  target_->to(device_);
-  for (auto& parameter : target_->parameters()) parameter.set_requires_grad(false);
+  const nn::BatchedMlpOptions options = agent_q_network_options(spec_, config_.hidden, config_.activation,
+                                                                config_.share_parameters, context.seed);
+  nn::make_online_and_target(options, device_, online_, target_);
   parameters_ = online_->parameters();
   if (config_.mixer == MixerKind::Qmix) {
     QmixMixerOptions mixing;
@@ -130,7 +113,7 @@ template <typename Sampler>
 torch::Tensor ValueDecompositionLearner<Sampler>::mixer_inputs(const std::vector<float>& state,
                                                                const torch::Tensor& observations) const {
   const auto batch = observations.size(1);
-  if (spec_.state_dim > 0) return to_tensor(state, {batch, spec_.state_dim}, torch::kFloat, device_);
+  if (spec_.state_dim > 0) return nn::to_tensor(state, {batch, spec_.state_dim}, torch::kFloat, device_);
   return observations.transpose(0, 1).reshape({batch, -1});  // [B, M * obs_dim]
 }
 
@@ -148,14 +131,14 @@ Stats ValueDecompositionLearner<Sampler>::update() {
   const int agents = spec_.num_agents, batch = config_.batch_size;
   buffer_.sample(static_cast<std::size_t>(batch), sample_rng_, BatchLayout::kAgentMajor, indices_, batch_, beta());
 
-  const torch::Tensor observations = to_tensor(batch_.observations, {agents, batch, spec_.obs_dim}, torch::kFloat, device_);
+  const torch::Tensor observations = nn::to_tensor(batch_.observations, {agents, batch, spec_.obs_dim}, torch::kFloat, device_);
   const torch::Tensor next_observations =
-      to_tensor(batch_.next_observations, {agents, batch, spec_.obs_dim}, torch::kFloat, device_);
-  const torch::Tensor actions = to_tensor(batch_.actions, {agents, batch}, torch::kInt, device_).to(torch::kLong);
-  const torch::Tensor rewards = to_tensor(batch_.rewards, {agents, batch}, torch::kFloat, device_);
-  const torch::Tensor next_masks = to_tensor(batch_.next_masks, {agents, batch, spec_.num_actions}, torch::kUInt8, device_);
-  const torch::Tensor terminated = to_tensor(batch_.terminated, {batch}, torch::kFloat, device_);
-  const torch::Tensor weights = to_tensor(indices_.weights, {batch}, torch::kFloat, device_);
+      nn::to_tensor(batch_.next_observations, {agents, batch, spec_.obs_dim}, torch::kFloat, device_);
+  const torch::Tensor actions = nn::to_tensor(batch_.actions, {agents, batch}, torch::kInt, device_).to(torch::kLong);
+  const torch::Tensor rewards = nn::to_tensor(batch_.rewards, {agents, batch}, torch::kFloat, device_);
+  const torch::Tensor next_masks = nn::to_tensor(batch_.next_masks, {agents, batch, spec_.num_actions}, torch::kUInt8, device_);
+  const torch::Tensor terminated = nn::to_tensor(batch_.terminated, {batch}, torch::kFloat, device_);
+  const torch::Tensor weights = nn::to_tensor(indices_.weights, {batch}, torch::kFloat, device_);
   const torch::Tensor states = mixer_inputs(batch_.state, observations);
   const torch::Tensor next_states = mixer_inputs(batch_.next_state, next_observations);
 

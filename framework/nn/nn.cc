@@ -156,6 +156,16 @@ float* native_pointer(const torch::Tensor& tensor, const char* what) {
 
 }  // namespace
 
+void make_online_and_target(const BatchedMlpOptions& options, const torch::Device& device, BatchedMlp& online,
+                            BatchedMlp& target) {
+  online = BatchedMlp(options);
+  target = BatchedMlp(options);
+  hard_copy(*target, *online);
+  online->to(device);
+  target->to(device);
+  for (auto& parameter : target->parameters()) parameter.set_requires_grad(false);
+}
+
 torch::Tensor agent_network_forward(BatchedMlpImpl& net, const torch::Tensor& observations, bool shared) {
   if (!shared) return net.forward(observations);
   const auto agents = observations.size(0), batch = observations.size(1);

@@ -56,6 +56,20 @@ class BatchedMlpImpl : public torch::nn::Cloneable<BatchedMlpImpl> {
 };
 TORCH_MODULE(BatchedMlp);
 
+// A host buffer as a tensor on `device` (copied: the tensor does not alias the buffer).
+template <typename T>
+torch::Tensor to_tensor(const std::vector<T>& values, torch::IntArrayRef shape, torch::ScalarType type,
+                        const torch::Device& device) {
+  auto host = torch::from_blob(const_cast<T*>(values.data()), shape, type);
+  return device.is_cpu() ? host.clone() : host.to(device);
+}
+
+// An online network and its target copy, as the replay learners keep them: both built from
+// `options` (the same seeded initialisation), the target a copy of the online network with no
+// gradients, both on `device`.
+void make_online_and_target(const BatchedMlpOptions& options, const torch::Device& device, BatchedMlp& online,
+                            BatchedMlp& target);
+
 // Per-agent outputs [M, B, out] of observations [M, B, in] (M agents): member m of a network of
 // M members takes agent m's rows; a one-member network shared by the agents takes all of them
 // in one batch, each row with the agent's one-hot id appended (input width in + M).
