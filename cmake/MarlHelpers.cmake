@@ -7,6 +7,9 @@ function(marl_define_dependency_targets)
   target_link_libraries(marl_deps INTERFACE Eigen3::Eigen Boost::boost Boost::filesystem
     tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json CLI11::CLI11 fmt::fmt SQLite::SQLite3 Threads::Threads ${CMAKE_DL_LIBS})
   add_library(marl_torch INTERFACE)
+  if(NOT MARL_BUILD_LEARNERS)
+    return()
+  endif()
   target_link_libraries(marl_torch INTERFACE ${TORCH_LIBRARIES})
   # PyPI's libtorch 2.x ships fmt's headers (a newer fmt than Debian's libfmt) in its include
   # folder, which the files that include torch search before /usr/include: those files use that
@@ -39,12 +42,23 @@ function(marl_skip_sanitizers_for_torch target)
   endif()
 endfunction()
 
-# marl_add_component(NAME SOURCES ... [TORCH] [DEPENDS other_components...])
-# Compiles SOURCES into an OBJECT library and adds its objects to libmarl.so. TORCH gives the
-# component libtorch's headers and a precompiled torch header, so that the heavy include is paid
-# once per component, not once per file.
+# marl_add_component(NAME SOURCES ... [CORE] [TORCH] [DEPENDS other_components...])
+# Compiles SOURCES into an OBJECT library and adds its objects to one of the two shared libraries:
+#   CORE   libmarl_core.so: the framework core and the scenarios, torch-free, which the Python
+#          bindings (python/) and scenario plugins load without libtorch;
+#   other  libmarl.so: the learners (algorithms, framework/nn), linked to libmarl_core.so.
+# A CORE component must not use a symbol of libmarl.so (libmarl_core.so is linked with
+# --no-undefined, so the build says so). TORCH gives the component libtorch's headers and a
+# precompiled torch header, so that the heavy include is paid once per component, not once per
+# file. With MARL_BUILD_LEARNERS=OFF (the Python package's build) only CORE components are built.
 function(marl_add_component name)
-  cmake_parse_arguments(ARG "TORCH" "" "SOURCES;DEPENDS" ${ARGN})
+  cmake_parse_arguments(ARG "CORE;TORCH" "" "SOURCES;DEPENDS" ${ARGN})
+  if(ARG_CORE AND ARG_TORCH)
+    message(FATAL_ERROR "marl_add_component(${name}): a CORE component cannot use libtorch")
+  endif()
+  if(NOT ARG_CORE AND NOT MARL_BUILD_LEARNERS)
+    return()
+  endif()
   add_library(${name} OBJECT ${ARG_SOURCES})
   target_include_directories(${name} PUBLIC ${PROJECT_SOURCE_DIR})
   target_link_libraries(${name} PUBLIC marl_deps ${ARG_DEPENDS})
@@ -53,8 +67,13 @@ function(marl_add_component name)
     target_precompile_headers(${name} PRIVATE <torch/torch.h>)
     marl_skip_sanitizers_for_torch(${name})
   endif()
-  target_sources(marl PRIVATE $<TARGET_OBJECTS:${name}>)
-  target_link_libraries(marl PRIVATE ${name})
+  if(ARG_CORE)
+    set(library marl_core)
+  else()
+    set(library marl)
+  endif()
+  target_sources(${library} PRIVATE $<TARGET_OBJECTS:${name}>)
+  target_link_libraries(${library} PRIVATE ${name})
 endfunction()
 
 # marl_add_test(NAME SOURCES ... [LABELS unit|learning|mpi] [LINK ...])

@@ -84,6 +84,8 @@ class DqnLearner final : public Learner {
   void load(BinaryReader& in) override;
   // The online Q-networks (one forward per agent, batch 1); the target network never acts.
   InferenceCost inference_cost() const override;
+  // The network greedy acting runs (marl export).
+  std::optional<ExportedNetwork> export_acting_network() const override { return nn::export_network(*online_, "q_network", config_.share_parameters); }
 
   // Q-values [M, B, A] of observations [M, B, obs_dim] under the online or the target network.
   torch::Tensor q_values(const torch::Tensor& observations, bool target = false);

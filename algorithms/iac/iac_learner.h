@@ -43,6 +43,8 @@ class IacLearner final : public Learner {
   void load(BinaryReader& in) override;
   // The actors (one forward per agent, batch 1); the critics are training-only.
   InferenceCost inference_cost() const override;
+  // The network greedy acting runs (marl export).
+  std::optional<ExportedNetwork> export_acting_network() const override { return nn::export_network(*actor_, "actor", false); }
 
   // Action probabilities [M, B, A] of observations [M, B, obs] under masks [M, B, A].
   torch::Tensor policy(const torch::Tensor& observations, const torch::Tensor& masks);

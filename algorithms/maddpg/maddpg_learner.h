@@ -66,6 +66,8 @@ class MaddpgLearner final : public Learner {
   // The decentralised actors (one forward per agent, batch 1); the centralised critics and
   // the target networks are training-only.
   InferenceCost inference_cost() const override;
+  // The network greedy acting runs (marl export).
+  std::optional<ExportedNetwork> export_acting_network() const override { return nn::export_network(*actor_, "actor", false); }
 
   double epsilon() const;
   int global_dim() const;

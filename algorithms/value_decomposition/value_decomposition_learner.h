@@ -46,6 +46,8 @@ class ValueDecompositionLearner final : public Learner {
   void load(BinaryReader& in) override;
   // The agents' online Q-networks (the mixer is training-only).
   InferenceCost inference_cost() const override;
+  // The network greedy acting runs (marl export).
+  std::optional<ExportedNetwork> export_acting_network() const override { return nn::export_network(*online_, "q_network", config_.share_parameters); }
 
   // Per-agent Q-values [M, B, A] of observations [M, B, obs_dim].
   torch::Tensor agent_q_values(const torch::Tensor& observations, bool target = false);

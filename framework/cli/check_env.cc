@@ -224,16 +224,7 @@ const CommandRegistrar check_env_command({"check-env", "check a scenario against
     command.add_option("--seed", o->seed, "seed of the checks");
     return [o] {
       const ScenarioInfo& info = registries().scenarios.get(o->scenario);
-      config::Table table;
-      if (!o->config.empty()) {
-        const config::Table tree = config::load_config_file(o->config);
-        if (auto found = tree.find("scenario"); found != tree.end() && found->second.is_table()) {
-          table = found->second.as_table();
-          if (auto name = table.find("name"); name != table.end() && name->second.is_string() &&
-                                              name->second.as_string() != o->scenario)
-            throw Error(o->config + ": its [scenario] is '" + name->second.as_string() + "', not '" + o->scenario + "'");
-        }
-      }
+      config::Table table = o->config.empty() ? config::Table{} : scenario_table_from_config(o->config, o->scenario);
       config::apply_overrides(table, scenario_overrides(o->sets));
       const config::Params params = validate_scenario_table(info, table);
       const auto checks = check_environment([&] { return info.make(params, o->seed); }, o->episodes, o->seed);

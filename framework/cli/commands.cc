@@ -18,9 +18,10 @@
 #include "framework/core/folder_lock.h"
 #include "framework/core/io.h"
 #include "framework/core/plugin.h"
+#include "framework/core/policy_export.h"
 #include "framework/core/registry.h"
 #include "framework/core/stop_signal.h"
-#include "framework/nn/threads.h"
+#include "framework/core/compute_threads.h"
 #include "framework/train/experiment.h"
 #include "framework/experiments/marl_eval_export.h"
 #include "framework/experiments/report.h"
@@ -236,6 +237,31 @@ const CommandRegistrar train_command({"train", "train a learner on a scenario fr
     };
   }});
 
+// A run folder's experiment, environment and learner at its latest checkpoint, for the commands
+// that act with a trained run (eval, export). Holds the folder's lock while it lives: those
+// commands write into the folder.
+struct TrainedRun {
+  Experiment experiment;
+  FolderLock lock;
+  std::unique_ptr<MultiAgentEnv> env;
+  std::unique_ptr<Learner> learner;
+  std::int64_t episodes_trained = 0;
+
+  TrainedRun(const std::string& run_dir, const std::string& purpose)
+      : experiment(load_run_experiment(run_dir)),  // refuses a folder that holds no run
+        lock(run_dir, purpose) {
+    const Experiment& e = experiment;
+    set_compute_threads(e.trainer.threads);
+    env = e.scenario->make(e.scenario_params, e.seed);
+    LearnerContext context;
+    context.seed = derive_seed(e.seed, 0x1EA4);
+    context.total_episodes = e.trainer.episodes;
+    context.threads = e.trainer.threads;
+    learner = make_learner(*e.algorithm, env->spec(), e.algo_params, context);
+    episodes_trained = load_latest_checkpoint(run_dir, *learner);
+  }
+};
+
 const CommandRegistrar eval_command({"eval", "evaluate a trained run greedily on its evaluation seeds",
   [](CLI::App& command) -> std::function<int()> {
     struct Options {
@@ -248,17 +274,12 @@ const CommandRegistrar eval_command({"eval", "evaluate a trained run greedily on
     command.add_option("--episodes", o->episodes, "evaluation episodes (default: trainer.eval_episodes)")->check(CLI::PositiveNumber);
     command.add_option("--seed", o->seed, "first evaluation seed (default: trainer.eval_seed)")->check(CLI::NonNegativeNumber);
     return [o] {
-      const Experiment e = load_run_experiment(o->run_dir);  // refuses a folder that holds no run
       // It writes evaluation.json into the run folder: not while another process writes there.
-      const FolderLock lock(o->run_dir, "an evaluation (marl eval)");
-      nn::set_torch_threads(e.trainer.threads);
-      auto env = e.scenario->make(e.scenario_params, e.seed);
-      LearnerContext context;
-      context.seed = derive_seed(e.seed, 0x1EA4);
-      context.total_episodes = e.trainer.episodes;
-      context.threads = e.trainer.threads;
-      auto learner = make_learner(*e.algorithm, env->spec(), e.algo_params, context);
-      const std::int64_t episodes_trained = load_latest_checkpoint(o->run_dir, *learner);
+      const TrainedRun run(o->run_dir, "an evaluation (marl eval)");
+      const Experiment& e = run.experiment;
+      MultiAgentEnv* env = run.env.get();
+      Learner* learner = run.learner.get();
+      const std::int64_t episodes_trained = run.episodes_trained;
       const int episodes = o->episodes > 0 ? o->episodes : static_cast<int>(e.trainer.eval_episodes);
       const std::uint64_t seed = o->seed >= 0 ? static_cast<std::uint64_t>(o->seed) : e.trainer.eval_seed;
       const auto results = evaluate(*env, *learner, seed, episodes);
@@ -275,6 +296,71 @@ const CommandRegistrar eval_command({"eval", "evaluate a trained run greedily on
       write_file_atomically(fs::path(o->run_dir) / "evaluation.json", out.dump(2) + "\n");
       return 0;
     };
+  }});
+
+// `marl export RUN`: the acting network as safetensors (framework/core/policy_export.h), with a
+// probe of greedy play that checks the exported weights against the learner itself.
+int export_policy(const std::string& run_dir, const std::string& out_path) {
+  const TrainedRun run(run_dir, "an export (marl export)");
+  const Experiment& e = run.experiment;
+  const std::optional<ExportedNetwork> network = run.learner->export_acting_network();
+  if (!network)
+    throw Error(fmt::format("{}: '{}' acts without a network, so there are no weights to export (export works for "
+                            "the network learners: dqn, vdn, qmix, iac, ippo, mappo, maddpg)", run_dir, e.algorithm->name));
+  const EnvSpec& spec = run.env->spec();
+  network->check(spec.num_agents, spec.obs_dim, spec.num_actions);
+  // One greedy episode from the first evaluation seed: its observations, masks and the learner's
+  // actions, and the exported network's outputs for them.
+  PolicyProbe probe;
+  Rng rng(derive_seed(e.trainer.eval_seed, 0xE8));
+  StepView view = run.env->reset(e.trainer.eval_seed);
+  std::vector<int> actions(static_cast<std::size_t>(spec.num_agents));
+  for (int t = 0; t < spec.horizon; ++t) {
+    run.learner->act(view, ActMode::Greedy, rng, actions);
+    const std::vector<float> outputs = exported_forward(*network, view.observations, spec.num_agents);
+    const std::vector<int> best = masked_argmax_rows(outputs, view.action_masks, spec.num_agents, spec.num_actions);
+    for (int agent = 0; agent < spec.num_agents; ++agent) {
+      const float* row = outputs.data() + static_cast<std::size_t>(agent) * spec.num_actions;
+      const float chosen = row[actions[static_cast<std::size_t>(agent)]], top = row[best[static_cast<std::size_t>(agent)]];
+      // The learner computes in float (libtorch, or the native kernels), the reference in double:
+      // only a near-tie may pick another action.
+      if (chosen < top - 1e-4f * (1.0f + std::abs(top)))
+        throw Error(fmt::format("{}: the exported network disagrees with the learner at step {} of the probe episode: agent {} "
+                                "takes action {} (output {}), the exported weights pick {} (output {})",
+                                run_dir, t, agent, actions[static_cast<std::size_t>(agent)], chosen, best[static_cast<std::size_t>(agent)], top));
+    }
+    probe.observations.insert(probe.observations.end(), view.observations.begin(), view.observations.end());
+    probe.masks.insert(probe.masks.end(), view.action_masks.begin(), view.action_masks.end());
+    probe.actions.insert(probe.actions.end(), actions.begin(), actions.end());
+    probe.outputs.insert(probe.outputs.end(), outputs.begin(), outputs.end());
+    ++probe.steps;
+    view = run.env->step(actions);
+    if (view.terminated || view.truncated) break;
+  }
+  const fs::path out = out_path.empty() ? fs::path(run_dir) / "policy.safetensors" : fs::path(out_path);
+  write_policy_safetensors(out, *network, spec.num_agents, spec.obs_dim, probe,
+                           {{"algorithm", e.algorithm->name},
+                            {"scenario", e.scenario->name},
+                            {"num_actions", std::to_string(spec.num_actions)},
+                            {"episodes_trained", std::to_string(run.episodes_trained)},
+                            {"run", fs::absolute(run_dir).lexically_normal().string()},
+                            {"probe_seed", std::to_string(e.trainer.eval_seed)}});
+  std::printf("%s: %s's %s (%d member(s), widths %s, %s) after %lld training episodes, checked on %d greedy steps -> %s\n",
+              run_dir.c_str(), e.algorithm->name.c_str(), network->role.c_str(), network->members,
+              nlohmann::json(network->widths).dump().c_str(), network->activation.c_str(),
+              static_cast<long long>(run.episodes_trained), probe.steps, out.string().c_str());
+  return 0;
+}
+
+const CommandRegistrar export_command({"export", "write a trained run's acting network as safetensors (for Python: marlcpp.load_policy)",
+  [](CLI::App& command) -> std::function<int()> {
+    struct Options {
+      std::string run_dir, out;
+    };
+    auto o = std::make_shared<Options>();
+    command.add_option("run_dir", o->run_dir, "run folder written by marl train")->required();
+    command.add_option("--out", o->out, "output file (default: RUN/policy.safetensors)");
+    return [o] { return export_policy(o->run_dir, o->out); };
   }});
 
 // Rank 0's (or the local pool's) end of a sweep: the results files and the summary.

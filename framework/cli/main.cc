@@ -3,7 +3,7 @@
 #include <cstdlib>
 
 #include "framework/cli/commands.h"
-#include "framework/nn/threads.h"
+#include "framework/core/compute_threads.h"
 
 int main(int argc, char** argv) {
   // libtorch's OpenMP runtime reads OMP_WAIT_POLICY when it is loaded, before main(); its
@@ -13,6 +13,6 @@ int main(int argc, char** argv) {
     ::setenv("OMP_WAIT_POLICY", "PASSIVE", 1);
     ::execv("/proc/self/exe", argv);  // returns only on failure: carry on as we are
   }
-  marl::nn::tune_malloc_for_tensors();
+  marl::tune_malloc_for_tensors();
   return marl::cli::main(argc, argv);
 }

@@ -10,12 +10,14 @@
 #include <cmath>
 #include <cstdint>
 #include <map>
+#include <optional>
 #include <span>
 #include <string>
 #include <vector>
 
 #include "framework/core/env.h"
 #include "framework/core/error.h"
+#include "framework/core/policy_export.h"
 #include "framework/core/rng.h"
 
 namespace marl {
@@ -88,6 +90,11 @@ class Learner {
   // What one greedy act costs in network arithmetic. The default (no network) fits the
   // baselines (random, CBBA, planners): their cost is their measured latency alone.
   virtual InferenceCost inference_cost() const { return {}; }
+
+  // The network greedy acting runs, as plain weights (framework/core/policy_export.h), for
+  // `marl export` and the Python package's load_policy. The default (none) fits the baselines,
+  // which act without a network.
+  virtual std::optional<ExportedNetwork> export_acting_network() const { return std::nullopt; }
 };
 
 // Numerical guard for observe(): throws NumericalError (quantity "reward", "observation",

@@ -15,8 +15,9 @@ namespace marl {
 
 // Bumped whenever the interfaces a plugin sees change incompatibly (2: MultiAgentEnv gained
 // the virtual trace_record_json(), which changes its vtable; 3: Registries gained the adapters,
-// ScenarioInfo its report, EnvSpec its evaluation_protocol).
-inline constexpr int kPluginApiVersion = 3;
+// ScenarioInfo its report, EnvSpec its evaluation_protocol; 4: Learner gained the virtual
+// export_acting_network(), and the scenarios moved to libmarl_core.so).
+inline constexpr int kPluginApiVersion = 4;
 
 // Loads a plugin (kept loaded for the rest of the process) and runs its entry point; components
 // it registers carry the path as their origin. Errors name the path and what went wrong.

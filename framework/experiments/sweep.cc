@@ -1,5 +1,5 @@
 #include "framework/experiments/sweep.h"
-#include "framework/nn/threads.h"
+#include "framework/core/compute_threads.h"
 
 #include <fcntl.h>
 #include <sched.h>
@@ -281,7 +281,7 @@ int non_negative_environment_number(const char* name) {
 
 SweepRunPool::SweepRunPool(const Sweep& sweep, const SweepOptions& options) : sweep_(sweep), options_(options) {
   jobs_ = std::max(1, options.jobs);
-  const int cores = options.cores > 0 ? options.cores : nn::usable_cores();
+  const int cores = options.cores > 0 ? options.cores : usable_cores();
   threads_ = std::max(1, cores / jobs_);
 }
 

@@ -11,7 +11,7 @@
 #define OMPI_SKIP_MPICXX 1  // the C API only
 #define MPICH_SKIP_MPICXX 1
 #include "framework/experiments/sweep_mpi.h"
-#include "framework/nn/threads.h"
+#include "framework/core/compute_threads.h"
 
 #include <mpi.h>
 #include <sched.h>
@@ -127,7 +127,7 @@ std::string sweep_fingerprint(const Sweep& sweep) {
 int cores_for_this_rank(int rank) {
   cpu_set_t mine;
   CPU_ZERO(&mine);
-  if (::sched_getaffinity(0, sizeof(mine), &mine) != 0) return nn::usable_cores();
+  if (::sched_getaffinity(0, sizeof(mine), &mine) != 0) return usable_cores();
   MPI_Comm node;
   MPI_Comm_split_type(MPI_COMM_WORLD, MPI_COMM_TYPE_SHARED, rank, MPI_INFO_NULL, &node);
   int node_ranks = 1;

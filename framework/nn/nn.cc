@@ -6,17 +6,15 @@
 #include <torch/version.h>
 #include <torch/torch.h>
 
-#include <malloc.h>
-#include <sched.h>
 
 #include <algorithm>
-#include <thread>
 
 #include <cmath>
 #include <limits>
 #include <sstream>
 #include <string>
 
+#include "framework/core/compute_threads.h"
 #include "framework/core/error.h"
 #include "framework/nn/mlp_shape.h"
 #include "framework/nn/threads.h"
@@ -46,18 +44,35 @@ void set_torch_threads(int threads) {
 
 int torch_threads() { return at::get_num_threads(); }
 
-int usable_cores() {
-  cpu_set_t set;
-  CPU_ZERO(&set);
-  if (::sched_getaffinity(0, sizeof(set), &set) == 0 && CPU_COUNT(&set) > 0) return CPU_COUNT(&set);
-  return static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-}
+// The framework core sets threads through this backend (framework/core/compute_threads.h), so
+// that it links no libtorch itself.
+const bool kComputeThreadsBackendInstalled = [] {
+  install_compute_threads_backend({[](int threads) { set_torch_threads(threads); }, [] { return torch_threads(); }});
+  return true;
+}();
 
-bool tune_malloc_for_tensors() {
-  // Setting M_MMAP_THRESHOLD also turns off glibc's dynamic threshold adjustment.
-  const bool mmap_ok = mallopt(M_MMAP_THRESHOLD, 32 * 1024 * 1024) == 1;
-  const bool trim_ok = mallopt(M_TRIM_THRESHOLD, 1024 * 1024 * 1024) == 1;
-  return mmap_ok && trim_ok;
+// ---------------------------------------------------------------------------------------------
+// Export
+
+ExportedNetwork export_network(const BatchedMlpImpl& net, const std::string& role, bool agent_id_input) {
+  ExportedNetwork out;
+  out.role = role;
+  out.members = net.members();
+  out.agent_id_input = agent_id_input;
+  const MlpShape& shape = net.options().shape;
+  out.widths.push_back(shape.input_dim);
+  out.widths.insert(out.widths.end(), shape.hidden.begin(), shape.hidden.end());
+  out.widths.push_back(shape.output_dim);
+  out.activation = std::string(activation_name(net.options().activation));
+  const auto host = [](const torch::Tensor& tensor) {
+    const torch::Tensor values = tensor.detach().to(torch::kCPU, torch::kFloat).contiguous();
+    return std::vector<float>(values.data_ptr<float>(), values.data_ptr<float>() + values.numel());
+  };
+  for (int layer = 0; layer < net.num_layers(); ++layer) {
+    out.weights.push_back(host(net.weight(layer)));
+    out.biases.push_back(host(net.bias(layer)));
+  }
+  return out;
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -1,6 +1,9 @@
 #pragma once
-// Process-wide runtime settings for libtorch on the CPU, for code that does not include torch
-// (the trainer, the CLI). Implemented in the torch translation unit of framework/nn.
+// Process-wide runtime settings for libtorch on the CPU, implemented in the torch translation
+// unit of framework/nn. The framework core (the trainer, the CLI) does not call these: it calls
+// framework/core/compute_threads.h, for which nn.cc installs set_torch_threads as the backend.
+
+#include "framework/core/compute_threads.h"
 
 namespace marl::nn {
 
@@ -14,16 +17,8 @@ void set_torch_threads(int threads);
 // The current number of intra-op threads.
 int torch_threads();
 
-// The cores this process may run on (its CPU affinity; the hardware's threads if unknown).
-int usable_cores();
-
-// Makes glibc's malloc keep freed tensor memory for reuse instead of returning it to the OS.
-// By default glibc serves blocks above its mmap threshold (128 KiB at start) with mmap and
-// unmaps them on free, so every temporary of a training step (a [4, 256, 128] float
-// activation is 512 KiB) page-faults in freshly zeroed pages; in bench_batched_mlp that made a
-// batched backward pass 2-4x slower than it is with this setting. Raises the mmap threshold
-// to 32 MiB (glibc's maximum) and the trim threshold to 1 GiB. Process-wide: call once at
-// startup, before the first tensors are created. Returns false if glibc refused a setting.
-bool tune_malloc_for_tensors();
+// Torch-free process settings, kept here under their old names (framework/core/compute_threads.h).
+using marl::tune_malloc_for_tensors;
+using marl::usable_cores;
 
 }  // namespace marl::nn

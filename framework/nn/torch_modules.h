@@ -13,6 +13,7 @@
 #include <span>
 #include <vector>
 
+#include "framework/core/policy_export.h"
 #include "framework/nn/mlp_shape.h"
 #include "framework/nn/native_mlp.h"
 
@@ -110,6 +111,11 @@ torch::Tensor masked_softmax(const torch::Tensor& logits, const torch::Tensor& m
 torch::Tensor masked_log_softmax(const torch::Tensor& logits, const torch::Tensor& mask);
 // Entropy of the masked softmax distribution, [...], with finite gradients.
 torch::Tensor masked_entropy(const torch::Tensor& logits, const torch::Tensor& mask);
+
+// The network as plain weights for `marl export` (framework/core/policy_export.h): `role` says
+// what its outputs are ("q_network", "actor"); `agent_id_input` that its one shared member reads
+// the one-hot agent id after the observation (agent_network_forward's shared layout).
+ExportedNetwork export_network(const BatchedMlpImpl& net, const std::string& role, bool agent_id_input);
 
 // Number of scalar parameters (all parameters, recursively).
 std::int64_t parameter_count(const torch::nn::Module& module);

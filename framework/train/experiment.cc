@@ -115,6 +115,19 @@ Params validate_scenario_table(const ScenarioInfo& info, const Table& table) {
   return validate_section("scenario", info.params, table, {"name"});
 }
 
+Table scenario_table_from_config(const std::string& path, const std::string& scenario) {
+  const Table tree = config::load_config_file(path);
+  const auto found = tree.find("scenario");
+  if (found == tree.end()) return {};
+  if (!found->second.is_table())
+    throw Error(found->second.origin.describe() + ": scenario must be a table, got " + found->second.type_name());
+  const Table& table = found->second.as_table();
+  if (auto name = table.find("name"); !scenario.empty() && name != table.end() && name->second.is_string() &&
+                                      name->second.as_string() != scenario)
+    throw Error(path + ": its [scenario] is '" + name->second.as_string() + "', not '" + scenario + "'");
+  return table;
+}
+
 Experiment experiment_from_tree(const Table& tree, const std::string& source, const Registries& registry) {
   static const std::vector<std::string> sections = {"run", "trainer", "scenario", "algo"};
   for (const auto& [key, value] : tree) {

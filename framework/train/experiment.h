@@ -67,4 +67,9 @@ Experiment experiment_from_tree(const config::Table& tree, const std::string& so
 // Validates the [scenario] table alone (for check-env and probe): `name` picks the scenario.
 config::Params validate_scenario_table(const ScenarioInfo& info, const config::Table& table);
 
+// The [scenario] table of a run config (a preset), `extends` resolved, without validating the
+// rest of the config (its algorithm may not be loaded: the Python bindings have none). When
+// `scenario` is not empty, a config whose [scenario] name differs is refused, naming both.
+config::Table scenario_table_from_config(const std::string& path, const std::string& scenario);
+
 }  // namespace marl

@@ -5,7 +5,7 @@
 #include <cmath>
 #include <vector>
 
-#include "framework/nn/threads.h"
+#include "framework/core/compute_threads.h"
 
 namespace marl {
 namespace {
@@ -62,7 +62,7 @@ void InferenceTiming::end(std::unique_ptr<Learner>& learner, bool record) {
     latency_["latency_us_median"] = finite_or_null(quantile(timer.latencies_us(), 0.5));
     latency_["latency_us_p90"] = finite_or_null(quantile(timer.latencies_us(), 0.9));
     latency_["acts_timed"] = timer.latencies_us().size();
-    latency_["threads"] = nn::torch_threads();
+    latency_["threads"] = compute_threads();
   }
   learner = timer.release();  // destroys the timer
 }
@@ -76,7 +76,7 @@ nlohmann::json InferenceTiming::block(const Learner& learner) const {
   const bool measured = latency_.is_object();
   for (const char* key : {"latency_us_median", "latency_us_p90", "acts_timed"})
     block[key] = measured ? latency_.at(key) : nlohmann::json(nullptr);
-  block["threads"] = measured ? latency_.at("threads") : nlohmann::json(nn::torch_threads());
+  block["threads"] = measured ? latency_.at("threads") : nlohmann::json(compute_threads());
   return block;
 }
 

@@ -9,7 +9,7 @@
 #include <thread>
 
 #include "framework/core/error.h"
-#include "framework/nn/threads.h"
+#include "framework/core/compute_threads.h"
 
 namespace marl {
 namespace fs = std::filesystem;
@@ -67,7 +67,7 @@ std::vector<PopulationRun> train_population(const std::string& config, const std
   }
   const fs::path root = options.root.empty() ? fs::path(experiments.front().out_root) / experiments.front().run_name
                                              : options.root;
-  const int cores = options.cores > 0 ? options.cores : nn::usable_cores();
+  const int cores = options.cores > 0 ? options.cores : usable_cores();
   const int run_threads = std::max(1, cores / static_cast<int>(seeds.size()));
 
   std::vector<PopulationRun> runs(seeds.size());

@@ -13,7 +13,7 @@
 #include "framework/core/stop_signal.h"
 #include "framework/core/io.h"
 #include "framework/io/tensorboard.h"
-#include "framework/nn/threads.h"
+#include "framework/core/compute_threads.h"
 #include "framework/train/evaluation_log.h"
 #include "framework/train/inference_timing.h"
 #include "framework/train/progress.h"
@@ -139,7 +139,7 @@ Trainer::Trainer(Experiment experiment, TrainOptions options) : state_(std::make
   s.run_dir = s.options.run_dir.empty() ? fs::path(s.experiment.out_root) / s.experiment.run_name : s.options.run_dir;
   const Experiment& e = s.experiment;
   const int threads = s.options.compute_threads.value_or(e.trainer.threads);
-  nn::set_torch_threads(threads);
+  set_compute_threads(threads);
 
   s.train_env = e.scenario->make(e.scenario_params, e.seed);
   s.eval_env = e.scenario->make(e.scenario_params, e.seed);

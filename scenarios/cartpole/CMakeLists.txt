@@ -1,1 +1,1 @@
-marl_add_component(marl_scenario_cartpole SOURCES cartpole.cc)
+marl_add_component(marl_scenario_cartpole CORE SOURCES cartpole.cc)

@@ -1,1 +1,1 @@
-marl_add_component(marl_scenario_chain_maxbias SOURCES chain_maxbias.cc)
+marl_add_component(marl_scenario_chain_maxbias CORE SOURCES chain_maxbias.cc)

@@ -1,1 +1,1 @@
-marl_add_component(marl_scenario_matrix_game SOURCES matrix_game.cc)
+marl_add_component(marl_scenario_matrix_game CORE SOURCES matrix_game.cc)

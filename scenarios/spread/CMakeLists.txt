@@ -1,1 +1,1 @@
-marl_add_component(marl_scenario_spread SOURCES spread.cc)
+marl_add_component(marl_scenario_spread CORE SOURCES spread.cc)

@@ -1,1 +1,1 @@
-marl_add_component(marl_scenario_task_allocation SOURCES task_allocation.cc)
+marl_add_component(marl_scenario_task_allocation CORE SOURCES task_allocation.cc)

@@ -39,9 +39,12 @@ add_library(marl_fuzz_sources OBJECT
   ${MARL_ROOT}/framework/config/value.cc
   ${MARL_ROOT}/framework/config/params.cc
   ${MARL_ROOT}/framework/config/loader.cc
+  ${MARL_ROOT}/framework/core/compute_threads.cc
   ${MARL_ROOT}/framework/core/env.cc
+  ${MARL_ROOT}/framework/core/folder_lock.cc
   ${MARL_ROOT}/framework/core/io.cc
   ${MARL_ROOT}/framework/core/registry.cc
+  ${MARL_ROOT}/framework/core/stop_signal.cc
   ${MARL_ROOT}/framework/io/tensorboard.cc
   ${MARL_ROOT}/framework/replay/samplers.cc
   ${MARL_ROOT}/framework/replay/segment_tree.cc

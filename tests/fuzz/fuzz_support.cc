@@ -7,16 +7,6 @@
 #include <fstream>
 
 namespace marl {
-namespace nn {
-// The fuzz targets link the trainer's checkpoint reader (framework/train/trainer.cc) but no
-// libtorch, so there are no tensor threads to set: framework/nn/nn.cc defines these two in the
-// torch build, and here they keep only its argument check.
-void set_torch_threads(int threads) {
-  if (threads < 1) throw Error("threads must be >= 1, got " + std::to_string(threads));
-}
-int torch_threads() { return 1; }
-}  // namespace nn
-
 namespace fuzz {
 namespace {
 

@@ -1,0 +1,128 @@
+"""K copies of a scenario stepped in C++ (threads, the GIL released), as NumPy arrays.
+
+    vec = marlcpp.VectorEnv("uavbs", num_envs=256, users={"count": 40})
+    obs, infos = vec.reset(seed=0)          # copy k plays the episode of seed 0 + k
+    obs, rewards, terminated, truncated, infos = vec.step(actions)   # actions: int (K, agents)
+
+``obs`` is ``{"observation": (K, agents, obs_dim) float32, "action_mask": (K, agents,
+num_actions) int8, "state": (K, state_size) float32}``; rewards are (K, agents); terminated and
+truncated (K,), since a marl episode ends for all its agents at once. A copy whose episode ends
+is reset at once (the same-step auto-reset of Gymnasium's vector environments): the returned
+observation is its next episode's first, and ``infos`` holds the ended episode's last
+observation (``"final_observation"``) and metrics (``"episode"``), each with a ``"_..."`` mask of
+the copies it is valid for. Copy k's episodes are those of a ParallelEnv reset with copy k's
+seed and then reset() without one (marl's EpisodeSeedStream), for any number of threads.
+
+With ``copy=False`` the arrays are read-only views of the C++ buffers, without a copy per step,
+overwritten in place by the next step: copy what must outlive it.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any, Mapping, Sequence
+
+import gymnasium
+import numpy as np
+
+from . import _core
+from ._params import flatten_params
+
+
+def _usable_cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+class VectorEnv:
+    def __init__(self, name: str | None = None, num_envs: int = 1, *, num_threads: int | None = None,
+                 config: str | os.PathLike | None = None, run_seed: int | None = None, copy: bool = True,
+                 params: Mapping[str, Any] | None = None, **kwargs: Any):
+        """``num_threads`` defaults to the usable cores (at most one per copy); the other arguments
+        are make_env's."""
+        threads = _usable_cores() if num_threads is None else num_threads
+        self._batch = _core.VectorEnvironment(name or "", os.fspath(config) if config else "",
+                                              flatten_params(params, kwargs), run_seed, num_envs, threads)
+        self.scenario_spec = self._batch.spec
+        self.num_envs = self._batch.num_envs
+        self.num_threads = self._batch.num_threads
+        self.copy = copy
+        spec = self.scenario_spec
+        self.num_agents = spec["num_agents"]
+        self.possible_agents = [f"agent_{i}" for i in range(self.num_agents)]
+        self.single_observation_space = gymnasium.spaces.Dict({
+            "observation": gymnasium.spaces.Box(-np.inf, np.inf, (spec["obs_dim"],), np.float32),
+            "action_mask": gymnasium.spaces.Box(0, 1, (spec["num_actions"],), np.int8),
+        })
+        self.single_action_space = gymnasium.spaces.Discrete(spec["num_actions"])
+        self.state_space = gymnasium.spaces.Box(-np.inf, np.inf, (spec["state_size"],), np.float32)
+        self._resets = 0
+
+    def reset(self, seed: int | Sequence[int] | None = None, options: dict | None = None):
+        """Copy k starts the episode of seed ``seed + k`` (or ``seed[k]`` for a list). Without a
+        seed: ``run_seed + k`` at the first reset, fresh derived seeds at later ones."""
+        if seed is None:
+            base = self._batch.run_seed if self._resets == 0 else _core.derive_seed(self._batch.run_seed, self._resets)
+            seeds = [base + k for k in range(self.num_envs)]
+        elif isinstance(seed, (int, np.integer)):
+            seeds = [int(seed) + k for k in range(self.num_envs)]
+        else:
+            seeds = [int(s) for s in seed]
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"reset: {len(seeds)} seeds for {self.num_envs} copies")
+        if any(s < 0 for s in seeds):
+            raise ValueError("reset: seeds must be >= 0")
+        self._batch.reset(seeds)
+        self._resets += 1
+        return self._observations(), {}
+
+    def step(self, actions):
+        """``actions``: integers shaped (num_envs, agents), legal under each copy's mask (an
+        illegal one raises IllegalActionError naming the copy, the agent and the action)."""
+        self._batch.step(np.asarray(actions))
+        batch = self._batch
+        terminated, truncated = self._out(batch.terminated), self._out(batch.truncated)
+        infos: dict[str, Any] = {}
+        ended = np.logical_or(batch.terminated, batch.truncated)
+        if ended.any():
+            infos["final_observation"] = {
+                "observation": np.array(batch.final_observations),
+                "action_mask": np.array(batch.final_masks),
+                "state": np.array(batch.final_states),
+            }
+            infos["_final_observation"] = ended.copy()
+            episode: dict[str, np.ndarray] = {}
+            for k in np.flatnonzero(ended):
+                for metric, value in batch.ended_metrics(int(k))["scalars"].items():
+                    episode.setdefault(metric, np.full(self.num_envs, np.nan))[k] = value
+            infos["episode"] = episode
+            infos["_episode"] = ended.copy()
+        return self._observations(), self._out(batch.rewards), terminated, truncated, infos
+
+    def close(self) -> None:
+        pass
+
+    @property
+    def episode_seeds(self) -> np.ndarray:
+        """The seed of each copy's current episode."""
+        return np.array(self._batch.episode_seeds)
+
+    @property
+    def episode_steps(self) -> np.ndarray:
+        return np.array(self._batch.episode_steps)
+
+    def trace_record(self, k: int) -> dict | None:
+        import json
+
+        text = self._batch.trace_record(k)
+        return json.loads(text) if text else None
+
+    def _out(self, array: np.ndarray) -> np.ndarray:
+        return np.array(array) if self.copy else array
+
+    def _observations(self) -> dict[str, np.ndarray]:
+        batch = self._batch
+        return {"observation": self._out(batch.observations), "action_mask": self._out(batch.masks),
+                "state": self._out(batch.states)}

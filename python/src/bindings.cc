@@ -1,0 +1,458 @@
+// marlcpp._core: the pybind11 module behind the Python package (python/marlcpp). It exposes the
+// scenario registry (libmarl_core.so: the framework core and the scenarios, torch-free) as two
+// classes, which the Python layer dresses as PettingZoo and Gymnasium-style environments:
+//   Environment        one scenario instance, its buffers as NumPy views (marlcpp.ParallelEnv)
+//   VectorEnvironment  K copies stepped in C++ on threads, GIL released (framework/core/batched_env.h)
+// Parameters arrive as {dotted key: value}, are validated by the scenario's declared schema like
+// the TOML's [scenario] table, and errors raise marlcpp.Error (a ValueError) with marl's message.
+
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <algorithm>
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "framework/config/loader.h"
+#include "framework/config/params.h"
+#include "framework/config/value.h"
+#include "framework/core/batched_env.h"
+#include "framework/core/env.h"
+#include "framework/core/error.h"
+#include "framework/core/plugin.h"
+#include "framework/core/registry.h"
+#include "framework/core/rng.h"
+#include "framework/train/experiment.h"
+
+namespace py = pybind11;
+
+namespace marl::python {
+namespace {
+
+// ---- Parameters --------------------------------------------------------------------------------
+
+// Where a value given from Python came from, for validation messages ("make_env: scenario.x: ...").
+config::Origin python_origin() { return config::Origin{"make_env", 0, 0}; }
+
+config::Value to_config_value(py::handle object, const std::string& key) {
+  config::Value value;
+  value.origin = python_origin();
+  if (py::isinstance<py::bool_>(object)) {
+    value.data = object.cast<bool>();
+  } else if (py::isinstance<py::int_>(object)) {
+    value.data = object.cast<std::int64_t>();
+  } else if (py::isinstance<py::float_>(object)) {
+    value.data = object.cast<double>();
+  } else if (py::isinstance<py::str>(object)) {
+    value.data = object.cast<std::string>();
+  } else if (py::isinstance<py::dict>(object)) {
+    config::Table table;
+    for (const auto& [name, item] : object.cast<py::dict>())
+      table[py::str(name).cast<std::string>()] = to_config_value(item, key + "." + py::str(name).cast<std::string>());
+    value.data = std::move(table);
+  } else if (py::isinstance<py::list>(object) || py::isinstance<py::tuple>(object)) {
+    config::Array array;
+    for (const auto& item : object) array.push_back(to_config_value(item, key));
+    value.data = std::move(array);
+  } else {
+    throw Error("make_env: scenario." + key + ": a Python " + py::str(py::type::handle_of(object).attr("__name__")).cast<std::string>() +
+                " is not a parameter value (bool, int, float, str, list or dict)");
+  }
+  return value;
+}
+
+// Sets table[a][b][c] = value for the dotted key "a.b.c", creating the tables on the way.
+void set_dotted(config::Table& table, const std::string& key, config::Value value) {
+  config::Table* node = &table;
+  std::size_t start = 0;
+  for (std::size_t dot = key.find('.'); dot != std::string::npos; dot = key.find('.', start)) {
+    const std::string part = key.substr(start, dot - start);
+    auto found = node->find(part);
+    if (found == node->end()) {
+      config::Value child;
+      child.data = config::Table{};
+      child.origin = python_origin();
+      found = node->emplace(part, std::move(child)).first;
+    } else if (!found->second.is_table()) {
+      throw Error("make_env: scenario." + key + ": scenario." + key.substr(0, dot) + " is not a table");
+    }
+    node = &found->second.as_table();
+    start = dot + 1;
+  }
+  (*node)[key.substr(start)] = std::move(value);
+}
+
+py::object to_python(const config::Value& value) {
+  if (value.is_bool()) return py::bool_(value.as_bool());
+  if (value.is_int()) return py::int_(value.as_int());
+  if (value.is_real()) return py::float_(value.as_real());
+  if (value.is_string()) return py::str(value.as_string());
+  if (value.is_array()) {
+    py::list list;
+    for (const auto& item : value.as_array()) list.append(to_python(item));
+    return std::move(list);
+  }
+  py::dict dict;
+  for (const auto& [key, item] : value.as_table()) dict[py::str(key)] = to_python(item);
+  return std::move(dict);
+}
+
+// A scenario with validated parameters, ready to build copies.
+struct ScenarioChoice {
+  const ScenarioInfo* info = nullptr;
+  config::Params params;
+  std::uint64_t run_seed = 1;
+
+  std::unique_ptr<MultiAgentEnv> make() const { return info->make(params, run_seed); }
+};
+
+ScenarioChoice choose_scenario(std::string name, const std::string& config_path, const py::dict& params,
+                               std::optional<std::uint64_t> run_seed) {
+  config::Table table;
+  std::uint64_t config_seed = RunSettings{}.seed;
+  if (!config_path.empty()) {
+    table = scenario_table_from_config(config_path, name);
+    const config::Table tree = config::load_config_file(config_path);
+    if (auto run = tree.find("run"); run != tree.end() && run->second.is_table())
+      if (auto seed = run->second.as_table().find("seed"); seed != run->second.as_table().end() && seed->second.is_int())
+        config_seed = static_cast<std::uint64_t>(seed->second.as_int());
+    if (name.empty()) {
+      auto found = table.find("name");
+      if (found == table.end() || !found->second.is_string())
+        throw Error(config_path + ": [scenario] has no name; pass the scenario's name to make_env");
+      name = found->second.as_string();
+    }
+  }
+  if (name.empty()) throw Error("make_env: name a scenario (or pass config=PATH of a run config)");
+  ScenarioChoice choice;
+  choice.info = &registries().scenarios.get(name);
+  for (const auto& [key, value] : params) {
+    const std::string dotted = py::str(key).cast<std::string>();
+    set_dotted(table, dotted, to_config_value(value, dotted));
+  }
+  choice.params = validate_scenario_table(*choice.info, table);
+  choice.run_seed = run_seed.value_or(config_seed);
+  return choice;
+}
+
+py::list describe_scenarios() {
+  py::list out;
+  for (const auto& [name, info] : registries().scenarios.entries()) {
+    py::list params;
+    for (const config::ParamSpec& spec : info.params) {
+      py::dict param;
+      param["key"] = spec.key;
+      param["type"] = config::to_string(spec.type);
+      param["default"] = to_python(spec.default_value);
+      param["allowed"] = spec.describe_allowed();
+      param["help"] = spec.help;
+      params.append(param);
+    }
+    py::dict entry;
+    entry["name"] = name;
+    entry["description"] = info.description;
+    entry["origin"] = info.origin;
+    entry["params"] = params;
+    out.append(entry);
+  }
+  return out;
+}
+
+// ---- NumPy views -------------------------------------------------------------------------------
+
+// A read-only array over memory `owner` keeps alive (no copy): the buffers change in place at the
+// next reset() or step(), which is why they cannot be written from Python.
+template <typename T>
+py::array view_of(const T* data, std::vector<py::ssize_t> shape, py::handle owner, py::dtype dtype = py::dtype::of<T>()) {
+  std::vector<py::ssize_t> strides(shape.size());
+  py::ssize_t stride = static_cast<py::ssize_t>(sizeof(T));
+  for (std::size_t i = shape.size(); i-- > 0;) {
+    strides[i] = stride;
+    stride *= shape[i];
+  }
+  py::array array(dtype, shape, strides, data, owner);
+  array.attr("flags").attr("writeable") = false;
+  return array;
+}
+
+py::dict metrics_to_python(const EpisodeMetrics& metrics) {
+  py::dict scalars, series;
+  for (const auto& [name, value] : metrics.scalars) scalars[py::str(name)] = value;
+  for (const auto& [name, values] : metrics.series) series[py::str(name)] = py::array_t<double>(values.size(), values.data());
+  py::dict out;
+  out["scalars"] = scalars;
+  out["series"] = series;
+  return out;
+}
+
+py::dict spec_to_python(const EnvSpec& spec, const ScenarioInfo& info, int state_size) {
+  py::dict out;
+  out["name"] = spec.name;
+  out["description"] = info.description;
+  out["num_agents"] = spec.num_agents;
+  out["obs_dim"] = spec.obs_dim;
+  out["num_actions"] = spec.num_actions;
+  out["state_dim"] = spec.state_dim;
+  out["state_size"] = state_size;
+  out["horizon"] = spec.horizon;
+  out["seed_dependent"] = spec.seed_dependent;
+  py::list fields;
+  for (const auto& field : spec.observation_fields) fields.append(py::make_tuple(field.name, field.offset, field.length, field.description));
+  out["observation_fields"] = fields;
+  out["action_names"] = spec.action_names;
+  return out;
+}
+
+// ---- One environment ---------------------------------------------------------------------------
+
+class Environment {
+ public:
+  Environment(const std::string& name, const std::string& config, const py::dict& params, std::optional<std::uint64_t> run_seed)
+      : choice_(choose_scenario(name, config, params, run_seed)), env_(choice_.make()), spec_(env_->spec()) {
+    buffers_.resize(spec_);
+    state_size_ = spec_.state_dim > 0 ? spec_.state_dim : static_cast<int>(spec_.observation_size());
+    state_.assign(static_cast<std::size_t>(state_size_), 0.0f);
+    seeds_ = EpisodeSeedStream(choice_.run_seed);
+  }
+
+  py::dict spec() const { return spec_to_python(spec_, *choice_.info, state_size_); }
+  py::dict params() const { return py::cast<py::dict>(to_python(config::Value{choice_.params.values(), {}})); }
+  std::uint64_t run_seed() const { return choice_.run_seed; }
+
+  std::uint64_t reset(std::optional<std::uint64_t> seed) {
+    episode_seed_ = seed ? seeds_.restart(*seed) : seeds_.next();
+    keep(env_->reset(episode_seed_));
+    started_ = true;
+    return episode_seed_;
+  }
+
+  void step(const py::array_t<int, py::array::c_style | py::array::forcecast>& actions) {
+    if (!started_) throw Error(spec_.name + ": call reset() before step()");
+    if (terminated_ || truncated_) throw Error(spec_.name + ": the episode has ended; call reset() to start the next one");
+    if (actions.ndim() != 1 || actions.shape(0) != spec_.num_agents)
+      throw Error(spec_.name + ": step takes one action per agent (" + std::to_string(spec_.num_agents) + "), got " +
+                  std::to_string(actions.size()) + " in " + std::to_string(actions.ndim()) + " dimension(s)");
+    keep(env_->step(std::span<const int>(actions.data(), static_cast<std::size_t>(spec_.num_agents))));
+  }
+
+  static py::array observations(py::object self) {
+    auto& e = self.cast<Environment&>();
+    return view_of(e.buffers_.observations.data(), {e.spec_.num_agents, e.spec_.obs_dim}, self);
+  }
+  static py::array masks(py::object self) {
+    auto& e = self.cast<Environment&>();
+    return view_of(e.buffers_.masks.data(), {e.spec_.num_agents, e.spec_.num_actions}, self, py::dtype("int8"));
+  }
+  static py::array rewards(py::object self) {
+    auto& e = self.cast<Environment&>();
+    return view_of(e.buffers_.rewards.data(), {e.spec_.num_agents}, self);
+  }
+  static py::array state(py::object self) {
+    auto& e = self.cast<Environment&>();
+    return view_of(e.state_.data(), {e.state_size_}, self);
+  }
+  bool terminated() const { return terminated_; }
+  bool truncated() const { return truncated_; }
+  int step_count() const { return step_; }
+  std::uint64_t episode_seed() const { return episode_seed_; }
+  py::dict metrics() const { return metrics_to_python(env_->metrics()); }
+  std::string trace_record() const { return env_->trace_record_json(); }
+
+ private:
+  // Copies the view's buffers into ours, whose addresses never change (the NumPy views' memory).
+  void keep(const StepView& view) {
+    std::copy(view.observations.begin(), view.observations.end(), buffers_.observations.begin());
+    std::copy(view.action_masks.begin(), view.action_masks.end(), buffers_.masks.begin());
+    std::copy(view.rewards.begin(), view.rewards.end(), buffers_.rewards.begin());
+    const std::span<const float> state = spec_.state_dim > 0 ? view.state : view.observations;
+    std::copy(state.begin(), state.end(), state_.begin());
+    terminated_ = view.terminated;
+    truncated_ = view.truncated;
+    step_ = view.step;
+  }
+
+  ScenarioChoice choice_;
+  std::unique_ptr<MultiAgentEnv> env_;
+  EnvSpec spec_;
+  StepBuffers buffers_;
+  std::vector<float> state_;
+  int state_size_ = 0;
+  EpisodeSeedStream seeds_;
+  std::uint64_t episode_seed_ = 0;
+  bool started_ = false, terminated_ = false, truncated_ = false;
+  int step_ = 0;
+};
+
+// ---- K copies ----------------------------------------------------------------------------------
+
+class VectorEnvironment {
+ public:
+  VectorEnvironment(const std::string& name, const std::string& config, const py::dict& params,
+                    std::optional<std::uint64_t> run_seed, int num_envs, int num_threads)
+      : choice_(choose_scenario(name, config, params, run_seed)),
+        batch_([this] { return choice_.make(); }, num_envs, num_threads) {}
+
+  py::dict spec() const { return spec_to_python(batch_.spec(), *choice_.info, batch_.state_size()); }
+  int num_envs() const { return batch_.copies(); }
+  int num_threads() const { return batch_.threads(); }
+  std::uint64_t run_seed() const { return choice_.run_seed; }
+
+  void reset(const std::vector<std::uint64_t>& seeds) {
+    py::gil_scoped_release release;
+    batch_.reset(seeds);
+  }
+  void step(const py::array_t<int, py::array::c_style | py::array::forcecast>& actions) {
+    const EnvSpec& spec = batch_.spec();
+    if (actions.ndim() != 2 || actions.shape(0) != batch_.copies() || actions.shape(1) != spec.num_agents)
+      throw Error(spec.name + ": step takes actions shaped (num_envs, agents) = (" + std::to_string(batch_.copies()) + ", " +
+                  std::to_string(spec.num_agents) + ")");
+    const std::span<const int> flat(actions.data(), static_cast<std::size_t>(actions.size()));
+    py::gil_scoped_release release;
+    batch_.step(flat);
+  }
+
+  static py::array observations(py::object self) {
+    auto& v = self.cast<VectorEnvironment&>();
+    return view_of(v.batch_.observations().data(), v.agent_shape(v.batch_.spec().obs_dim), self);
+  }
+  static py::array masks(py::object self) {
+    auto& v = self.cast<VectorEnvironment&>();
+    return view_of(v.batch_.masks().data(), v.agent_shape(v.batch_.spec().num_actions), self, py::dtype("int8"));
+  }
+  static py::array rewards(py::object self) {
+    auto& v = self.cast<VectorEnvironment&>();
+    return view_of(v.batch_.rewards().data(), {v.batch_.copies(), v.batch_.spec().num_agents}, self);
+  }
+  static py::array states(py::object self) {
+    auto& v = self.cast<VectorEnvironment&>();
+    return view_of(v.batch_.states().data(), {v.batch_.copies(), v.batch_.state_size()}, self);
+  }
+  static py::array terminated(py::object self) {
+    auto& v = self.cast<VectorEnvironment&>();
+    return view_of(v.batch_.terminated().data(), {v.batch_.copies()}, self, py::dtype("bool"));
+  }
+  static py::array truncated(py::object self) {
+    auto& v = self.cast<VectorEnvironment&>();
+    return view_of(v.batch_.truncated().data(), {v.batch_.copies()}, self, py::dtype("bool"));
+  }
+  static py::array episode_steps(py::object self) {
+    auto& v = self.cast<VectorEnvironment&>();
+    return view_of(v.batch_.episode_steps().data(), {v.batch_.copies()}, self);
+  }
+  static py::array episode_seeds(py::object self) {
+    auto& v = self.cast<VectorEnvironment&>();
+    return view_of(v.batch_.episode_seeds().data(), {v.batch_.copies()}, self);
+  }
+  static py::array final_observations(py::object self) {
+    auto& v = self.cast<VectorEnvironment&>();
+    return view_of(v.batch_.final_observations().data(), v.agent_shape(v.batch_.spec().obs_dim), self);
+  }
+  static py::array final_masks(py::object self) {
+    auto& v = self.cast<VectorEnvironment&>();
+    return view_of(v.batch_.final_masks().data(), v.agent_shape(v.batch_.spec().num_actions), self, py::dtype("int8"));
+  }
+  static py::array final_states(py::object self) {
+    auto& v = self.cast<VectorEnvironment&>();
+    return view_of(v.batch_.final_states().data(), {v.batch_.copies(), v.batch_.state_size()}, self);
+  }
+  py::dict ended_metrics(int k) const {
+    if (k < 0 || k >= batch_.copies()) throw py::index_error("copy " + std::to_string(k) + " of " + std::to_string(batch_.copies()));
+    return metrics_to_python(batch_.ended_metrics()[static_cast<std::size_t>(k)]);
+  }
+  std::string trace_record(int k) const {
+    if (k < 0 || k >= batch_.copies()) throw py::index_error("copy " + std::to_string(k) + " of " + std::to_string(batch_.copies()));
+    return batch_.copy(k).trace_record_json();
+  }
+
+ private:
+  std::vector<py::ssize_t> agent_shape(int width) const { return {batch_.copies(), batch_.spec().num_agents, width}; }
+
+  ScenarioChoice choice_;
+  BatchedEnv batch_;
+};
+
+std::vector<std::string> load_plugin_into_registry(const std::string& path) {
+  const std::vector<std::string> before = registries().scenarios.names();
+  load_plugin(path);
+  std::vector<std::string> added;
+  for (const auto& name : registries().scenarios.names())
+    if (std::find(before.begin(), before.end(), name) == before.end()) added.push_back(name);
+  return added;
+}
+
+}  // namespace
+}  // namespace marl::python
+
+PYBIND11_MODULE(_core, m) {
+  using namespace marl::python;
+  m.doc() = "marl's scenarios in C++ (libmarl_core.so); use the marlcpp package rather than this module";
+
+  // marl::Error carries a complete message (the file or key, what is allowed): a ValueError.
+  // The types live as long as the interpreter (no destructor runs at exit).
+  static PyObject* error_type = PyErr_NewException("marlcpp._core.Error", PyExc_ValueError, nullptr);
+  static PyObject* illegal_action_type = PyErr_NewException("marlcpp._core.IllegalActionError", error_type, nullptr);
+  m.attr("Error") = py::handle(error_type);
+  m.attr("IllegalActionError") = py::handle(illegal_action_type);
+  py::register_exception_translator([](std::exception_ptr pointer) {
+    try {
+      if (pointer) std::rethrow_exception(pointer);
+    } catch (const marl::IllegalActionError& e) {
+      PyErr_SetString(illegal_action_type, e.what());
+    } catch (const marl::Error& e) {
+      PyErr_SetString(error_type, e.what());
+    }
+  });
+
+  m.attr("plugin_api_version") = marl::kPluginApiVersion;
+  m.def("derive_seed", [](std::uint64_t parent, std::uint64_t stream) { return marl::derive_seed(parent, stream); },
+        py::arg("parent"), py::arg("stream"), "marl's derive_seed (framework/core/rng.h)");
+  m.def("scenarios", &describe_scenarios, "every registered scenario with its declared parameters");
+  m.def("load_plugin", &load_plugin_into_registry, py::arg("path"),
+        "loads a marl plugin (a shared library linked to libmarl_core.so); returns the scenarios it added");
+
+  py::class_<Environment>(m, "Environment")
+      .def(py::init<const std::string&, const std::string&, const py::dict&, std::optional<std::uint64_t>>(),
+           py::arg("name"), py::arg("config"), py::arg("params"), py::arg("run_seed"))
+      .def_property_readonly("spec", &Environment::spec)
+      .def_property_readonly("params", &Environment::params)
+      .def_property_readonly("run_seed", &Environment::run_seed)
+      .def("reset", &Environment::reset, py::arg("seed") = py::none())
+      .def("step", &Environment::step, py::arg("actions"))
+      .def_property_readonly("observations", &Environment::observations)
+      .def_property_readonly("masks", &Environment::masks)
+      .def_property_readonly("rewards", &Environment::rewards)
+      .def_property_readonly("state", &Environment::state)
+      .def_property_readonly("terminated", &Environment::terminated)
+      .def_property_readonly("truncated", &Environment::truncated)
+      .def_property_readonly("step_count", &Environment::step_count)
+      .def_property_readonly("episode_seed", &Environment::episode_seed)
+      .def("metrics", &Environment::metrics)
+      .def("trace_record", &Environment::trace_record);
+
+  py::class_<VectorEnvironment>(m, "VectorEnvironment")
+      .def(py::init<const std::string&, const std::string&, const py::dict&, std::optional<std::uint64_t>, int, int>(),
+           py::arg("name"), py::arg("config"), py::arg("params"), py::arg("run_seed"), py::arg("num_envs"), py::arg("num_threads"))
+      .def_property_readonly("spec", &VectorEnvironment::spec)
+      .def_property_readonly("num_envs", &VectorEnvironment::num_envs)
+      .def_property_readonly("num_threads", &VectorEnvironment::num_threads)
+      .def_property_readonly("run_seed", &VectorEnvironment::run_seed)
+      .def("reset", &VectorEnvironment::reset, py::arg("seeds"))
+      .def("step", &VectorEnvironment::step, py::arg("actions"))
+      .def_property_readonly("observations", &VectorEnvironment::observations)
+      .def_property_readonly("masks", &VectorEnvironment::masks)
+      .def_property_readonly("rewards", &VectorEnvironment::rewards)
+      .def_property_readonly("states", &VectorEnvironment::states)
+      .def_property_readonly("terminated", &VectorEnvironment::terminated)
+      .def_property_readonly("truncated", &VectorEnvironment::truncated)
+      .def_property_readonly("episode_steps", &VectorEnvironment::episode_steps)
+      .def_property_readonly("episode_seeds", &VectorEnvironment::episode_seeds)
+      .def_property_readonly("final_observations", &VectorEnvironment::final_observations)
+      .def_property_readonly("final_masks", &VectorEnvironment::final_masks)
+      .def_property_readonly("final_states", &VectorEnvironment::final_states)
+      .def("ended_metrics", &VectorEnvironment::ended_metrics, py::arg("copy"))
+      .def("trace_record", &VectorEnvironment::trace_record, py::arg("copy"));
+}

@@ -1,0 +1,145 @@
+"""make_env: every registered scenario through PettingZoo's own API and seed tests, parameters
+validated as the TOML's, masks, errors and metrics."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from pettingzoo.test import parallel_api_test, parallel_seed_test
+
+import marlcpp
+
+SCENARIOS = marlcpp.scenario_names()
+
+
+def test_every_built_in_scenario_is_registered():
+    assert {"cartpole", "chain_maxbias", "matrix_game", "spread", "task_allocation", "uavbs"} <= set(SCENARIOS)
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_pettingzoo_parallel_api(name):
+    parallel_api_test(marlcpp.make_env(name), num_cycles=1000)
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_pettingzoo_parallel_seed(name):
+    parallel_seed_test(lambda: marlcpp.make_env(name))
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_observations_masks_and_state_fit_their_spaces(name):
+    env = marlcpp.make_env(name)
+    obs, infos = env.reset(seed=5)
+    rng = np.random.default_rng(0)
+    for _ in range(env.scenario_spec["horizon"] + 1):
+        for agent in env.agents:
+            assert env.observation_space(agent).contains(obs[agent])
+            assert obs[agent]["action_mask"].dtype == np.int8 and obs[agent]["action_mask"].any()
+        assert env.state_space.contains(env.state())
+        actions = {agent: int(rng.choice(np.flatnonzero(obs[agent]["action_mask"]))) for agent in env.agents}
+        obs, rewards, terminated, truncated, infos = env.step(actions)
+        if not env.agents:
+            break
+    assert not env.agents, "every scenario ends within its horizon"
+    ended = next(iter(infos.values()))
+    assert set(ended) == {"episode", "episode_series"} and ended["episode"], "the last step carries the episode metrics"
+
+
+def test_the_same_seed_replays_the_episode_and_reset_without_one_continues_the_stream():
+    env = marlcpp.make_env("spread")  # landmarks and agents placed at random per episode
+
+    def first_observation(seed=None):
+        obs, _ = env.reset(seed=seed)
+        return obs["agent_0"]["observation"]
+
+    a = first_observation(7)
+    b = first_observation()  # the next episode of seed 7's stream
+    assert not np.array_equal(a, b)
+    np.testing.assert_array_equal(first_observation(7), a)
+    np.testing.assert_array_equal(first_observation(), b)
+    assert env.episode_seed == marlcpp._core.derive_seed(7, 1)
+
+
+def test_parameters_are_validated_as_the_toml_is():
+    env = marlcpp.make_env("uavbs", users={"count": 12}, params={"channel.g1": 12.0})
+    assert env.scenario_params["users"]["count"] == 12
+    assert env.scenario_params["channel"]["g1"] == 12.0
+    with pytest.raises(ValueError, match=r"unknown key 'scenario\.users\.cont' \(did you mean 'scenario\.users\.count'\?\)"):
+        marlcpp.make_env("uavbs", users={"cont": 40})
+    with pytest.raises(ValueError, match=r"scenario\.users\.count: expected an integer in \[1, 100000\], got -3"):
+        marlcpp.make_env("uavbs", users={"count": -3})
+    with pytest.raises(ValueError, match=r"scenario\.users\.count: expected an integer"):
+        marlcpp.make_env("uavbs", users={"count": "many"})
+    with pytest.raises(ValueError, match=r"unknown scenario 'uavb'.*did you mean 'uavbs'"):
+        marlcpp.make_env("uavb")
+    with pytest.raises(ValueError, match=r"scenario\.users\.count is given twice"):
+        marlcpp.make_env("uavbs", users={"count": 3}, params={"users.count": 4})
+    with pytest.raises(ValueError, match=r"is not a parameter value"):
+        marlcpp.make_env("uavbs", users={"count": object()})
+    assert issubclass(marlcpp.Error, ValueError)
+
+
+def test_a_preset_gives_its_scenario_table_and_run_seed_and_keywords_override_it(repo):
+    preset = repo / "configs/uavbs/proposed_cpu.toml"
+    env = marlcpp.make_env(config=preset)
+    assert env.scenario_spec["name"] == "uavbs"
+    assert env.scenario_params["users"]["count"] == 20
+    assert marlcpp.make_env(config=preset, users={"count": 40}).scenario_params["users"]["count"] == 40
+    with pytest.raises(ValueError, match=r"its \[scenario\] is 'uavbs', not 'spread'"):
+        marlcpp.make_env("spread", config=preset)
+
+
+def test_an_illegal_action_raises_with_marls_message():
+    env = marlcpp.make_env("uavbs")
+    obs, _ = env.reset(seed=1)
+    masked = int(np.flatnonzero(obs["agent_1"]["action_mask"] == 0)[0])
+    actions = {agent: int(np.flatnonzero(obs[agent]["action_mask"])[0]) for agent in env.agents}
+    actions["agent_1"] = masked
+    with pytest.raises(marlcpp.IllegalActionError, match=rf"uavbs: step 0, agent 1: action {masked} is masked \(legal: "):
+        env.step(actions)
+    with pytest.raises(marlcpp.IllegalActionError, match=r"action 99 is outside \[0, 47\)"):
+        env.step({**actions, "agent_1": 99})
+    with pytest.raises(ValueError, match=r"missing \['agent_2'\]"):
+        env.step({agent: a for agent, a in actions.items() if agent != "agent_2"})
+    with pytest.raises(TypeError, match=r"agent_0's action must be an integer"):
+        env.step({**actions, "agent_0": 1.5})
+
+
+def test_action_space_sample_draws_legal_actions_now():
+    env = marlcpp.make_env("uavbs")
+    obs, _ = env.reset(seed=2)
+    space = env.action_space("agent_0")
+    space.seed(0)
+    legal = set(np.flatnonzero(obs["agent_0"]["action_mask"]))
+    assert {int(space.sample()) for _ in range(200)} <= legal
+    assert len(legal) < space.n, "uavbs masks some actions at reset"
+
+
+def test_the_extension_and_a_scenario_plugin_load_no_libtorch(build_dir):
+    # In a fresh interpreter: other tests of this session import torch on purpose.
+    plugin = build_dir / "plugins/libmarl_example_corridor.so"
+    code = (
+        "import marlcpp, sys\n"
+        f"marlcpp.load_plugin({str(plugin)!r})\n"
+        "env = marlcpp.make_env('corridor'); env.reset(seed=1)\n"
+        "env = marlcpp.make_env('uavbs'); env.reset(seed=1)\n"
+        "maps = open('/proc/self/maps').read()\n"
+        "assert 'libmarl_core' in maps, 'libmarl_core.so is not loaded'\n"
+        "assert 'libtorch' not in maps and 'libmarl.so' not in maps, 'libtorch or libmarl.so is loaded'\n"
+        "assert 'torch' not in sys.modules\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_a_plugin_scenario_loads_and_passes_the_api_test(build_dir):
+    plugin = build_dir / "plugins/libmarl_example_corridor.so"
+    assert plugin.is_file(), f"{plugin} is missing: build marl first"
+    added = marlcpp.load_plugin(plugin)
+    assert "corridor" in added or "corridor" in marlcpp.scenario_names()
+    parallel_api_test(marlcpp.make_env("corridor", agents=3), num_cycles=200)
+    parallel_seed_test(lambda: marlcpp.make_env("corridor", agents=3))
+    with pytest.raises(ValueError, match=r"plugin"):
+        marlcpp.load_plugin(build_dir / "no_such_plugin.so")

@@ -1,0 +1,150 @@
+// `marl export` (framework/core/policy_export.h): every network learner acts greedily exactly as
+// the masked argmax of its exported network, and the safetensors file holds those weights.
+
+#include <gtest/gtest.h>
+
+#include <nlohmann/json.hpp>
+
+#include <cstring>
+#include <set>
+
+#include "framework/config/loader.h"
+#include "framework/core/io.h"
+#include "framework/core/policy_export.h"
+#include "framework/core/registry.h"
+#include "framework/core/rng.h"
+#include "framework/train/episode.h"
+#include "framework/train/experiment.h"
+#include "tests/framework/test_helpers.h"
+
+namespace marl {
+namespace {
+
+std::unique_ptr<Learner> small_learner(const AlgorithmInfo& algorithm, const EnvSpec& spec, bool shared) {
+  config::Table overrides;
+  std::vector<std::string> sets = testing::small_learner_overrides(algorithm.params);
+  if (shared) sets.push_back("network.share_parameters=true");
+  config::apply_overrides(overrides, sets);
+  const config::Params params = config::validate_section("algo", algorithm.params, overrides);
+  return make_learner(algorithm, spec, params, testing::learner_context(5));
+}
+
+bool declares(const AlgorithmInfo& algorithm, const std::string& key) {
+  for (const auto& spec : algorithm.params)
+    if (spec.key == key) return true;
+  return false;
+}
+
+TEST(PolicyExport, EveryNetworkLearnerActsAsTheMaskedArgmaxOfItsExportedNetwork) {
+  std::set<std::string> exported;
+  for (const std::string scenario_name : {"uavbs", "spread"}) {
+    const ScenarioInfo& scenario = registries().scenarios.get(scenario_name);
+    const config::Params scenario_params = validate_scenario_table(scenario, {});
+    for (const auto& [name, algorithm] : registries().algorithms.entries()) {
+      for (bool shared : {false, true}) {
+        if (shared && !declares(algorithm, "network.share_parameters")) continue;
+        SCOPED_TRACE(scenario_name + " / " + name + (shared ? " (shared)" : ""));
+        auto env = scenario.make(scenario_params, 1);
+        std::unique_ptr<Learner> learner;
+        try {
+          learner = small_learner(algorithm, env->spec(), shared);
+        } catch (const Error&) {
+          continue;  // cbba and the planner refuse scenarios they cannot plan on (Conformance says which)
+        }
+        if (learner->inference_cost().parameters == 0) {  // the baselines act without a network
+          EXPECT_FALSE(learner->export_acting_network().has_value());
+          continue;
+        }
+        Rng rng(2);
+        run_episode(*env, *learner, ActMode::Explore, rng, 3, /*learning=*/true);  // weights off their initial values
+        learner->end_episode();
+        const auto network = learner->export_acting_network();
+        ASSERT_TRUE(network.has_value()) << "a learner that acts with a network must export it";
+        exported.insert(name);
+        const EnvSpec& spec = env->spec();
+        network->check(spec.num_agents, spec.obs_dim, spec.num_actions);
+        EXPECT_EQ(network->agent_id_input, shared);
+        StepView view = env->reset(11);
+        std::vector<int> actions(static_cast<std::size_t>(spec.num_agents));
+        for (int t = 0; t < 20 && !view.terminated && !view.truncated; ++t) {
+          learner->act(view, ActMode::Greedy, rng, actions);
+          const std::vector<float> outputs = exported_forward(*network, view.observations, spec.num_agents);
+          EXPECT_EQ(masked_argmax_rows(outputs, view.action_masks, spec.num_agents, spec.num_actions), actions) << "step " << t;
+          view = env->step(actions);
+        }
+      }
+    }
+  }
+  EXPECT_EQ(exported, (std::set<std::string>{"dqn", "iac", "ippo", "maddpg", "mappo", "qmix", "vdn"}));
+}
+
+TEST(PolicyExport, TheSafetensorsFileHoldsTheWeightsTheProbeAndTheMetadata) {
+  ExportedNetwork network;
+  network.role = "q_network";
+  network.members = 2;
+  network.widths = {3, 4, 2};
+  network.activation = "tanh";
+  for (std::size_t l = 0; l < 2; ++l) {
+    const auto in = static_cast<std::size_t>(network.widths[l]), out = static_cast<std::size_t>(network.widths[l + 1]);
+    std::vector<float> weight(2 * in * out), bias(2 * out);
+    for (std::size_t i = 0; i < weight.size(); ++i) weight[i] = 0.1f * static_cast<float>(i) - 1.0f;
+    for (std::size_t i = 0; i < bias.size(); ++i) bias[i] = 0.01f * static_cast<float>(i);
+    network.weights.push_back(weight);
+    network.biases.push_back(bias);
+  }
+  const std::vector<float> observation = {0.5f, -1.0f, 2.0f, 1.0f, 0.0f, -0.5f};
+  const std::vector<float> outputs = exported_forward(network, observation, 2);
+  // Agent 1, by hand: member 1's layers on its observation.
+  double hidden[4];
+  for (int j = 0; j < 4; ++j) {
+    double sum = network.biases[0][4 + j];
+    for (int i = 0; i < 3; ++i) sum += observation[3 + i] * network.weights[0][12 + i * 4 + j];
+    hidden[j] = std::tanh(sum);
+  }
+  for (int j = 0; j < 2; ++j) {
+    double sum = network.biases[1][2 + j];
+    for (int i = 0; i < 4; ++i) sum += hidden[i] * network.weights[1][8 + i * 2 + j];
+    EXPECT_NEAR(outputs[2 + j], sum, 1e-6);
+  }
+  PolicyProbe probe;
+  probe.steps = 1;
+  probe.observations = observation;
+  probe.masks = {1, 1, 0, 1};
+  probe.actions = masked_argmax_rows(outputs, probe.masks, 2, 2);
+  EXPECT_EQ(probe.actions[1], 1) << "agent 1's action 0 is masked";
+  probe.outputs = outputs;
+  testing::TempDir dir;
+  const auto path = dir.path() / "policy.safetensors";
+  write_policy_safetensors(path, network, 2, 3, probe, {{"algorithm", "dqn"}});
+
+  const std::string file = read_text_file(path);
+  std::uint64_t header_size = 0;
+  for (int byte = 0; byte < 8; ++byte) header_size |= static_cast<std::uint64_t>(static_cast<unsigned char>(file[byte])) << (8 * byte);
+  EXPECT_EQ((8 + header_size) % 8, 0u) << "the tensors start aligned";
+  const auto header = nlohmann::json::parse(file.substr(8, header_size));
+  EXPECT_EQ(header["__metadata__"]["format"], "marl-policy");
+  EXPECT_EQ(header["__metadata__"]["algorithm"], "dqn");
+  EXPECT_EQ(header["__metadata__"]["widths"], "[3,4,2]");
+  EXPECT_EQ(header["__metadata__"]["activation"], "tanh");
+  EXPECT_EQ(header["layers.0.weight"]["shape"], nlohmann::json::array({2, 3, 4}));
+  EXPECT_EQ(header["probe.masks"]["dtype"], "U8");
+  const auto read_floats = [&](const std::string& name) {
+    const auto offsets = header[name]["data_offsets"];
+    std::vector<float> values((offsets[1].get<std::size_t>() - offsets[0].get<std::size_t>()) / 4);
+    std::memcpy(values.data(), file.data() + 8 + header_size + offsets[0].get<std::size_t>(), values.size() * 4);
+    return values;
+  };
+  EXPECT_EQ(read_floats("layers.1.weight"), network.weights[1]);
+  EXPECT_EQ(read_floats("layers.0.bias"), network.biases[0]);
+  EXPECT_EQ(read_floats("probe.outputs"), outputs);
+  EXPECT_EQ(8 + header_size + header["probe.outputs"]["data_offsets"][1].get<std::size_t>(), file.size());
+
+  network.widths = {3, 4, 5};
+  EXPECT_THROW(network.check(2, 3, 2), Error);
+  network.widths = {3, 4, 2};
+  network.activation = "sigmoid";
+  EXPECT_THROW(network.check(2, 3, 2), Error);
+}
+
+}  // namespace
+}  // namespace marl
