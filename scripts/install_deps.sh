@@ -11,6 +11,7 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   openmpi-bin libopenmpi-dev
   python3 python3-matplotlib python3-numpy
+  python3-dev python3-venv python3-torch
 )
 
 missing=()

@@ -14,3 +14,6 @@ scripts/build.sh -DMARL_BUILD_TESTS=ON -DMARL_BUILD_BENCHMARKS=ON
 # minimum count (tests/minimum_test_counts.txt). `ctest --test-dir build` runs the same tests
 # one by one.
 scripts/run_test_executables.py build --jobs "$(nproc)" --timeout 1800
+# The Python package (python/, docs/python.md): built with pip into a venv, tested with PettingZoo's
+# own API tests and against this build's marl binary.
+scripts/test_python.sh build

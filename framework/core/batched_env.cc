@@ -13,7 +13,7 @@ std::uint64_t EpisodeSeedStream::next() { return derive_seed(base_, next_++); }
 BatchedEnv::BatchedEnv(const Factory& make, int copies, int threads) : copies_(copies) {
   if (copies < 1) throw Error("a batched environment needs at least 1 copy, got " + std::to_string(copies));
   if (threads < 1) throw Error("a batched environment needs at least 1 thread, got " + std::to_string(threads));
-  threads_ = std::min(threads, copies);
+  threads_ = std::max(1, std::min(threads, (copies + kMinCopiesPerThread - 1) / kMinCopiesPerThread));
   envs_.reserve(static_cast<std::size_t>(copies));
   for (int k = 0; k < copies; ++k) {
     envs_.push_back(make());
@@ -54,21 +54,35 @@ BatchedEnv::~BatchedEnv() {
   for (auto& worker : workers_) worker.join();
 }
 
+namespace {
+
+// How long a waiting thread polls before it blocks: about 50 microseconds.
+constexpr int kSpinIterations = 20000;
+
+inline void cpu_relax() {
+#if defined(__x86_64__) || defined(__i386__)
+  __builtin_ia32_pause();
+#endif
+}
+
+}  // namespace
+
 void BatchedEnv::worker_loop(int worker) {
   std::uint64_t seen = 0;
   for (;;) {
+    for (int spin = 0; spin < kSpinIterations && generation_.load(std::memory_order_acquire) == seen; ++spin) cpu_relax();
     const std::function<void(int)>* work = nullptr;
     {
       std::unique_lock lock(mutex_);
-      wake_.wait(lock, [&] { return stopping_ || generation_ != seen; });
+      wake_.wait(lock, [&] { return stopping_ || generation_.load(std::memory_order_acquire) != seen; });
       if (stopping_) return;
-      seen = generation_;
+      seen = generation_.load(std::memory_order_acquire);
       work = work_;
     }
     (*work)(worker);
-    {
+    if (pending_.fetch_sub(1, std::memory_order_acq_rel) == 1) {
       std::lock_guard lock(mutex_);
-      if (--pending_ == 0) done_.notify_one();
+      done_.notify_one();
     }
   }
 }
@@ -90,15 +104,16 @@ void BatchedEnv::for_each_copy(const std::function<void(int)>& work) {
     {
       std::lock_guard lock(mutex_);
       work_ = &chunk;
-      pending_ = threads_ - 1;
-      ++generation_;
+      pending_.store(threads_ - 1, std::memory_order_relaxed);
+      generation_.fetch_add(1, std::memory_order_release);
     }
     wake_.notify_all();
   }
   chunk(0);
   if (threads_ > 1) {
+    for (int spin = 0; spin < kSpinIterations && pending_.load(std::memory_order_acquire) != 0; ++spin) cpu_relax();
     std::unique_lock lock(mutex_);
-    done_.wait(lock, [&] { return pending_ == 0; });
+    done_.wait(lock, [&] { return pending_.load(std::memory_order_acquire) == 0; });
     work_ = nullptr;
   }
   for (const auto& error : errors_)

@@ -7,6 +7,7 @@
 //
 // Copies never share state, so the buffers after a step are the same for any thread count.
 
+#include <atomic>
 #include <condition_variable>
 #include <cstdint>
 #include <exception>
@@ -47,9 +48,12 @@ class EpisodeSeedStream {
 class BatchedEnv {
  public:
   using Factory = std::function<std::unique_ptr<MultiAgentEnv>()>;
+  static constexpr int kMinCopiesPerThread = 16;
 
-  // `make` builds one copy (called `copies` times); `threads` >= 1 workers step them (at most
-  // one per copy). marl::Error for copies or threads < 1, or copies whose specs differ.
+  // `make` builds one copy (called `copies` times); up to `threads` >= 1 workers step them, at
+  // most one per kMinCopiesPerThread copies: waking a thread costs more than stepping a few
+  // copies (tens of microseconds against about one per uavbs step). marl::Error for copies or
+  // threads < 1, or copies whose specs differ.
   BatchedEnv(const Factory& make, int copies, int threads);
   ~BatchedEnv();
   BatchedEnv(const BatchedEnv&) = delete;
@@ -107,13 +111,15 @@ class BatchedEnv {
   std::vector<EpisodeMetrics> ended_metrics_;
   std::vector<char> started_;
 
-  // The pool: workers 1..threads-1 wait for a new generation; the caller's thread is worker 0.
+  // The pool: workers 1..threads-1 wait for a new generation, spinning briefly before they sleep
+  // (a step follows the last within microseconds while a learner collects); the caller's thread
+  // is worker 0 and waits for the others the same way.
   std::vector<std::thread> workers_;
   std::mutex mutex_;
   std::condition_variable wake_, done_;
   const std::function<void(int)>* work_ = nullptr;
-  std::uint64_t generation_ = 0;
-  int pending_ = 0;
+  std::atomic<std::uint64_t> generation_{0};
+  std::atomic<int> pending_{0};
   bool stopping_ = false;
   std::vector<std::exception_ptr> errors_;
 };

@@ -59,6 +59,11 @@ class VectorEnv:
         self.single_action_space = gymnasium.spaces.Discrete(spec["num_actions"])
         self.state_space = gymnasium.spaces.Box(-np.inf, np.inf, (spec["state_size"],), np.float32)
         self._resets = 0
+        # Read-only views of the C++ buffers, made once: their memory never moves.
+        b = self._batch
+        self._views = {"observation": b.observations, "action_mask": b.masks, "state": b.states}
+        self._rewards, self._terminated, self._truncated = b.rewards, b.terminated, b.truncated
+        self._final = {"observation": b.final_observations, "action_mask": b.final_masks, "state": b.final_states}
 
     def reset(self, seed: int | Sequence[int] | None = None, options: dict | None = None):
         """Copy k starts the episode of seed ``seed + k`` (or ``seed[k]`` for a list). Without a
@@ -82,24 +87,15 @@ class VectorEnv:
         """``actions``: integers shaped (num_envs, agents), legal under each copy's mask (an
         illegal one raises IllegalActionError naming the copy, the agent and the action)."""
         self._batch.step(np.asarray(actions))
-        batch = self._batch
-        terminated, truncated = self._out(batch.terminated), self._out(batch.truncated)
+        terminated, truncated = self._out(self._terminated), self._out(self._truncated)
         infos: dict[str, Any] = {}
-        ended = np.logical_or(batch.terminated, batch.truncated)
+        ended = self._terminated | self._truncated
         if ended.any():
-            infos["final_observation"] = {
-                "observation": np.array(batch.final_observations),
-                "action_mask": np.array(batch.final_masks),
-                "state": np.array(batch.final_states),
-            }
-            infos["_final_observation"] = ended.copy()
-            episode: dict[str, np.ndarray] = {}
-            for k in np.flatnonzero(ended):
-                for metric, value in batch.ended_metrics(int(k))["scalars"].items():
-                    episode.setdefault(metric, np.full(self.num_envs, np.nan))[k] = value
-            infos["episode"] = episode
-            infos["_episode"] = ended.copy()
-        return self._observations(), self._out(batch.rewards), terminated, truncated, infos
+            infos["final_observation"] = {key: np.array(view) for key, view in self._final.items()}
+            infos["_final_observation"] = ended
+            infos["episode"] = self._batch.ended_scalars()
+            infos["_episode"] = ended
+        return self._observations(), self._out(self._rewards), terminated, truncated, infos
 
     def close(self) -> None:
         pass
@@ -108,6 +104,10 @@ class VectorEnv:
     def episode_seeds(self) -> np.ndarray:
         """The seed of each copy's current episode."""
         return np.array(self._batch.episode_seeds)
+
+    def ended_metrics(self, k: int) -> dict:
+        """Copy k's ended episode's metrics, series included (valid where infos["_episode"][k])."""
+        return self._batch.ended_metrics(k)
 
     @property
     def episode_steps(self) -> np.ndarray:
@@ -123,6 +123,6 @@ class VectorEnv:
         return np.array(array) if self.copy else array
 
     def _observations(self) -> dict[str, np.ndarray]:
-        batch = self._batch
-        return {"observation": self._out(batch.observations), "action_mask": self._out(batch.masks),
-                "state": self._out(batch.states)}
+        if not self.copy:
+            return dict(self._views)
+        return {key: np.array(view) for key, view in self._views.items()}

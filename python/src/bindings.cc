@@ -12,6 +12,8 @@
 
 #include <algorithm>
 #include <cstdint>
+#include <limits>
+#include <map>
 #include <memory>
 #include <optional>
 #include <string>
@@ -363,6 +365,23 @@ class VectorEnvironment {
     if (k < 0 || k >= batch_.copies()) throw py::index_error("copy " + std::to_string(k) + " of " + std::to_string(batch_.copies()));
     return metrics_to_python(batch_.ended_metrics()[static_cast<std::size_t>(k)]);
   }
+  // Every scalar metric of the episodes that ended in the latest step, as float64 arrays over
+  // the copies (NaN for the copies whose episode goes on): one call for all of them.
+  py::dict ended_scalars() const {
+    const auto copies = static_cast<std::size_t>(batch_.copies());
+    std::map<std::string, std::vector<double>> columns;
+    for (std::size_t k = 0; k < copies; ++k) {
+      if (!batch_.terminated()[k] && !batch_.truncated()[k]) continue;
+      for (const auto& [name, value] : batch_.ended_metrics()[k].scalars) {
+        auto& column = columns[name];
+        if (column.empty()) column.assign(copies, std::numeric_limits<double>::quiet_NaN());
+        column[k] = value;
+      }
+    }
+    py::dict out;
+    for (const auto& [name, column] : columns) out[py::str(name)] = py::array_t<double>(column.size(), column.data());
+    return out;
+  }
   std::string trace_record(int k) const {
     if (k < 0 || k >= batch_.copies()) throw py::index_error("copy " + std::to_string(k) + " of " + std::to_string(batch_.copies()));
     return batch_.copy(k).trace_record_json();
@@ -454,5 +473,6 @@ PYBIND11_MODULE(_core, m) {
       .def_property_readonly("final_masks", &VectorEnvironment::final_masks)
       .def_property_readonly("final_states", &VectorEnvironment::final_states)
       .def("ended_metrics", &VectorEnvironment::ended_metrics, py::arg("copy"))
+      .def("ended_scalars", &VectorEnvironment::ended_scalars)
       .def("trace_record", &VectorEnvironment::trace_record, py::arg("copy"));
 }

@@ -77,10 +77,12 @@ def assert_same(a, b):
 @pytest.mark.parametrize("name,params,steps", [("uavbs", {"users": {"count": 12}}, 70), ("spread", {}, 60),
                                                ("matrix_game", {}, 40)])
 def test_vector_env_equals_sequential_parallel_envs_for_any_thread_count(name, params, steps):
-    expected = sequential(name, 5, 40, steps, **params)
+    # 40 copies: up to 3 threads (one per 16 copies at least, framework/core/batched_env.h).
+    expected = sequential(name, 40, 40, steps, **params)
     for threads in (1, 2, 3, 8):
-        assert_same(batched(name, 5, threads, 40, steps, **params), expected)
-    assert_same(batched(name, 5, 2, 40, steps, copy=False, **params), expected)
+        assert_same(batched(name, 40, threads, 40, steps, **params), expected)
+    assert_same(batched(name, 40, 3, 40, steps, copy=False, **params), expected)
+    assert marlcpp.VectorEnv(name, 40, num_threads=3, **params).num_threads == 3
 
 
 def test_arrays_have_the_documented_shapes_and_views_are_read_only():

@@ -41,6 +41,7 @@ std::vector<int> random_legal_actions(const EnvSpec& spec, std::span<const std::
 
 Recorded run_batched(const ScenarioInfo& info, const config::Params& params, int copies, int threads, int steps) {
   BatchedEnv batch([&] { return info.make(params, 7); }, copies, threads);
+  EXPECT_EQ(batch.threads(), std::min(threads, (copies + BatchedEnv::kMinCopiesPerThread - 1) / BatchedEnv::kMinCopiesPerThread));
   std::vector<std::uint64_t> seeds;
   for (int k = 0; k < copies; ++k) seeds.push_back(100 + static_cast<std::uint64_t>(k));
   batch.reset(seeds);
@@ -110,12 +111,13 @@ TEST(BatchedEnv, EveryScenarioStepsAsSeparateEnvironmentsForAnyThreadCount) {
     SCOPED_TRACE(name);
     const config::Params params = validate_scenario_table(info, {});
     const int horizon = info.make(params, 7)->spec().horizon;
-    const int steps = std::min(3 * horizon + 2, 400);  // several auto-resets per copy
-    const Recorded sequential = run_sequential(info, params, 5, steps);
-    ASSERT_GT(std::count(sequential.done.begin(), sequential.done.end(), 1), 5) << "the episodes must end and restart";
-    for (int threads : {1, 2, 5, 8}) {
+    const int steps = std::min(2 * horizon + 2, 150);  // auto-resets in every copy
+    // 40 copies: up to 3 threads of at least kMinCopiesPerThread copies each.
+    const Recorded sequential = run_sequential(info, params, 40, steps);
+    ASSERT_GT(std::count(sequential.done.begin(), sequential.done.end(), 1), 40) << "the episodes must end and restart";
+    for (int threads : {1, 2, 3, 8}) {
       SCOPED_TRACE(threads);
-      const Recorded batched = run_batched(info, params, 5, threads, steps);
+      const Recorded batched = run_batched(info, params, 40, threads, steps);
       EXPECT_EQ(batched.observations, sequential.observations);
       EXPECT_EQ(batched.masks, sequential.masks);
       EXPECT_EQ(batched.rewards, sequential.rewards);
