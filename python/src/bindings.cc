@@ -15,6 +15,7 @@
 #include <limits>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <string>
 #include <vector>
@@ -303,8 +304,10 @@ class VectorEnvironment {
   int num_threads() const { return batch_.threads(); }
   std::uint64_t run_seed() const { return choice_.run_seed; }
 
+  // With the GIL released, two Python threads could call in at once: they take turns.
   void reset(const std::vector<std::uint64_t>& seeds) {
     py::gil_scoped_release release;
+    const std::lock_guard lock(calls_);
     batch_.reset(seeds);
   }
   void step(const py::array_t<int, py::array::c_style | py::array::forcecast>& actions) {
@@ -314,6 +317,7 @@ class VectorEnvironment {
                   std::to_string(spec.num_agents) + ")");
     const std::span<const int> flat(actions.data(), static_cast<std::size_t>(actions.size()));
     py::gil_scoped_release release;
+    const std::lock_guard lock(calls_);
     batch_.step(flat);
   }
 
@@ -392,6 +396,7 @@ class VectorEnvironment {
 
   ScenarioChoice choice_;
   BatchedEnv batch_;
+  std::mutex calls_;
 };
 
 std::vector<std::string> load_plugin_into_registry(const std::string& path) {

@@ -115,3 +115,23 @@ def test_an_illegal_action_names_its_copy_and_bad_shapes_are_refused():
         vec.reset(seed=[1, 2])
     with pytest.raises(ValueError, match=r"at least 1 copy"):
         marlcpp.VectorEnv("uavbs", 0)
+
+
+def test_vector_envs_in_two_python_threads_step_independently():
+    # step() releases the GIL: two VectorEnvs stepped from two threads at once give what each
+    # gives alone.
+    import threading
+
+    expected = batched("spread", 20, 1, 7, 60)
+    results = [None, None]
+
+    def work(slot):
+        results[slot] = batched("spread", 20, 1, 7, 60)
+
+    threads = [threading.Thread(target=work, args=(slot,)) for slot in (0, 1)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    for result in results:
+        assert_same(result, expected)
