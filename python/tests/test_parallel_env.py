@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import warnings
 
 import numpy as np
 import pytest
-from pettingzoo.test import parallel_api_test, parallel_seed_test
+from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test
+from pettingzoo.utils.conversions import parallel_to_aec
 
 import marlcpp
 
@@ -19,14 +21,27 @@ def test_every_built_in_scenario_is_registered():
     assert {"cartpole", "chain_maxbias", "matrix_game", "spread", "task_allocation", "uavbs"} <= set(SCENARIOS)
 
 
+# PettingZoo's tests report API deviations as warnings: here any warning fails the test.
 @pytest.mark.parametrize("name", SCENARIOS)
 def test_pettingzoo_parallel_api(name):
-    parallel_api_test(marlcpp.make_env(name), num_cycles=1000)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        parallel_api_test(marlcpp.make_env(name), num_cycles=1000)
 
 
 @pytest.mark.parametrize("name", SCENARIOS)
 def test_pettingzoo_parallel_seed(name):
-    parallel_seed_test(lambda: marlcpp.make_env(name))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        parallel_seed_test(lambda: marlcpp.make_env(name))
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_pettingzoo_aec_api_through_parallel_to_aec(name):
+    # AEC tools take the scenarios through PettingZoo's own conversion.
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        api_test(parallel_to_aec(marlcpp.make_env(name)), num_cycles=300)
 
 
 @pytest.mark.parametrize("name", SCENARIOS)
