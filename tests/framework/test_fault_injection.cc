@@ -70,9 +70,11 @@ std::map<long, fs::path> checkpoints(const fs::path& run_dir);
 
 // Starts `marl train <config> --out run_dir [--resume]` with the fault's hook in its environment
 // (and the variables of `environment`), its output into log_file; returns its PID.
+// `extra` is appended to the command line (--seeds 1,2 for a population).
 pid_t spawn_train(const fs::path& run_dir, bool resume, const Fault& fault, const fs::path& log_file,
                   const std::vector<std::string>& sets, const std::string& config,
-                  const std::vector<std::pair<std::string, std::string>>& environment = {}) {
+                  const std::vector<std::pair<std::string, std::string>>& environment = {},
+                  const std::vector<std::string>& extra = {}) {
   const pid_t pid = ::fork();
   if (pid != 0) return pid;
   {
@@ -94,6 +96,7 @@ pid_t spawn_train(const fs::path& run_dir, bool resume, const Fault& fault, cons
       arguments.push_back("--set");
       arguments.push_back(set);
     }
+    arguments.insert(arguments.end(), extra.begin(), extra.end());
     std::vector<char*> argv;
     for (auto& argument : arguments) argv.push_back(argument.data());
     argv.push_back(nullptr);
@@ -503,6 +506,37 @@ TEST(Signals, SigtermOrSigintCheckpointsTheEpisodeAndResumeGivesTheUninterrupted
     ASSERT_EQ(run_train(run, true, Fault{}, dir.path() / (name + "_resume.log")).exit_code, 0);
     expect_same_record(record_of(run), reference, name + ", resumed");
   }
+}
+
+// A population (`marl train --seeds 1,2`, both runs in one process) stopped by SIGTERM: every
+// run stops between episodes with a checkpoint, the process exits with 143 saying to resume,
+// and `--resume` of the same command ends each seed's folder with the records of a population
+// that was never stopped.
+TEST(Signals, ASigtermStopsEveryRunOfAPopulationResumably) {
+  TempDir dir;
+  const std::vector<std::string> seeds = {"--seeds", "1,2"};
+  const fs::path straight = dir.path() / "straight";
+  ASSERT_EQ(exit_status_of(spawn_train(straight, false, Fault{}, dir.path() / "straight.log", {}, kConfig, {}, seeds)), 0)
+      << read_text_file(dir.path() / "straight.log");
+  const fs::path run = dir.path() / "run";
+  const fs::path log = dir.path() / "run.log";
+  const pid_t pid = spawn_train(run, false, Fault{}, log, {}, kConfig, {}, seeds);
+  ASSERT_GT(pid, 0);
+  ASSERT_TRUE(wait_for_checkpoint_after(run / "seed_1", 0)) << "no checkpoint within 60 s";
+  ::kill(pid, SIGTERM);
+  EXPECT_EQ(exit_status_of(pid), 128 + SIGTERM);
+  EXPECT_THAT(read_text_file(log), HasSubstr("stopped by SIGTERM; every run is checkpointed: continue with the same command and --resume"));
+  for (const char* seed : {"seed_1", "seed_2"}) {
+    const auto summary = nlohmann::json::parse(read_text_file(run / seed / "summary.json"));
+    EXPECT_FALSE(summary["finished"].get<bool>()) << seed;
+    ASSERT_FALSE(checkpoints(run / seed).empty()) << seed;
+    EXPECT_EQ(checkpoints(run / seed).rbegin()->first, summary["episodes"].get<long>()) << seed;
+    expect_only_complete_files(run / seed, std::string("after SIGTERM, ") + seed);
+  }
+  ASSERT_EQ(exit_status_of(spawn_train(run, true, Fault{}, dir.path() / "resume.log", {}, kConfig, {}, seeds)), 0)
+      << read_text_file(dir.path() / "resume.log");
+  for (const char* seed : {"seed_1", "seed_2"})
+    expect_same_record(record_of(run / seed), record_of(straight / seed), std::string("resumed ") + seed);
 }
 
 // Whether `signal_number` is pending for `pid` (sent but not yet delivered), from
