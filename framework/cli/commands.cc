@@ -30,6 +30,7 @@
 #include "framework/experiments/sweep.h"
 #include "framework/experiments/sweep_mpi.h"  // declarations only; defined when built with MPI
 #include "framework/train/population.h"
+#include "framework/train/run_folder.h"
 #include "framework/train/trainer.h"
 
 namespace marl::cli {
@@ -440,8 +441,10 @@ std::string method_of_run(const fs::path& run_dir) {
   if (!fs::exists(path)) return "";
   config::Table table = config::parse_toml_file(path.string());
   table.erase("run");
-  if (auto trainer = table.find("trainer"); trainer != table.end() && trainer->second.is_table())
-    for (const char* key : {"progress", "progress_interval_s", "threads", "tensorboard"}) trainer->second.as_table().erase(key);
+  if (auto trainer = table.find("trainer"); trainer != table.end() && trainer->second.is_table()) {
+    for (const char* key : kTrainerKeysWithoutEffectOnResults) trainer->second.as_table().erase(key);
+    trainer->second.as_table().erase("tensorboard");  // event files beside the results, not a method
+  }
   return config::format_toml_document(table);
 }
 

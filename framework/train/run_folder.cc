@@ -125,7 +125,7 @@ std::optional<std::string> experiment_difference(const config::Table& stored, co
                                                  bool ignore_episodes) {
   auto strip = [&](config::Table table) {
     if (auto trainer = table.find("trainer"); trainer != table.end() && trainer->second.is_table()) {
-      for (const char* key : {"progress", "progress_interval_s", "threads"}) trainer->second.as_table().erase(key);
+      for (const char* key : kTrainerKeysWithoutEffectOnResults) trainer->second.as_table().erase(key);
       if (ignore_episodes) trainer->second.as_table().erase("episodes");
     }
     return table;

@@ -4,6 +4,7 @@
 // back: checkpoints with the trainer's progress, the check that a resumed config is the same
 // experiment, and what a start killed before its config.toml leaves behind.
 
+#include <array>
 #include <cstdint>
 #include <filesystem>
 #include <optional>
@@ -69,9 +70,14 @@ NumericalError write_failure_record(const std::filesystem::path& run_dir, const 
 // (for `marl eval`). Returns the episode count of that checkpoint.
 std::int64_t load_latest_checkpoint(const std::filesystem::path& run_dir, Learner& learner);
 
-// Where two resolved configs differ ("stored: 'x = 1', now: 'x = 2'"), ignoring the keys that
-// do not change results (progress display, threads) and, if asked, trainer.episodes; nothing
-// when they describe the same experiment.
+// The [trainer] keys that change how a run is displayed or how fast it goes, never its results:
+// comparing configs (resume, sweeps, `marl compare`'s grouping by method) ignores them.
+inline constexpr std::array<const char*, 3> kTrainerKeysWithoutEffectOnResults = {"progress", "progress_interval_s",
+                                                                                   "threads"};
+
+// Where two resolved configs differ ("stored: 'x = 1', now: 'x = 2'"), ignoring
+// kTrainerKeysWithoutEffectOnResults and, if asked, trainer.episodes; nothing when they
+// describe the same experiment.
 std::optional<std::string> experiment_difference(const config::Table& stored, const config::Table& current,
                                                  bool ignore_episodes);
 
