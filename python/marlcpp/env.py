@@ -113,9 +113,14 @@ class ParallelEnv(PettingZooParallelEnv):
         joint = np.empty(len(self.possible_agents), np.int32)
         for agent, action in actions.items():
             try:
-                joint[self._agent_index[agent]] = operator.index(action)
+                value = operator.index(action)
             except TypeError:
                 raise TypeError(f"step: {agent}'s action must be an integer, got {action!r}") from None
+            if not 0 <= value < self.scenario_spec["num_actions"]:  # before an int32 could wrap it
+                raise _core.IllegalActionError(f"{self.scenario_spec['name']}: step {self._env.step_count}, agent "
+                                               f"{self._agent_index[agent]}: action {value} is outside "
+                                               f"[0, {self.scenario_spec['num_actions']})")
+            joint[self._agent_index[agent]] = value
         self._env.step(joint)
         rewards = self._env.rewards
         terminated, truncated = self._env.terminated, self._env.truncated

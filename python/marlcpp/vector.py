@@ -29,6 +29,19 @@ from . import _core
 from ._params import flatten_params
 
 
+def _as_int32(actions) -> np.ndarray:
+    """Integer actions as int32, refusing what a cast would silently wrap or truncate."""
+    array = np.asarray(actions)
+    if array.dtype.kind not in "iu":
+        raise TypeError(f"step: actions must be integers, got an array of {array.dtype}")
+    if array.dtype != np.int32 and array.size:
+        bounds = np.iinfo(np.int32)
+        if array.min() < bounds.min or array.max() > bounds.max:
+            raise _core.IllegalActionError(f"step: action {array.max() if array.max() > bounds.max else array.min()} "
+                                           "is outside every action space")
+    return array.astype(np.int32, copy=False)
+
+
 def _usable_cores() -> int:
     try:
         return len(os.sched_getaffinity(0))
@@ -86,7 +99,7 @@ class VectorEnv:
     def step(self, actions):
         """``actions``: integers shaped (num_envs, agents), legal under each copy's mask (an
         illegal one raises IllegalActionError naming the copy, the agent and the action)."""
-        self._batch.step(np.asarray(actions))
+        self._batch.step(_as_int32(actions))
         terminated, truncated = self._out(self._terminated), self._out(self._truncated)
         infos: dict[str, Any] = {}
         ended = self._terminated | self._truncated

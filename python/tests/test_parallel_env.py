@@ -117,6 +117,8 @@ def test_an_illegal_action_raises_with_marls_message():
         env.step(actions)
     with pytest.raises(marlcpp.IllegalActionError, match=r"action 99 is outside \[0, 47\)"):
         env.step({**actions, "agent_1": 99})
+    with pytest.raises(marlcpp.IllegalActionError, match=r"agent 1: action 4294967296 is outside \[0, 47\)"):
+        env.step({**actions, "agent_1": 2**32})  # as an int32 it would wrap to 0, a legal action
     with pytest.raises(ValueError, match=r"missing \['agent_2'\]"):
         env.step({agent: a for agent, a in actions.items() if agent != "agent_2"})
     with pytest.raises(TypeError, match=r"agent_0's action must be an integer"):

@@ -111,6 +111,10 @@ def test_an_illegal_action_names_its_copy_and_bad_shapes_are_refused():
         vec.step(actions)
     with pytest.raises(ValueError, match=r"actions shaped \(num_envs, agents\) = \(3, 4\)"):
         vec.step(actions[:2])
+    with pytest.raises(marlcpp.IllegalActionError, match=r"outside every action space"):
+        vec.step(np.full((3, 4), 2**40, dtype=np.int64))  # would wrap to a small index as int32
+    with pytest.raises(TypeError, match=r"actions must be integers"):
+        vec.step(actions.astype(np.float64))
     with pytest.raises(ValueError, match=r"2 seeds for 3 copies"):
         vec.reset(seed=[1, 2])
     with pytest.raises(ValueError, match=r"at least 1 copy"):
