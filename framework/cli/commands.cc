@@ -254,11 +254,7 @@ struct TrainedRun {
     const Experiment& e = experiment;
     set_compute_threads(e.trainer.threads);
     env = e.scenario->make(e.scenario_params, e.seed);
-    LearnerContext context;
-    context.seed = derive_seed(e.seed, 0x1EA4);
-    context.total_episodes = e.trainer.episodes;
-    context.threads = e.trainer.threads;
-    learner = make_learner(*e.algorithm, env->spec(), e.algo_params, context);
+    learner = make_learner(*e.algorithm, env->spec(), e.algo_params, run_learner_context(e, e.trainer.threads));
     episodes_trained = load_latest_checkpoint(run_dir, *learner);
   }
 };
@@ -278,12 +274,10 @@ const CommandRegistrar eval_command({"eval", "evaluate a trained run greedily on
       // It writes evaluation.json into the run folder: not while another process writes there.
       const TrainedRun run(o->run_dir, "an evaluation (marl eval)");
       const Experiment& e = run.experiment;
-      MultiAgentEnv* env = run.env.get();
-      Learner* learner = run.learner.get();
       const std::int64_t episodes_trained = run.episodes_trained;
       const int episodes = o->episodes > 0 ? o->episodes : static_cast<int>(e.trainer.eval_episodes);
       const std::uint64_t seed = o->seed >= 0 ? static_cast<std::uint64_t>(o->seed) : e.trainer.eval_seed;
-      const auto results = evaluate(*env, *learner, seed, episodes);
+      const auto results = evaluate(*run.env, *run.learner, seed, episodes);
       const auto summary = summarize(results);
       std::printf("%s: %s on %s after %lld training episodes; %d greedy episodes from seed %llu\n",
                   o->run_dir.c_str(), e.algorithm->name.c_str(), e.scenario->name.c_str(),

@@ -8,6 +8,14 @@
 
 namespace marl {
 
+int global_state_size(const EnvSpec& spec) {
+  return spec.state_dim > 0 ? spec.state_dim : static_cast<int>(spec.observation_size());
+}
+
+std::span<const float> global_state(const EnvSpec& spec, const StepView& view) {
+  return spec.state_dim > 0 ? view.state : view.observations;
+}
+
 std::uint64_t EpisodeSeedStream::next() { return derive_seed(base_, next_++); }
 
 BatchedEnv::BatchedEnv(const Factory& make, int copies, int threads) : copies_(copies) {
@@ -26,7 +34,7 @@ BatchedEnv::BatchedEnv(const Factory& make, int copies, int threads) : copies_(c
     }
   }
   const auto K = static_cast<std::size_t>(copies);
-  state_size_ = spec_.state_dim > 0 ? spec_.state_dim : static_cast<int>(spec_.observation_size());
+  state_size_ = global_state_size(spec_);
   observations_.assign(K * spec_.observation_size(), 0.0f);
   final_observations_ = observations_;
   masks_.assign(K * spec_.mask_size(), 0);
@@ -125,7 +133,7 @@ void BatchedEnv::write_view(int k, const StepView& view) {
   std::copy(view.observations.begin(), view.observations.end(), observations_.begin() + index * spec_.observation_size());
   std::copy(view.action_masks.begin(), view.action_masks.end(), masks_.begin() + index * spec_.mask_size());
   std::copy(view.rewards.begin(), view.rewards.end(), rewards_.begin() + index * static_cast<std::size_t>(spec_.num_agents));
-  const std::span<const float> state = spec_.state_dim > 0 ? view.state : view.observations;
+  const std::span<const float> state = global_state(spec_, view);
   std::copy(state.begin(), state.end(), states_.begin() + index * static_cast<std::size_t>(state_size_));
   episode_steps_[index] = view.step;
 }

@@ -45,6 +45,11 @@ class EpisodeSeedStream {
   std::uint64_t next_ = 1;
 };
 
+// The global state a centralised reader sees: the scenario's own, or, for a scenario without one,
+// its agents' observations side by side (what marl's centralised learners read).
+int global_state_size(const EnvSpec& spec);
+std::span<const float> global_state(const EnvSpec& spec, const StepView& view);
+
 class BatchedEnv {
  public:
   using Factory = std::function<std::unique_ptr<MultiAgentEnv>()>;
@@ -62,8 +67,7 @@ class BatchedEnv {
   const EnvSpec& spec() const { return spec_; }
   int copies() const { return copies_; }
   int threads() const { return threads_; }
-  // Entries of the global state per copy: spec().state_dim, or, for a scenario without one, its
-  // agents' observations side by side (what the centralised learners read).
+  // Entries of the global state per copy (global_state_size).
   int state_size() const { return state_size_; }
 
   // Resets every copy: copy k starts an episode with seeds[k] (copies() entries).

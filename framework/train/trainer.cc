@@ -132,6 +132,14 @@ struct Trainer::State {
   }
 };
 
+LearnerContext run_learner_context(const Experiment& experiment, int threads) {
+  LearnerContext context;
+  context.seed = derive_seed(experiment.seed, 0x1EA4);
+  context.total_episodes = experiment.trainer.episodes;
+  context.threads = threads;
+  return context;
+}
+
 Trainer::Trainer(Experiment experiment, TrainOptions options) : state_(std::make_unique<State>()) {
   State& s = *state_;
   s.experiment = std::move(experiment);
@@ -143,10 +151,7 @@ Trainer::Trainer(Experiment experiment, TrainOptions options) : state_(std::make
 
   s.train_env = e.scenario->make(e.scenario_params, e.seed);
   s.eval_env = e.scenario->make(e.scenario_params, e.seed);
-  LearnerContext context;
-  context.seed = derive_seed(e.seed, 0x1EA4);
-  context.total_episodes = e.trainer.episodes;
-  context.threads = threads;
+  const LearnerContext context = run_learner_context(e, threads);
   s.learner = make_learner(*e.algorithm, s.train_env->spec(), e.algo_params, context);
   for (int k = 1; k < s.learner->parallel_envs(); ++k) s.train_env_copies.push_back(e.scenario->make(e.scenario_params, e.seed));
   s.explore_rng.seed(derive_seed(e.seed, 0xE8B1));

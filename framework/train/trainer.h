@@ -36,6 +36,10 @@
 
 namespace marl {
 
+// What the learner of a run is told (its seed stream derives from the run seed): the trainer's,
+// and `marl eval` / `marl export`'s when they rebuild a run's learner from its checkpoint.
+LearnerContext run_learner_context(const Experiment& experiment, int threads);
+
 struct TrainOptions {
   std::filesystem::path run_dir;  // empty: <out_dir>/<run name>
   bool resume = false;

@@ -217,7 +217,7 @@ class Environment {
   Environment(const std::string& name, const std::string& config, const py::dict& params, std::optional<std::uint64_t> run_seed)
       : choice_(choose_scenario(name, config, params, run_seed)), env_(choice_.make()), spec_(env_->spec()) {
     buffers_.resize(spec_);
-    state_size_ = spec_.state_dim > 0 ? spec_.state_dim : static_cast<int>(spec_.observation_size());
+    state_size_ = global_state_size(spec_);
     state_.assign(static_cast<std::size_t>(state_size_), 0.0f);
     seeds_ = EpisodeSeedStream(choice_.run_seed);
   }
@@ -271,7 +271,7 @@ class Environment {
     std::copy(view.observations.begin(), view.observations.end(), buffers_.observations.begin());
     std::copy(view.action_masks.begin(), view.action_masks.end(), buffers_.masks.begin());
     std::copy(view.rewards.begin(), view.rewards.end(), buffers_.rewards.begin());
-    const std::span<const float> state = spec_.state_dim > 0 ? view.state : view.observations;
+    const std::span<const float> state = global_state(spec_, view);
     std::copy(state.begin(), state.end(), state_.begin());
     terminated_ = view.terminated;
     truncated_ = view.truncated;

@@ -95,7 +95,7 @@ Recorded run_sequential(const ScenarioInfo& info, const config::Params& params, 
       observations.insert(observations.end(), view.observations.begin(), view.observations.end());
       next_masks.insert(next_masks.end(), view.action_masks.begin(), view.action_masks.end());
       rewards.insert(rewards.end(), step_rewards.begin(), step_rewards.end());
-      const std::span<const float> state = spec.state_dim > 0 ? view.state : view.observations;
+      const std::span<const float> state = global_state(spec, view);
       states.insert(states.end(), state.begin(), state.end());
     }
     out.observations.insert(out.observations.end(), observations.begin(), observations.end());
