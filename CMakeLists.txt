@@ -74,6 +74,7 @@ find_package(CLI11 REQUIRED)
 find_package(fmt REQUIRED)
 find_package(Threads REQUIRED)
 find_package(SQLite3 REQUIRED)
+find_package(ZLIB REQUIRED)  # crc32 of the checkpoints (framework/core/io.cc)
 marl_check_blas()
 marl_define_dependency_targets()
 

@@ -1,7 +1,5 @@
 #include "algorithms/dqn/dqn_config.h"
 
-#include <fmt/format.h>
-
 #include "algorithms/dqn/q_learning_params.h"
 
 namespace marl::algorithms {
@@ -11,9 +9,7 @@ const config::BoundSchema<DqnConfig>& dqn_parameters() {
   static const config::BoundSchema<C> bound = [] {
     config::BoundSchema<C> s;
     bind_q_learning_params(s);
-    s.bind_choice("network.backend", &C::backend, {{"torch", NetworkBackend::Torch}, {"native", NetworkBackend::Native}},
-                  "who computes acting and updates: \"torch\" (libtorch, any device) or \"native\" (direct BLAS calls "
-                  "with a hand-written backward pass, CPU only; the same network, parameters and checkpoints)");
+    bind_network_backend(s);
     return s;
   }();
   return bound;
@@ -27,8 +23,7 @@ const config::Schema& dqn_schema() {
 DqnConfig DqnConfig::from_params(const config::Params& p) {
   DqnConfig c = dqn_parameters().make(p);
   check_q_learning_params(c, p);
-  if (c.backend == NetworkBackend::Native && c.device != "cpu")
-    p.fail("network.backend", fmt::format("\"native\" computes on the CPU; it needs device = \"cpu\" (got \"{}\")", c.device));
+  check_network_backend(c, p);
   return c;
 }
 

@@ -19,14 +19,14 @@ DqnLearner<TargetRule, Sampler>::DqnLearner(const EnvSpec& spec, DqnConfig confi
       context_(context),
       device_(nn::resolve_device(config_.device)),
       members_(config_.share_parameters ? 1 : spec.num_agents),
-      buffer_(ReplayStorage(static_cast<std::size_t>(config_.capacity), spec), make_sampler()),
+      buffer_(ReplayStorage(static_cast<std::size_t>(config_.capacity), spec, GlobalState::kDropped), make_sampler()),
       sample_rng_(derive_seed(context.seed, 2)) {
   const nn::BatchedMlpOptions options = agent_q_network_options(spec_, config_.hidden, config_.activation,
                                                                 config_.share_parameters, context.seed);
   nn::make_online_and_target(options, device_, online_, target_);
   optimizer_ = std::make_unique<torch::optim::Adam>(online_->parameters(),
                                                     torch::optim::AdamOptions(config_.learning_rate));
-  if (config_.backend == NetworkBackend::Native) native_.emplace(members_, options.shape, options.activation);
+  if (config_.backend == NetworkBackend::Native) native_.emplace(spec_, options, config_.share_parameters);
 }
 
 template <typename TargetRule, typename Sampler>
@@ -58,14 +58,7 @@ void DqnLearner<TargetRule, Sampler>::act(const StepView& view, ActMode mode, Rn
   torch::Tensor q;
   const float* q_host = nullptr;  // [agents, A]
   if (any_greedy && native_) {
-    const float* input = view.observations.data();
-    if (config_.share_parameters) {
-      act_input_.resize(network_input_size(1, 1));
-      write_network_input(input, 1, 0, 1, act_input_.data());
-      input = act_input_.data();
-    }
-    q_host = native_->forward(nn::native_parameters(*online_), input, config_.share_parameters ? agents : 1,
-                              act_workspace_);
+    q_host = native_->act(*online_, view.observations.data());
   } else if (any_greedy) {
     torch::NoGradGuard no_grad;
     auto observations = torch::from_blob(const_cast<float*>(view.observations.data()), {agents, 1, spec_.obs_dim});
@@ -183,65 +176,14 @@ void DqnLearner<TargetRule, Sampler>::update_priorities(const float* td_errors) 
 }
 
 template <typename TargetRule, typename Sampler>
-std::size_t DqnLearner<TargetRule, Sampler>::network_row(int agent, int sample, int block, int blocks, int batch) const {
-  const auto agents = static_cast<std::size_t>(spec_.num_agents);
-  const auto rows = static_cast<std::size_t>(batch);
-  if (config_.share_parameters) return (static_cast<std::size_t>(block) * agents + agent) * rows + sample;
-  return (static_cast<std::size_t>(agent) * blocks + block) * rows + sample;
-}
-
-template <typename TargetRule, typename Sampler>
-std::size_t DqnLearner<TargetRule, Sampler>::network_input_size(int batch, int blocks) const {
-  const int agents = spec_.num_agents;
-  const int width = spec_.obs_dim + (config_.share_parameters ? agents : 0);
-  return static_cast<std::size_t>(agents) * blocks * batch * width;
-}
-
-template <typename TargetRule, typename Sampler>
-void DqnLearner<TargetRule, Sampler>::write_network_input(const float* observations, int batch, int block, int blocks,
-                                                          float* input) const {
-  const int agents = spec_.num_agents, obs_dim = spec_.obs_dim;
-  const int width = obs_dim + (config_.share_parameters ? agents : 0);
-  for (int agent = 0; agent < agents; ++agent) {
-    for (int sample = 0; sample < batch; ++sample) {
-      const float* source = observations + (static_cast<std::size_t>(agent) * batch + sample) * obs_dim;
-      float* row = input + network_row(agent, sample, block, blocks, batch) * width;
-      std::copy(source, source + obs_dim, row);
-      if (config_.share_parameters) {
-        std::fill(row + obs_dim, row + width, 0.0f);
-        row[obs_dim + agent] = 1.0f;
-      }
-    }
-  }
-}
-
-template <typename TargetRule, typename Sampler>
 Stats DqnLearner<TargetRule, Sampler>::native_update() {
   const int agents = spec_.num_agents, batch = config_.batch_size, num_actions = spec_.num_actions;
   buffer_.sample(static_cast<std::size_t>(batch), sample_rng_, BatchLayout::kAgentMajor, indices_, batch_, beta());
   const std::size_t transitions = static_cast<std::size_t>(agents) * batch;
+  native_->forward(*online_, *target_, batch_.observations.data(), batch_.next_observations.data(), batch,
+                   TargetRule::kUsesOnlineNext);
 
-  // One online pass over [s; s'] when the target rule needs Q_online(s') (Double DQN), and one
-  // target pass over s'. A member's rows are a block per input, so backward() takes block 0.
-  constexpr int kBlocks = TargetRule::kUsesOnlineNext ? 2 : 1;
-  online_input_.resize(network_input_size(batch, kBlocks));
-  write_network_input(batch_.observations.data(), batch, 0, kBlocks, online_input_.data());
-  if constexpr (kBlocks == 2)
-    write_network_input(batch_.next_observations.data(), batch, 1, kBlocks, online_input_.data());
-  const float* target_input = batch_.next_observations.data();  // already the layout of per-agent networks
-  if (config_.share_parameters) {
-    target_input_.resize(network_input_size(batch, 1));
-    write_network_input(batch_.next_observations.data(), batch, 0, 1, target_input_.data());
-    target_input = target_input_.data();
-  }
-  const int block_rows = config_.share_parameters ? agents * batch : batch;  // rows per member and block
-  const nn::MlpTensors online = nn::native_parameters(*online_), target = nn::native_parameters(*target_);
-  native_->forward_pair(online, online_input_.data(), kBlocks * block_rows, online_workspace_, target, target_input,
-                        block_rows, target_workspace_);
-  const float* q_online = online_workspace_.outputs.back().data();
-  const float* q_target = target_workspace_.outputs.back().data();
-
-  grad_output_.assign(transitions * num_actions, 0.0f);
+  const std::span<float> grad_output = native_->zeroed_grad_output();
   q_taken_.resize(transitions);
   targets_.resize(transitions);
   td_.resize(transitions);
@@ -253,54 +195,33 @@ Stats DqnLearner<TargetRule, Sampler>::native_update() {
     double agent_loss = 0.0;
     for (int sample = 0; sample < batch; ++sample) {
       const std::size_t i = static_cast<std::size_t>(agent) * batch + sample;
-      // usable_next_mask(): a row with no legal action (only after a terminal state) counts as all legal.
-      const std::uint8_t* mask = batch_.next_masks.data() + i * num_actions;
-      const bool any_legal = std::any_of(mask, mask + num_actions, [](std::uint8_t legal) { return legal != 0; });
-      const auto legal = [&](int a) { return !any_legal || mask[a] != 0; };
-      const float* target_next = q_target + network_row(agent, sample, 0, 1, batch) * num_actions;
+      const float* target_next = native_->target_next_q(agent, sample);
       // eq. (34): the target network's largest legal value; eq. (35): the target network's value
-      // of the online network's legal argmax (the first one on ties, as torch's argmax).
-      const float* chooser = TargetRule::kUsesOnlineNext
-                                 ? q_online + network_row(agent, sample, kBlocks - 1, kBlocks, batch) * num_actions
-                                 : target_next;
-      int best = -1;
-      for (int a = 0; a < num_actions; ++a)
-        if (legal(a) && (best < 0 || chooser[a] > chooser[best])) best = a;
+      // of the online network's legal argmax.
+      const float* chooser = TargetRule::kUsesOnlineNext ? native_->online_next_q(agent, sample) : target_next;
+      const int best = legal_argmax(chooser, batch_.next_masks.data() + i * num_actions, num_actions);
       const std::size_t terminal_index = (terminal_groups == 1 ? 0 : agent) * static_cast<std::size_t>(batch) + sample;
       const std::size_t weight_index = (weight_groups == 1 ? 0 : agent) * static_cast<std::size_t>(batch) + sample;
       const float target = batch_.rewards[i] + gamma * (1.0f - batch_.terminated[terminal_index]) * target_next[best];
       const int action = batch_.actions[i];
-      const float q = q_online[network_row(agent, sample, 0, kBlocks, batch) * num_actions + action];
-      const float td = target - q;
-      // The elementwise loss of q and its derivative in q: MSE td^2; Huber 0.5 x^2 inside
-      // |x| <= delta and delta (|x| - delta / 2) outside, x = q - target.
-      float elementwise, slope;
-      if (config_.loss == LossKind::Huber) {
-        const float x = -td;
-        elementwise = std::abs(x) <= delta ? 0.5f * x * x : delta * (std::abs(x) - 0.5f * delta);
-        slope = std::clamp(x, -delta, delta);
-      } else {
-        elementwise = td * td;
-        slope = -2.0f * td;
-      }
+      const float q = native_->online_q(agent, sample)[action];
+      const ElementwiseLoss loss = elementwise_td_loss(q, target, config_.loss, delta);
       const float weight = indices_.weights[weight_index];
-      agent_loss += static_cast<double>(weight) * elementwise;
+      agent_loss += static_cast<double>(weight) * loss.value;
       // The agent's loss is the weighted batch mean, so each sample's gradient carries 1 / batch.
-      grad_output_[i * num_actions + action] = weight * slope / static_cast<float>(batch);
+      grad_output[i * num_actions + action] = weight * loss.slope / static_cast<float>(batch);
       q_taken_[i] = q;
       targets_[i] = target;
-      td_[i] = td;
+      td_[i] = target - q;
     }
     agent_losses_[agent] = static_cast<float>(agent_loss / batch);
     loss_value += agent_loss / batch;
   }
 
-  const nn::MlpTensors gradients = nn::native_gradients(*online_);
-  member_norms_.resize(static_cast<std::size_t>(members_));
-  native_->backward(online, online_input_.data(), block_rows, online_workspace_, grad_output_, gradients, member_norms_);
   // Each member's gradient norm over all its layers (what clipping and the guard use).
+  const std::span<const double> member_norms = native_->backward(*online_);
   std::vector<float>& norms = clip_scales_;  // the norms first, then (clipping) the scales in place
-  norms.assign(member_norms_.begin(), member_norms_.end());
+  norms.assign(member_norms.begin(), member_norms.end());
   double norm_sum = 0.0;
   for (const float norm : norms) norm_sum += norm;
   const double grad_norm_mean = norm_sum / static_cast<double>(members_);
@@ -316,11 +237,8 @@ Stats DqnLearner<TargetRule, Sampler>::native_update() {
     for (float& norm : norms) norm = std::min(1.0f, static_cast<float>(config_.grad_clip_norm) / (norm + 1e-6f));
     scales = norms;
   }
-  // Clipping, Adam and the soft target update, member by member in one parallel region.
-  nn::AdamHyperparameters hyper;
-  const std::vector<nn::AdamSlot> adam = nn::native_adam_slots(*optimizer_, hyper);
-  native_->finish_update(scales, gradients, adam, hyper, config_.soft_target_update ? &target : nullptr, online,
-                         static_cast<float>(config_.tau));
+  native_->finish(scales, *optimizer_, *online_, config_.soft_target_update ? target_.get() : nullptr,
+                  static_cast<float>(config_.tau));
   ++updates_;
   if (!config_.soft_target_update && updates_ % config_.hard_update_every == 0) nn::hard_copy(*target_, *online_);
 

@@ -13,6 +13,7 @@
 #include <optional>
 
 #include "algorithms/dqn/dqn_config.h"
+#include "algorithms/dqn/native_q_networks.h"
 #include "framework/core/learner.h"
 #include "framework/nn/torch_modules.h"
 #include "framework/replay/replay_buffer.h"
@@ -99,17 +100,9 @@ class DqnLearner final : public Learner {
 
  private:
   Sampler make_sampler() const;
-  // network.backend = "native": the same update through framework/nn/native_mlp.h on the
-  // parameters of online_ and target_ (libtorch's Adam and target updates still apply).
+  // network.backend = "native": the same update through NativeQNetworks (native_q_networks.h)
+  // on the parameters of online_ and target_.
   Stats native_update();
-  // Observations [agents, batch, obs] as network input rows, block `block` of `blocks` (an
-  // online pass over [s; s'] has two): per-agent networks take agent m's rows in member m, a
-  // shared network takes every agent's rows in its one member with the one-hot id appended.
-  // `input` holds network_input_size(batch, blocks) floats.
-  void write_network_input(const float* observations, int batch, int block, int blocks, float* input) const;
-  std::size_t network_input_size(int batch, int blocks) const;
-  // The output row of (agent, sample) in block `block` of such an input.
-  std::size_t network_row(int agent, int sample, int block, int blocks, int batch) const;
   // PER: the minibatch's new priorities from its TD errors [agents, batch].
   void update_priorities(const float* td_errors);
   torch::Tensor member_gradient_norms() const;               // [members], L2 over each network
@@ -133,13 +126,9 @@ class DqnLearner final : public Learner {
   ReplayBatch batch_;
   std::vector<int> legal_;
   std::vector<char> explore_;
-  // The native backend's kernels and buffers (allocated once, reused by every update).
-  std::optional<nn::NativeBatchedMlp> native_;
-  nn::MlpWorkspace online_workspace_, target_workspace_, act_workspace_;
-  std::vector<float> online_input_, target_input_, act_input_, grad_output_;
-  std::vector<float> q_taken_, targets_, td_, agent_losses_;
-  std::vector<double> member_norms_;
-  std::vector<float> clip_scales_;
+  // The native backend and its update's buffers (allocated once, reused by every update).
+  std::optional<NativeQNetworks> native_;
+  std::vector<float> q_taken_, targets_, td_, agent_losses_, clip_scales_;
 };
 
 // Builds the learner for the configured target rule and sampler.

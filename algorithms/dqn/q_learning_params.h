@@ -78,6 +78,22 @@ void bind_q_learning_params(config::BoundSchema<Config>& s, const QLearningParam
       .one_of({"cpu", "cuda", "auto"});
 }
 
+// network.backend, for the learners with a native backend (dqn, vdn: algorithms/dqn/native_q_networks.h).
+template <typename Config>
+void bind_network_backend(config::BoundSchema<Config>& s) {
+  s.bind_choice("network.backend", &Config::backend,
+                {{"torch", NetworkBackend::Torch}, {"native", NetworkBackend::Native}},
+                "who computes acting and updates: \"torch\" (libtorch, any device) or \"native\" (direct BLAS calls "
+                "with a hand-written backward pass, CPU only; the same network, parameters and checkpoints)");
+}
+
+// Its cross-key check: the native backend computes on the CPU.
+template <typename Config>
+void check_network_backend(const Config& c, const config::Params& p) {
+  if (c.backend == NetworkBackend::Native && c.device != "cpu")
+    p.fail("network.backend", "\"native\" computes on the CPU; it needs device = \"cpu\" (got \"" + c.device + "\")");
+}
+
 // The cross-key checks of those parameters: marl::Error naming the key.
 template <typename Config>
 void check_q_learning_params(const Config& c, const config::Params& p) {

@@ -97,7 +97,7 @@ MaddpgLearner::MaddpgLearner(const EnvSpec& spec, MaddpgConfig config, const Lea
 }
 
 int MaddpgLearner::global_dim() const {
-  return spec_.state_dim > 0 ? spec_.state_dim : spec_.num_agents * spec_.obs_dim;
+  return global_state_size(spec_);
 }
 
 double MaddpgLearner::epsilon() const { return config_.epsilon.value(static_cast<double>(episodes_)); }

@@ -67,7 +67,7 @@ PpoLearner::PpoLearner(const EnvSpec& spec, PpoConfig config, const LearnerConte
 
 int PpoLearner::critic_input_dim() const {
   if (config_.critic_input == CriticInput::Observation) return spec_.obs_dim;
-  return spec_.state_dim > 0 ? spec_.state_dim : spec_.num_agents * spec_.obs_dim;
+  return global_state_size(spec_);
 }
 
 torch::Tensor PpoLearner::policy(const torch::Tensor& observations, const torch::Tensor& masks) {
@@ -102,9 +102,7 @@ void PpoLearner::observe(const TransitionView& t) {
   s.observations.insert(s.observations.end(), t.observations.begin(), t.observations.end());
   s.next_observations.insert(s.next_observations.end(), t.next_observations.begin(), t.next_observations.end());
   if (config_.critic_input == CriticInput::State) {
-    // The critic's state: the scenario's, or the observations side by side.
-    const auto& state = spec_.state_dim > 0 ? t.state : t.observations;
-    const auto& next_state = spec_.state_dim > 0 ? t.next_state : t.next_observations;
+    const std::span<const float> state = global_state(spec_, t), next_state = next_global_state(spec_, t);
     s.states.insert(s.states.end(), state.begin(), state.end());
     s.next_states.insert(s.next_states.end(), next_state.begin(), next_state.end());
   }

@@ -24,6 +24,8 @@ config::BoundSchema<ValueDecompositionConfig> value_decomposition_schema(MixerKi
   options.clip_help = "clip the gradient of every network (agents and mixer together) to this L2 norm (0: no clipping)";
   options.share_help = "one Q-network for all agents with a one-hot agent id input (default: one network per agent)";
   bind_q_learning_params(s, options);
+  // QMIX's mixer (hypernetworks of the state) runs on libtorch only.
+  if (mixer == MixerKind::Vdn) bind_network_backend(s);
   return s;
 }
 
@@ -53,6 +55,7 @@ ValueDecompositionConfig ValueDecompositionConfig::from_params(const config::Par
   ValueDecompositionConfig c = (mixer == MixerKind::Qmix ? qmix_parameters() : vdn_parameters()).make(params);
   c.mixer = mixer;
   check_q_learning_params(c, params);
+  check_network_backend(c, params);
   return c;
 }
 

@@ -53,6 +53,7 @@ struct ValueDecompositionConfig {
   double beta_start = 0.4;
   double beta_end = 1.0;
   std::string device = "cpu";
+  NetworkBackend backend = NetworkBackend::Torch;  // vdn only: network.backend
 
   static ValueDecompositionConfig from_params(const config::Params& params, MixerKind mixer);
 };

@@ -25,7 +25,10 @@ ValueDecompositionLearner<Sampler>::ValueDecompositionLearner(const EnvSpec& spe
       context_(context),
       device_(nn::resolve_device(config_.device)),
       members_(config_.share_parameters ? 1 : spec.num_agents),
-      buffer_(ReplayStorage(static_cast<std::size_t>(config_.capacity), spec), make_sampler()),
+      // Only QMIX's mixer reads the global state; VDN's sum does not.
+      buffer_(ReplayStorage(static_cast<std::size_t>(config_.capacity), spec,
+                            config_.mixer == MixerKind::Qmix ? GlobalState::kKept : GlobalState::kDropped),
+              make_sampler()),
       sample_rng_(derive_seed(context.seed, 2)) {
   const nn::BatchedMlpOptions options = agent_q_network_options(spec_, config_.hidden, config_.activation,
                                                                 config_.share_parameters, context.seed);
@@ -47,6 +50,7 @@ ValueDecompositionLearner<Sampler>::ValueDecompositionLearner(const EnvSpec& spe
     for (const auto& parameter : mixer_->parameters()) parameters_.push_back(parameter);
   }
   optimizer_ = std::make_unique<torch::optim::Adam>(parameters_, torch::optim::AdamOptions(config_.learning_rate));
+  if (config_.backend == NetworkBackend::Native) native_.emplace(spec_, options, config_.share_parameters);
 }
 
 template <typename Sampler>
@@ -57,7 +61,7 @@ Sampler ValueDecompositionLearner<Sampler>::make_sampler() const {
 
 template <typename Sampler>
 int ValueDecompositionLearner<Sampler>::mixer_input_dim() const {
-  return spec_.state_dim > 0 ? spec_.state_dim : spec_.num_agents * spec_.obs_dim;
+  return global_state_size(spec_);
 }
 
 template <typename Sampler>
@@ -87,13 +91,16 @@ void ValueDecompositionLearner<Sampler>::act(const StepView& view, ActMode mode,
   const int agents = spec_.num_agents;
   const bool any_greedy = draw_explorers(agents, mode == ActMode::Explore ? epsilon() : 0.0, rng, explore_);
   torch::Tensor q;
-  if (any_greedy) {
+  const float* q_host = nullptr;  // [agents, A]
+  if (any_greedy && native_) {
+    q_host = native_->act(*online_, view.observations.data());
+  } else if (any_greedy) {
     torch::NoGradGuard no_grad;
     auto observations = torch::from_blob(const_cast<float*>(view.observations.data()), {agents, 1, spec_.obs_dim});
     q = agent_q_values(observations.to(device_)).to(torch::kCPU).contiguous();
+    q_host = q.data_ptr<float>();
   }
-  choose_epsilon_greedy(spec_, view, explore_, any_greedy ? q.data_ptr<float>() : nullptr, mode, steps_, rng, actions,
-                        legal_);
+  choose_epsilon_greedy(spec_, view, explore_, q_host, mode, steps_, rng, actions, legal_);
 }
 
 template <typename Sampler>
@@ -128,6 +135,7 @@ double ValueDecompositionLearner<Sampler>::gradient_norm() const {
 
 template <typename Sampler>
 Stats ValueDecompositionLearner<Sampler>::update() {
+  if (native_) return native_update();
   const int agents = spec_.num_agents, batch = config_.batch_size;
   buffer_.sample(static_cast<std::size_t>(batch), sample_rng_, BatchLayout::kAgentMajor, indices_, batch_, beta());
 
@@ -139,8 +147,9 @@ Stats ValueDecompositionLearner<Sampler>::update() {
   const torch::Tensor next_masks = nn::to_tensor(batch_.next_masks, {agents, batch, spec_.num_actions}, torch::kUInt8, device_);
   const torch::Tensor terminated = nn::to_tensor(batch_.terminated, {batch}, torch::kFloat, device_);
   const torch::Tensor weights = nn::to_tensor(indices_.weights, {batch}, torch::kFloat, device_);
-  const torch::Tensor states = mixer_inputs(batch_.state, observations);
-  const torch::Tensor next_states = mixer_inputs(batch_.next_state, next_observations);
+  const bool reads_state = config_.mixer == MixerKind::Qmix;  // VDN's sum reads no mixer input
+  const torch::Tensor states = reads_state ? mixer_inputs(batch_.state, observations) : torch::Tensor();
+  const torch::Tensor next_states = reads_state ? mixer_inputs(batch_.next_state, next_observations) : torch::Tensor();
 
   const torch::Tensor q_taken = agent_q_values(observations).gather(2, actions.unsqueeze(-1)).squeeze(-1);  // [M, B]
   const torch::Tensor q_total = mix(q_taken.transpose(0, 1), states);                                      // [B]
@@ -193,6 +202,85 @@ Stats ValueDecompositionLearner<Sampler>::update() {
           {"q_total_mean", q_total.detach().mean().item<double>()},
           {"q_mean", q_taken.detach().mean().item<double>()},
           {"td_abs_mean", td_host.abs().mean().item<double>()},
+          {"grad_norm", grad_norm}};
+}
+
+template <typename Sampler>
+Stats ValueDecompositionLearner<Sampler>::native_update() {
+  const int agents = spec_.num_agents, batch = config_.batch_size, num_actions = spec_.num_actions;
+  buffer_.sample(static_cast<std::size_t>(batch), sample_rng_, BatchLayout::kAgentMajor, indices_, batch_, beta());
+  const bool double_target = config_.target == TargetRuleKind::Double;
+  native_->forward(*online_, *target_, batch_.observations.data(), batch_.next_observations.data(), batch,
+                   double_target);
+
+  const std::span<float> grad_output = native_->zeroed_grad_output();
+  q_taken_.resize(static_cast<std::size_t>(agents) * batch);
+  q_total_.resize(static_cast<std::size_t>(batch));
+  targets_.resize(static_cast<std::size_t>(batch));
+  td_.resize(static_cast<std::size_t>(batch));
+  const float gamma = static_cast<float>(config_.gamma), delta = static_cast<float>(config_.huber_delta);
+  double loss_sum = 0.0;
+  for (int sample = 0; sample < batch; ++sample) {
+    // Q_tot = sum_m Q_m, and its bootstrap: the sum of each agent's next value, chosen as dqn's
+    // target rules choose it.
+    float q_total = 0.0f, next_total = 0.0f, team_reward = 0.0f;
+    for (int agent = 0; agent < agents; ++agent) {
+      const std::size_t i = static_cast<std::size_t>(agent) * batch + sample;
+      const float* target_next = native_->target_next_q(agent, sample);
+      const float* chooser = double_target ? native_->online_next_q(agent, sample) : target_next;
+      next_total += target_next[legal_argmax(chooser, batch_.next_masks.data() + i * num_actions, num_actions)];
+      q_taken_[i] = native_->online_q(agent, sample)[batch_.actions[i]];
+      q_total += q_taken_[i];
+      team_reward += batch_.rewards[i];
+    }
+    if (config_.team_reward == TeamReward::Mean) team_reward /= static_cast<float>(agents);
+    const float target = team_reward + gamma * (1.0f - batch_.terminated[sample]) * next_total;
+    const ElementwiseLoss loss = elementwise_td_loss(q_total, target, config_.loss, delta);
+    const float weight = indices_.weights[sample];
+    loss_sum += static_cast<double>(weight) * loss.value;
+    // The loss is the weighted batch mean, and dQ_tot / dQ_m = 1 for every agent.
+    const float slope = weight * loss.slope / static_cast<float>(batch);
+    for (int agent = 0; agent < agents; ++agent) {
+      const std::size_t i = static_cast<std::size_t>(agent) * batch + sample;
+      grad_output[i * num_actions + batch_.actions[i]] = slope;
+    }
+    q_total_[sample] = q_total;
+    targets_[sample] = target;
+    td_[sample] = target - q_total;
+  }
+  const double loss_value = loss_sum / batch;
+
+  // One norm over every network together (VDN clips them as one), from each member's.
+  double squared = 0.0;
+  for (const double norm : native_->backward(*online_)) squared += norm * norm;
+  const double grad_norm = std::sqrt(squared);
+  if (!std::isfinite(loss_value) || !std::isfinite(grad_norm)) {
+    const auto as_tensor = [](std::vector<float>& values, torch::IntArrayRef shape) {
+      return torch::from_blob(values.data(), shape, torch::kFloat).clone();
+    };
+    report_update_fault(as_tensor(q_taken_, {agents, batch}), as_tensor(q_total_, {batch}),
+                        as_tensor(targets_, {batch}), loss_value, grad_norm);
+  }
+  clip_scales_.clear();  // empty: no clipping
+  if (config_.grad_clip_norm > 0 && grad_norm > config_.grad_clip_norm)
+    clip_scales_.assign(static_cast<std::size_t>(native_->members()),
+                        static_cast<float>(config_.grad_clip_norm / (grad_norm + 1e-6)));
+  native_->finish(clip_scales_, *optimizer_, *online_, config_.soft_target_update ? target_.get() : nullptr,
+                  static_cast<float>(config_.tau));
+  ++updates_;
+  if (!config_.soft_target_update && updates_ % config_.hard_update_every == 0) nn::hard_copy(*target_, *online_);
+
+  if constexpr (Sampler::kPrioritized) buffer_.update_priorities(0, indices_.group_slots(0), td_);
+  double q_sum = 0.0, q_total_sum = 0.0, td_abs_sum = 0.0;
+  for (const float q : q_taken_) q_sum += q;
+  for (int sample = 0; sample < batch; ++sample) {
+    q_total_sum += q_total_[sample];
+    td_abs_sum += std::abs(td_[sample]);
+  }
+  return {{"loss", loss_value},
+          {"q_total_mean", q_total_sum / batch},
+          {"q_mean", q_sum / static_cast<double>(q_taken_.size())},
+          {"td_abs_mean", td_abs_sum / batch},
           {"grad_norm", grad_norm}};
 }
 

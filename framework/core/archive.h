@@ -44,6 +44,10 @@ class BinaryWriter {
   // version of a component.
   void write_tag(std::string_view tag) { write_string(tag); }
 
+  // Room for `bytes` more without reallocating: a writer of a large block (the replay) asks
+  // once, rather than letting the buffer grow by doubling and copying what it holds.
+  void reserve_more(std::size_t bytes) { buffer_.reserve(buffer_.size() + bytes); }
+
   const std::vector<std::uint8_t>& bytes() const { return buffer_; }
   std::vector<std::uint8_t> take() { return std::move(buffer_); }
 

@@ -8,14 +8,6 @@
 
 namespace marl {
 
-int global_state_size(const EnvSpec& spec) {
-  return spec.state_dim > 0 ? spec.state_dim : static_cast<int>(spec.observation_size());
-}
-
-std::span<const float> global_state(const EnvSpec& spec, const StepView& view) {
-  return spec.state_dim > 0 ? view.state : view.observations;
-}
-
 std::uint64_t EpisodeSeedStream::next() { return derive_seed(base_, next_++); }
 
 BatchedEnv::BatchedEnv(const Factory& make, int copies, int threads) : copies_(copies) {

@@ -45,11 +45,6 @@ class EpisodeSeedStream {
   std::uint64_t next_ = 1;
 };
 
-// The global state a centralised reader sees: the scenario's own, or, for a scenario without one,
-// its agents' observations side by side (what marl's centralised learners read).
-int global_state_size(const EnvSpec& spec);
-std::span<const float> global_state(const EnvSpec& spec, const StepView& view);
-
 class BatchedEnv {
  public:
   using Factory = std::function<std::unique_ptr<MultiAgentEnv>()>;

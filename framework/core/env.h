@@ -156,6 +156,22 @@ struct TransitionView {
   int stream = 0;
 };
 
+// The global state a centralised reader sees (QMIX's mixer, the critics of MAPPO and MADDPG,
+// the Python ParallelEnv's state()): the scenario's own, or, for a scenario without one
+// (state_dim 0), its agents' observations side by side.
+inline int global_state_size(const EnvSpec& spec) {
+  return spec.state_dim > 0 ? spec.state_dim : static_cast<int>(spec.observation_size());
+}
+inline std::span<const float> global_state(const EnvSpec& spec, const StepView& view) {
+  return spec.state_dim > 0 ? view.state : view.observations;
+}
+inline std::span<const float> global_state(const EnvSpec& spec, const TransitionView& transition) {
+  return spec.state_dim > 0 ? transition.state : transition.observations;
+}
+inline std::span<const float> next_global_state(const EnvSpec& spec, const TransitionView& transition) {
+  return spec.state_dim > 0 ? transition.next_state : transition.next_observations;
+}
+
 // Checks a joint action against the mask of the current step; throws IllegalActionError naming
 // the step and agent. Scenarios call this at the start of step().
 void check_joint_action(const EnvSpec& spec, std::span<const std::uint8_t> masks,

@@ -104,17 +104,73 @@ class FlushDenormals {
 #endif
 };
 
-// One pass of Adam over every element.
-MARL_VECTOR_CLONES void adam_kernel(
-    float* __restrict p, const float* __restrict g, float* __restrict m, float* __restrict v, std::size_t count,
-    float beta1, float beta2, float one_minus_beta1, float one_minus_beta2, float inverse_sqrt_correction2, float eps,
-    float step_size) {
+// One pass of Adam over every element, on the gradient times `scale` (per-network clipping; a
+// scaled gradient is stored back, as clipping in place leaves it), and with kTarget the soft
+// target update target += tau (p - target) of the new value: one pass over each array where
+// clipping, Adam and the target update would take three. Memory, not arithmetic, bounds it.
+template <bool kScaled, bool kTarget, typename Gradient>
+[[gnu::always_inline]] inline void adam_loop(float* __restrict p, Gradient* __restrict g, float* __restrict m,
+                                             float* __restrict v, std::size_t count, float scale, float beta1,
+                                             float beta2, float one_minus_beta1, float one_minus_beta2,
+                                             float inverse_sqrt_correction2, float eps, float step_size,
+                                             float* __restrict target, float tau) {
   for (std::size_t i = 0; i < count; ++i) {
-    m[i] = m[i] * beta1 + one_minus_beta1 * g[i];
-    v[i] = v[i] * beta2 + one_minus_beta2 * g[i] * g[i];
+    float gradient = g[i];
+    if constexpr (kScaled) {
+      gradient *= scale;
+      g[i] = gradient;
+    }
+    m[i] = m[i] * beta1 + one_minus_beta1 * gradient;
+    v[i] = v[i] * beta2 + one_minus_beta2 * gradient * gradient;
     p[i] -= step_size * m[i] / (std::sqrt(v[i]) * inverse_sqrt_correction2 + eps);
+    if constexpr (kTarget) target[i] += tau * (p[i] - target[i]);
   }
 }
+
+// Plain Adam (adam_step), on gradients it only reads.
+MARL_VECTOR_CLONES void adam_kernel(float* p, const float* g, float* m, float* v, std::size_t count, float beta1,
+                                    float beta2, float one_minus_beta1, float one_minus_beta2,
+                                    float inverse_sqrt_correction2, float eps, float step_size) {
+  adam_loop<false, false>(p, g, m, v, count, 1.0f, beta1, beta2, one_minus_beta1, one_minus_beta2,
+                          inverse_sqrt_correction2, eps, step_size, nullptr, 0.0f);
+}
+
+// Adam with clipping (scale != 1) and a target (non-null), each when asked.
+MARL_VECTOR_CLONES void adam_kernel(float* p, float* g, float* m, float* v, std::size_t count, float scale,
+                                    float beta1, float beta2, float one_minus_beta1, float one_minus_beta2,
+                                    float inverse_sqrt_correction2, float eps, float step_size, float* target,
+                                    float tau) {
+  const bool scaled = scale != 1.0f;
+  if (scaled && target != nullptr)
+    adam_loop<true, true>(p, g, m, v, count, scale, beta1, beta2, one_minus_beta1, one_minus_beta2,
+                          inverse_sqrt_correction2, eps, step_size, target, tau);
+  else if (scaled)
+    adam_loop<true, false>(p, g, m, v, count, scale, beta1, beta2, one_minus_beta1, one_minus_beta2,
+                           inverse_sqrt_correction2, eps, step_size, target, tau);
+  else if (target != nullptr)
+    adam_loop<false, true>(p, g, m, v, count, scale, beta1, beta2, one_minus_beta1, one_minus_beta2,
+                           inverse_sqrt_correction2, eps, step_size, target, tau);
+  else
+    adam_loop<false, false>(p, g, m, v, count, scale, beta1, beta2, one_minus_beta1, one_minus_beta2,
+                            inverse_sqrt_correction2, eps, step_size, target, tau);
+}
+
+// Adam's constants for step t (>= 1), as adam_kernel takes them.
+struct AdamConstants {
+  float beta1, beta2, one_minus_beta1, one_minus_beta2, inverse_sqrt_correction2, eps, step_size;
+
+  AdamConstants(const AdamHyperparameters& hyper, std::int64_t step) {
+    const double correction1 = 1.0 - std::pow(hyper.beta1, static_cast<double>(step));
+    const double correction2 = 1.0 - std::pow(hyper.beta2, static_cast<double>(step));
+    beta1 = static_cast<float>(hyper.beta1);
+    beta2 = static_cast<float>(hyper.beta2);
+    one_minus_beta1 = static_cast<float>(1.0 - hyper.beta1);
+    one_minus_beta2 = static_cast<float>(1.0 - hyper.beta2);
+    inverse_sqrt_correction2 = static_cast<float>(1.0 / std::sqrt(correction2));
+    eps = static_cast<float>(hyper.eps);
+    step_size = static_cast<float>(hyper.learning_rate / correction1);
+  }
+};
 
 // The sum of x[i]^2: sixteen float lanes (which the compiler vectorises without reordering a
 // sum) over blocks of 1,024 values, added up in double.
@@ -130,15 +186,6 @@ MARL_VECTOR_CLONES double sum_of_squares(const float* __restrict x, std::size_t 
   }
   for (; i < count; ++i) total += static_cast<double>(x[i]) * x[i];
   return total;
-}
-
-MARL_VECTOR_CLONES void scale_values(float* __restrict x, std::size_t count, float scale) {
-  for (std::size_t i = 0; i < count; ++i) x[i] *= scale;
-}
-
-MARL_VECTOR_CLONES void lerp_values(float* __restrict target, const float* __restrict online, std::size_t count,
-                                    float tau) {
-  for (std::size_t i = 0; i < count; ++i) target[i] += tau * (online[i] - target[i]);
 }
 
 }  // namespace
@@ -276,9 +323,9 @@ void NativeBatchedMlp::backward(const MlpTensors& parameters, const float* input
   }
 }
 
-void NativeBatchedMlp::finish_update(std::span<const float> scales, const MlpTensors& gradients,
-                                     std::span<const AdamSlot> adam, const AdamHyperparameters& hyper,
-                                     const MlpTensors* target, const MlpTensors& online, float tau) const {
+void NativeBatchedMlp::finish_update(std::span<const float> scales, std::span<const AdamSlot> adam,
+                                     const AdamHyperparameters& hyper, const MlpTensors* target,
+                                     const MlpTensors& online, float tau) const {
   if (!scales.empty() && scales.size() != static_cast<std::size_t>(members_))
     throw Error(fmt::format("NativeBatchedMlp: {} scales for {} members", scales.size(), members_));
   // Nothing may throw inside the parallel region: check what adam_step would refuse first.
@@ -286,24 +333,40 @@ void NativeBatchedMlp::finish_update(std::span<const float> scales, const MlpTen
     if (slot.step < 1 || slot.member_size < 0)
       throw Error(fmt::format("NativeBatchedMlp: an Adam slot with step {} and {} floats per member", slot.step,
                               slot.member_size));
+  // Which slots are this network's layers (they are clipped, and have a target), and where each
+  // one's target is. Slots of other parameters are stepped alone.
+  struct SlotTarget {
+    bool network = false;
+    float* target = nullptr;
+  };
+  std::vector<SlotTarget> slot_targets(adam.size());
+  for (std::size_t index = 0; index < adam.size(); ++index) {
+    for (int layer = 0; layer < num_layers(); ++layer) {
+      const std::size_t l = static_cast<std::size_t>(layer);
+      if (adam[index].values == online.weights[l])
+        slot_targets[index] = {true, target != nullptr ? target->weights[l] : nullptr};
+      else if (adam[index].values == online.biases[l])
+        slot_targets[index] = {true, target != nullptr ? target->biases[l] : nullptr};
+    }
+  }
+  const auto network_slots = std::count_if(slot_targets.begin(), slot_targets.end(),
+                                           [](const SlotTarget& slot) { return slot.network; });
+  if (target != nullptr && network_slots != 2 * num_layers())
+    throw Error(fmt::format("NativeBatchedMlp: {} of the network's {} tensors have an Adam slot; the target update "
+                            "needs them all", network_slots, 2 * num_layers()));
 #pragma omp parallel for schedule(static) if (members_ > 1)
   for (int member = 0; member < members_; ++member) {
-    for (int layer = 0; layer < num_layers() && !scales.empty(); ++layer) {
-      scale_values(gradients.weights[layer] + member * weight_size(layer), weight_size(layer), scales[member]);
-      scale_values(gradients.biases[layer] + member * bias_size(layer), bias_size(layer), scales[member]);
-    }
-    for (const AdamSlot& slot : adam) {
+    const FlushDenormals flush;  // as adam_step
+    for (std::size_t index = 0; index < adam.size(); ++index) {
+      const AdamSlot& slot = adam[index];
       const std::int64_t offset = member * slot.member_size;
-      const auto count = static_cast<std::size_t>(slot.member_size);
-      adam_step(std::span<float>(slot.values + offset, count), std::span<const float>(slot.gradients + offset, count),
-                std::span<float>(slot.first_moment + offset, count), std::span<float>(slot.second_moment + offset, count),
-                slot.step, hyper);
-    }
-    for (int layer = 0; layer < num_layers() && target != nullptr; ++layer) {
-      lerp_values(target->weights[layer] + member * weight_size(layer), online.weights[layer] + member * weight_size(layer),
-                  weight_size(layer), tau);
-      lerp_values(target->biases[layer] + member * bias_size(layer), online.biases[layer] + member * bias_size(layer),
-                  bias_size(layer), tau);
+      const float scale = slot_targets[index].network && !scales.empty() ? scales[member] : 1.0f;
+      float* slot_target = slot_targets[index].target != nullptr ? slot_targets[index].target + offset : nullptr;
+      const AdamConstants c(hyper, slot.step);
+      adam_kernel(slot.values + offset, slot.gradients + offset, slot.first_moment + offset,
+                  slot.second_moment + offset, static_cast<std::size_t>(slot.member_size), scale, c.beta1, c.beta2,
+                  c.one_minus_beta1, c.one_minus_beta2, c.inverse_sqrt_correction2, c.eps, c.step_size, slot_target,
+                  tau);
     }
   }
 }
@@ -314,13 +377,7 @@ void adam_step(std::span<float> parameters, std::span<const float> gradients, st
   if (gradients.size() != count || first_moment.size() != count || second_moment.size() != count)
     throw Error("adam_step: parameters, gradients and moments must have the same size");
   if (step < 1) throw Error(fmt::format("adam_step: step must be >= 1, got {}", step));
-  const double correction1 = 1.0 - std::pow(hyper.beta1, static_cast<double>(step));
-  const double correction2 = 1.0 - std::pow(hyper.beta2, static_cast<double>(step));
-  const float beta1 = static_cast<float>(hyper.beta1), beta2 = static_cast<float>(hyper.beta2);
-  const float one_minus_beta1 = static_cast<float>(1.0 - hyper.beta1), one_minus_beta2 = static_cast<float>(1.0 - hyper.beta2);
-  const float inverse_sqrt_correction2 = static_cast<float>(1.0 / std::sqrt(correction2));
-  const float eps = static_cast<float>(hyper.eps);
-  const float step_size = static_cast<float>(hyper.learning_rate / correction1);
+  const AdamConstants c(hyper, step);
   // Denormal moments (a gradient that stayed near zero for thousands of steps) cost a hundred
   // times a normal value's arithmetic; they are flushed to zero while the step runs. What that
   // changes is below 1.2e-38 and vanishes against eps in the step.
@@ -332,8 +389,8 @@ void adam_step(std::span<float> parameters, std::span<const float> gradients, st
     const FlushDenormals flush;  // per thread: the control register is
     const std::size_t begin = static_cast<std::size_t>(chunk) * kChunk, size = std::min(kChunk, count - begin);
     adam_kernel(parameters.data() + begin, gradients.data() + begin, first_moment.data() + begin,
-                second_moment.data() + begin, size, beta1, beta2, one_minus_beta1, one_minus_beta2,
-                inverse_sqrt_correction2, eps, step_size);
+                second_moment.data() + begin, size, c.beta1, c.beta2, c.one_minus_beta1, c.one_minus_beta2,
+                c.inverse_sqrt_correction2, c.eps, c.step_size);
   }
 }
 

@@ -57,7 +57,7 @@ struct AdamHyperparameters {
 // and moments, and the step this update takes (made by nn::native_adam_slots, torch_modules.h).
 struct AdamSlot {
   float* values = nullptr;
-  const float* gradients = nullptr;
+  float* gradients = nullptr;  // scaled in place by finish_update's clipping
   float* first_moment = nullptr;
   float* second_moment = nullptr;
   std::int64_t size = 0;         // floats in all
@@ -93,12 +93,13 @@ class NativeBatchedMlp {
                 std::span<const float> grad_output, const MlpTensors& gradients,
                 std::span<double> member_norms = {}) const;
 
-  // The rest of an update, member by member in one parallel region: member m's gradients times
-  // scales[m] (per-network clipping; empty: none), the Adam step of member m's part of every
-  // slot, and, with a target, target <- target + tau * (online - target) for member m.
-  void finish_update(std::span<const float> scales, const MlpTensors& gradients, std::span<const AdamSlot> adam,
-                     const AdamHyperparameters& hyper, const MlpTensors* target, const MlpTensors& online,
-                     float tau) const;
+  // The rest of an update, member by member in one parallel region, one pass over each of
+  // member m's slots: the Adam step on its gradients times scales[m] (per-network clipping;
+  // empty: none) and, with a target, target <- target + tau * (online - target). `online` names
+  // the slots that are this network's layers: only those are clipped and have a target (with a
+  // target, every layer needs its slots). The gradients in memory are left unscaled.
+  void finish_update(std::span<const float> scales, std::span<const AdamSlot> adam, const AdamHyperparameters& hyper,
+                     const MlpTensors* target, const MlpTensors& online, float tau) const;
 
   // Floats in one member's layer-l weights (in * out) and biases (out).
   std::int64_t weight_size(int layer) const;

@@ -74,8 +74,11 @@ ReplayStorage::ReplayStorage(std::size_t capacity, int num_agents, int obs_dim, 
   truncated_.resize(capacity);
 }
 
-ReplayStorage::ReplayStorage(std::size_t capacity, const EnvSpec& spec)
-    : ReplayStorage(capacity, spec.num_agents, spec.obs_dim, spec.num_actions, spec.state_dim) {}
+ReplayStorage::ReplayStorage(std::size_t capacity, const EnvSpec& spec, GlobalState state)
+    : ReplayStorage(capacity, spec.num_agents, spec.obs_dim, spec.num_actions,
+                    state == GlobalState::kKept ? spec.state_dim : 0) {
+  drops_state_ = state == GlobalState::kDropped;
+}
 
 std::size_t ReplayStorage::add(const TransitionView& t) {
   const std::size_t agents = static_cast<std::size_t>(num_agents_);
@@ -86,8 +89,10 @@ std::size_t ReplayStorage::add(const TransitionView& t) {
   check_span_size(t.next_observations, obs_width, "next_observations");
   check_span_size(t.masks, mask_width, "masks");
   check_span_size(t.next_masks, mask_width, "next_masks");
-  check_span_size(t.state, state_width, "state");
-  check_span_size(t.next_state, state_width, "next_state");
+  if (!drops_state_) {
+    check_span_size(t.state, state_width, "state");
+    check_span_size(t.next_state, state_width, "next_state");
+  }
   check_span_size(t.actions, agents, "actions");
   check_span_size(t.rewards, agents, "rewards");
   for (std::size_t a = 0; a < agents; ++a)
@@ -100,8 +105,10 @@ std::size_t ReplayStorage::add(const TransitionView& t) {
   copy_into(next_observations_, slot, t.next_observations);
   copy_into(masks_, slot, t.masks);
   copy_into(next_masks_, slot, t.next_masks);
-  copy_into(state_, slot, t.state);
-  copy_into(next_state_, slot, t.next_state);
+  if (!drops_state_) {
+    copy_into(state_, slot, t.state);
+    copy_into(next_state_, slot, t.next_state);
+  }
   copy_into(actions_, slot, std::span<const std::int32_t>(t.actions.data(), t.actions.size()));
   copy_into(rewards_, slot, t.rewards);
   terminated_[slot] = t.terminated ? 1 : 0;
@@ -307,6 +314,10 @@ void ReplayStorage::save(BinaryWriter& writer) const {
   const std::size_t obs = size_ * agents * static_cast<std::size_t>(obs_dim_);
   const std::size_t masks = size_ * agents * static_cast<std::size_t>(num_actions_);
   const std::size_t state = size_ * static_cast<std::size_t>(state_dim_);
+  constexpr std::size_t kArrays = 10, kLengthBytes = sizeof(std::uint64_t);
+  writer.reserve_more(kArrays * kLengthBytes +
+                      sizeof(float) * (2 * obs + 2 * state + size_ * agents) + 2 * masks +
+                      sizeof(std::int32_t) * size_ * agents + 2 * size_ * sizeof(std::uint8_t));
   write_prefix(writer, observations_, obs);
   write_prefix(writer, masks_, masks);
   write_prefix(writer, state_, state);
@@ -330,7 +341,11 @@ void ReplayStorage::load(BinaryReader& reader) {
   expect_equal(static_cast<std::uint64_t>(reader.read<std::int32_t>()), static_cast<std::uint64_t>(num_agents_), "num_agents");
   expect_equal(static_cast<std::uint64_t>(reader.read<std::int32_t>()), static_cast<std::uint64_t>(obs_dim_), "obs_dim");
   expect_equal(static_cast<std::uint64_t>(reader.read<std::int32_t>()), static_cast<std::uint64_t>(num_actions_), "num_actions");
-  expect_equal(static_cast<std::uint64_t>(reader.read<std::int32_t>()), static_cast<std::uint64_t>(state_dim_), "state_dim");
+  // A storage that drops the state also reads a checkpoint that kept it (written before its
+  // learner dropped it), skipping the state.
+  const auto saved_state_dim = static_cast<std::uint64_t>(reader.read<std::int32_t>());
+  if (!(drops_state_ && saved_state_dim > 0))
+    expect_equal(saved_state_dim, static_cast<std::uint64_t>(state_dim_), "state_dim");
   const auto size = reader.read<std::uint64_t>();
   const auto next_slot = reader.read<std::uint64_t>();
   const auto total_added = reader.read<std::uint64_t>();
@@ -342,17 +357,22 @@ void ReplayStorage::load(BinaryReader& reader) {
   const std::size_t obs = size * agents * static_cast<std::size_t>(obs_dim_);
   const std::size_t masks = size * agents * static_cast<std::size_t>(num_actions_);
   const std::size_t state = size * static_cast<std::size_t>(state_dim_);
+  const std::size_t saved_state = size * saved_state_dim;
+  const auto read_state = [&](std::vector<float>& field, std::string_view name) {
+    if (saved_state == state) read_prefix(reader, field, state, name);
+    else (void)reader.read_vector<float>(saved_state, name);  // kept there, dropped here
+  };
   // The arrays are read in place (no second full copy); a load that fails part-way leaves the
   // storage empty rather than half-valid.
   clear();
   read_prefix(reader, observations_, obs, "replay observations");
   read_prefix(reader, masks_, masks, "replay masks");
-  read_prefix(reader, state_, state, "replay state");
+  read_state(state_, "replay state");
   read_prefix(reader, actions_, size * agents, "replay actions");
   read_prefix(reader, rewards_, size * agents, "replay rewards");
   read_prefix(reader, next_observations_, obs, "replay next_observations");
   read_prefix(reader, next_masks_, masks, "replay next_masks");
-  read_prefix(reader, next_state_, state, "replay next_state");
+  read_state(next_state_, "replay next_state");
   read_prefix(reader, terminated_, size, "replay terminated");
   read_prefix(reader, truncated_, size, "replay truncated");
   size_ = size;

@@ -63,11 +63,17 @@ struct ReplayBatch {
   BatchLayout layout = BatchLayout::kTransitionMajor;
 };
 
+// Whether a storage keeps the transitions' global state. A learner that never reads it (DQN,
+// VDN) drops it: uavbs's state is as wide as all observations together, so keeping it would
+// double the replay's memory, the copies of every add and the size of every checkpoint.
+enum class GlobalState { kKept, kDropped };
+
 class ReplayStorage {
  public:
   ReplayStorage(std::size_t capacity, int num_agents, int obs_dim, int num_actions, int state_dim);
-  // Dimensions taken from an environment's spec.
-  ReplayStorage(std::size_t capacity, const EnvSpec& spec);
+  // Dimensions taken from an environment's spec. With GlobalState::kDropped, state_dim() is 0,
+  // add() ignores the transitions' state, and load() also reads checkpoints that kept it.
+  ReplayStorage(std::size_t capacity, const EnvSpec& spec, GlobalState state = GlobalState::kKept);
 
   // Copies one joint transition into the next slot (overwriting the oldest once full) and
   // returns that slot. Throws marl::Error when a span's length does not match the dimensions
@@ -126,6 +132,7 @@ class ReplayStorage {
                                const GatherIndices& indices, std::span<Out> out, const char* name) const;
 
   std::size_t capacity_;
+  bool drops_state_ = false;
   int num_agents_;
   int obs_dim_;
   int num_actions_;

@@ -27,6 +27,7 @@ find_package(nlohmann_json REQUIRED)
 find_package(fmt REQUIRED)
 find_package(Threads REQUIRED)
 find_package(tomlplusplus REQUIRED)
+find_package(ZLIB REQUIRED)
 
 # Every sanitizer finding aborts, so that libFuzzer records it as a crash.
 set(MARL_FUZZ_FLAGS -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
@@ -76,7 +77,7 @@ target_include_directories(marl_fuzz_sources PUBLIC ${MARL_ROOT})
 target_compile_definitions(marl_fuzz_sources PUBLIC MARL_SOURCE_DIR="${MARL_ROOT}")
 target_compile_options(marl_fuzz_sources PUBLIC ${MARL_FUZZ_FLAGS} -fsanitize=fuzzer-no-link)
 target_link_libraries(marl_fuzz_sources PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json fmt::fmt
-  tomlplusplus::tomlplusplus Threads::Threads)
+  tomlplusplus::tomlplusplus Threads::Threads ZLIB::ZLIB)
 # The same options as the main build's uavbs physics (scenarios/uavbs/CMakeLists.txt).
 set_source_files_properties(${MARL_ROOT}/scenarios/uavbs/geometry.cc ${MARL_ROOT}/scenarios/uavbs/path_loss.cc
   PROPERTIES COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math;-ffp-contract=off")

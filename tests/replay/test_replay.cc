@@ -597,6 +597,48 @@ TEST(ReplayBuffer, LoadRefusesTruncatedArchives) {
   }
 }
 
+// A learner that never reads the global state (DQN, VDN) drops it: nothing of it is stored,
+// gathered or saved, every other field is, and a checkpoint that kept it still loads.
+TEST(ReplayStorage, ADroppedStateIsNeitherStoredNorSavedAndACheckpointThatKeptItLoads) {
+  EnvSpec spec;
+  spec.num_agents = kAgents;
+  spec.obs_dim = kObs;
+  spec.num_actions = kActions;
+  spec.state_dim = kState;
+  ReplayStorage kept(4, spec), dropped(4, spec, GlobalState::kDropped);
+  EXPECT_EQ(kept.state_dim(), kState);
+  EXPECT_EQ(dropped.state_dim(), 0);
+  for (int id = 0; id < 3; ++id) {
+    kept.add(OwnedTransition(id).view());
+    dropped.add(OwnedTransition(id).view());  // the transition's state is there, and ignored
+  }
+  const std::vector<std::size_t> slots = {2, 0};
+  ReplayBatch from_kept, from_dropped;
+  kept.gather(slots, BatchLayout::kAgentMajor, from_kept);
+  dropped.gather(slots, BatchLayout::kAgentMajor, from_dropped);
+  EXPECT_TRUE(from_dropped.state.empty());
+  EXPECT_TRUE(from_dropped.next_state.empty());
+  EXPECT_EQ(from_kept.state.size(), slots.size() * kState);
+  EXPECT_EQ(from_dropped.observations, from_kept.observations);
+  EXPECT_EQ(from_dropped.next_observations, from_kept.next_observations);
+  EXPECT_EQ(from_dropped.masks, from_kept.masks);
+  EXPECT_EQ(from_dropped.actions, from_kept.actions);
+  EXPECT_EQ(from_dropped.rewards, from_kept.rewards);
+  // The dropped state's checkpoint is smaller by exactly the two state arrays.
+  const std::vector<std::uint8_t> kept_bytes = saved(UniformReplayBuffer(ReplayStorage(kept)));
+  const std::vector<std::uint8_t> dropped_bytes = saved(UniformReplayBuffer(ReplayStorage(dropped)));
+  EXPECT_EQ(kept_bytes.size() - dropped_bytes.size(), 2 * 3 * kState * sizeof(float));
+  // A storage that drops the state reads the kept one's checkpoint (skipping the state) and then
+  // saves what it would have saved itself; one that keeps it refuses a checkpoint without it.
+  UniformReplayBuffer reader_of_kept(ReplayStorage(4, spec, GlobalState::kDropped));
+  BinaryReader reader(kept_bytes, "kept");
+  reader_of_kept.load(reader);
+  EXPECT_EQ(saved(reader_of_kept), dropped_bytes);
+  UniformReplayBuffer keeper(ReplayStorage(4, spec));
+  BinaryReader dropped_reader(dropped_bytes, "dropped");
+  EXPECT_THROW(keeper.load(dropped_reader), Error);
+}
+
 TEST(ReplayBuffer, LoadRefusesMismatchedDimensions) {
   UniformReplayBuffer original(make_storage(4));
   original.add(OwnedTransition(0).view());

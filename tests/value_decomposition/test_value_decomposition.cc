@@ -141,8 +141,11 @@ void expect_update_loss_by_hand(MixerKind mixer, const std::string& team_reward)
   torch::NoGradGuard no_grad;
   const torch::Tensor obs = field([](const TransitionView& t) { return t.observations; }, D, true);
   const torch::Tensor next_obs = field([](const TransitionView& t) { return t.next_observations; }, D, true);
-  const torch::Tensor states = field([](const TransitionView& t) { return t.state; }, S, false)[0];
-  const torch::Tensor next_states = field([](const TransitionView& t) { return t.next_state; }, S, false)[0];
+  // Only QMIX's replay keeps the state (VDN's sum never reads it).
+  ASSERT_EQ(storage.state_dim(), mixer == MixerKind::Qmix ? S : 0);
+  const int stored_state = storage.state_dim();
+  const torch::Tensor states = field([](const TransitionView& t) { return t.state; }, stored_state, false)[0];
+  const torch::Tensor next_states = field([](const TransitionView& t) { return t.next_state; }, stored_state, false)[0];
   const torch::Tensor q = twin.agent_q_values(obs);                          // [M, stored, A]
   const torch::Tensor online_next = twin.agent_q_values(next_obs);           // [M, stored, A]
   const torch::Tensor target_next = twin.agent_q_values(next_obs, true);     // [M, stored, A]
@@ -276,6 +279,105 @@ TEST(ValueDecomposition, EachAlgorithmDeclaresItsOwnParameters) {
   config::apply_overrides(table, {"team_reward=\"total\""});
   EXPECT_THAT(marl::testing::error_of([&] { config::validate_section("algo", qmix_schema(), table); }),
               HasSubstr("\"sum\""));
+  // VDN has the native backend; QMIX's mixer runs on libtorch only, so the key is not QMIX's.
+  EXPECT_TRUE(vdn.count("network.backend"));
+  EXPECT_FALSE(qmix.count("network.backend"));
+  EXPECT_THAT(marl::testing::error_of([&] { config_of(MixerKind::Vdn, {"network.backend=\"native\"", "device=\"auto\""}); }),
+              HasSubstr("device = \"cpu\""));
+}
+
+// The online network's parameters of either VDN learner.
+std::vector<torch::Tensor> online_parameters(Learner& learner) {
+  if (auto* l = dynamic_cast<ValueDecompositionLearner<UniformSampler>*>(&learner)) return l->online()->parameters();
+  if (auto* l = dynamic_cast<ValueDecompositionLearner<PrioritizedSampler>*>(&learner)) return l->online()->parameters();
+  throw Error("not a ValueDecompositionLearner");
+}
+
+// VDN's network.backend = "native" computes what the torch backend computes: over a few updates
+// of both target rules and samplers, both losses, parameter sharing, clipping and hard target
+// updates, the same statistics, gradients and parameters (to float rounding), the same greedy
+// actions, and each backend's checkpoint loads into the other.
+TEST(Vdn, NativeBackendUpdatesAndActsAsTheTorchBackend) {
+  const int M = 3, D = 5, A = 4, S = 6;
+  const EnvSpec spec = learner_test_spec(M, D, A, S);
+  const std::vector<std::vector<std::string>> variants = {
+      {"target=\"double\"", "replay.kind=\"prioritized\""},
+      {"target=\"dqn\"", "replay.kind=\"uniform\"", "team_reward=\"mean\""},
+      {"target=\"double\"", "replay.kind=\"uniform\"", "loss=\"huber\"", "huber_delta=0.5"},
+      {"target=\"dqn\"", "replay.kind=\"prioritized\"", "grad_clip_norm=0.05"},
+      {"target=\"double\"", "replay.kind=\"prioritized\"", "network.share_parameters=true",
+       "network.activation=\"tanh\"", "target_update=\"hard\"", "hard_update_every=2"},
+  };
+  for (const auto& variant : variants) {
+    std::vector<std::string> sets{"network.hidden=[16,8]", "replay.capacity=64", "replay.warmup=8", "batch_size=8",
+                                  "learning_rate=0.01"};
+    sets.insert(sets.end(), variant.begin(), variant.end());
+    SCOPED_TRACE(::testing::PrintToString(variant));
+    std::vector<std::string> native_sets = sets;
+    native_sets.push_back("network.backend=\"native\"");
+    const auto make = [&](const std::vector<std::string>& with, std::uint64_t seed) {
+      return make_value_decomposition_learner(spec, config_of(MixerKind::Vdn, with), learner_context(seed));
+    };
+    auto torch_learner = make(sets, 7), native_learner = make(native_sets, 7);
+    for (Learner* learner : {torch_learner.get(), native_learner.get()}) {
+      Rng data(12);
+      for (int t = 0; t < 40; ++t) {
+        std::vector<float> observations(M * D), next_observations(M * D), rewards(M), state(S), next_state(S);
+        for (auto* field : {&observations, &next_observations, &rewards, &state, &next_state})
+          for (auto& x : *field) x = static_cast<float>(data.uniform(-1.0, 1.0));
+        std::vector<std::uint8_t> masks(M * A, 1), next_masks(M * A, 1);
+        next_masks[t % (M * A)] = 0;
+        if (t % 7 == 3) std::fill(next_masks.begin(), next_masks.begin() + A, 0);  // agent 0: none legal
+        std::vector<int> actions(M);
+        for (auto& a : actions) a = static_cast<int>(data.uniform_int(A));
+        learner->observe({observations, masks, state, actions, rewards, next_observations, next_masks, next_state,
+                          t % 5 == 4, false});
+      }
+    }
+    for (int update = 0; update < 4; ++update) {
+      const Stats a = torch_learner->update();
+      const Stats b = native_learner->update();
+      for (const char* key : {"loss", "q_total_mean", "q_mean", "td_abs_mean", "grad_norm"})
+        EXPECT_NEAR(a.at(key), b.at(key), 1e-4 * std::max(1.0, std::abs(a.at(key)))) << key << " at update " << update;
+    }
+    const std::vector<torch::Tensor> torch_parameters = online_parameters(*torch_learner);
+    const std::vector<torch::Tensor> native_parameters = online_parameters(*native_learner);
+    ASSERT_EQ(torch_parameters.size(), native_parameters.size());
+    for (std::size_t i = 0; i < torch_parameters.size(); ++i) {
+      EXPECT_TRUE(torch::allclose(torch_parameters[i], native_parameters[i], 1e-4, 1e-5)) << "parameter " << i;
+      EXPECT_TRUE(torch::allclose(torch_parameters[i].grad(), native_parameters[i].grad(), 1e-3, 1e-5))
+          << "gradient of parameter " << i;
+    }
+    BinaryWriter torch_bytes, native_bytes;
+    torch_learner->save(torch_bytes);
+    native_learner->save(native_bytes);
+    auto native_from_torch = make(native_sets, 1), torch_from_native = make(sets, 1);
+    BinaryReader torch_in(torch_bytes.bytes(), "torch"), native_in(native_bytes.bytes(), "native");
+    native_from_torch->load(torch_in);
+    torch_from_native->load(native_in);
+    Rng rng(3);
+    for (int probe = 0; probe < 20; ++probe) {
+      std::vector<float> observations(M * D);
+      for (auto& x : observations) x = static_cast<float>(rng.uniform(-1.0, 1.0));
+      std::vector<std::uint8_t> masks(M * A, 1);
+      masks[probe % masks.size()] = 0;
+      const std::vector<float> rewards(M, 0.0f);
+      StepView view;
+      view.observations = observations;
+      view.action_masks = masks;
+      view.rewards = rewards;
+      std::vector<int> from_torch(M), from_native(M), loaded(M);
+      torch_learner->act(view, ActMode::Greedy, rng, from_torch);
+      native_learner->act(view, ActMode::Greedy, rng, from_native);
+      native_from_torch->act(view, ActMode::Greedy, rng, loaded);
+      EXPECT_EQ(from_torch, from_native) << "probe " << probe;
+      EXPECT_EQ(from_torch, loaded) << "probe " << probe;
+    }
+    const Stats continued_torch = torch_learner->update();
+    const Stats continued_native = native_from_torch->update();
+    EXPECT_NEAR(continued_torch.at("loss"), continued_native.at("loss"), 1e-4 * std::max(1.0, continued_torch.at("loss")));
+    EXPECT_TRUE(std::isfinite(torch_from_native->update().at("loss")));
+  }
 }
 
 }  // namespace
