@@ -408,6 +408,8 @@ const CommandRegistrar sweep_command({"sweep", "run a grid of runs from a sweep 
       }
       SweepOptions options;
       options.jobs = o->jobs;
+      // SIGTERM or SIGINT stops the sweep resumably, on every rank under mpirun too.
+      install_stop_handlers();
       if (ranks > 1) {
 #ifdef MARL_HAVE_MPI
         return run_sweep_across_ranks(o->file, options, finish_sweep);
@@ -421,7 +423,6 @@ const CommandRegistrar sweep_command({"sweep", "run a grid of runs from a sweep 
             ranks));
 #endif
       }
-      install_stop_handlers();
       const Sweep sweep = load_sweep(o->file);
       return finish_sweep(sweep, run_sweep(sweep, options));
     };

@@ -3,7 +3,9 @@
 // Messages (all on MPI_COMM_WORLD, between rank 0 and one other rank):
 //   Request  rank -> 0   no payload: one of its slots is free
 //   Assign   0 -> rank   2 ints: {run index, resume}, or {-1, 0} when no run is left
-//   Result   rank -> 0   text "<run> <exit code> <finished>\n<error line>"
+//   Result   rank -> 0   text "<run> <exit code> <finished> <interrupted>\n<error line>"
+//   Stop     rank -> 0   1 int: the signal that asked this rank to stop (SIGTERM, SIGINT); it
+//                        asks for nothing more, and rank 0 hands out no run after it
 //   Release  0 -> rank   1 int: the exit status, once every rank's runs have ended
 // MPI preserves the order of messages between two ranks, so rank 0 knows a rank is done once
 // it was told that no run is left and every run it was given has reported back.
@@ -31,13 +33,14 @@
 #include "framework/core/error.h"
 #include "framework/core/folder_lock.h"
 #include "framework/core/io.h"
+#include "framework/core/stop_signal.h"
 
 namespace marl {
 namespace fs = std::filesystem;
 
 namespace {
 
-enum Tag : int { kRequest = 1, kAssign = 2, kResult = 3, kRelease = 4 };
+enum Tag : int { kRequest = 1, kAssign = 2, kResult = 3, kRelease = 4, kStop = 5 };
 constexpr int kRoot = 0;
 
 // Every MPI call below aborts the job when it fails (MPI_ERRORS_ARE_FATAL, the default
@@ -147,16 +150,18 @@ int cores_for_this_rank(int rank) {
 }
 
 std::string encode_result(const SweepTaskResult& result) {
-  return fmt::format("{} {} {}\n{}", result.run, result.exit_code, result.finished ? 1 : 0, result.error);
+  return fmt::format("{} {} {} {}\n{}", result.run, result.exit_code, result.finished ? 1 : 0,
+                     result.interrupted ? 1 : 0, result.error);
 }
 
 SweepTaskResult decode_result(const std::string& text, const Sweep& sweep, int from) {
   std::istringstream in(text);
   SweepTaskResult result;
-  int finished = 0;
-  if (!(in >> result.run >> result.exit_code >> finished) || result.run >= sweep.runs.size())
+  int finished = 0, interrupted = 0;
+  if (!(in >> result.run >> result.exit_code >> finished >> interrupted) || result.run >= sweep.runs.size())
     throw Error(fmt::format("sweep: malformed result from rank {}: '{}'", from, text.substr(0, 80)));
   result.finished = finished != 0;
+  result.interrupted = interrupted != 0;
   in.ignore(1);
   std::getline(in, result.error, '\0');
   return result;
@@ -176,7 +181,9 @@ void announce(const Sweep& sweep, const SweepTask& task, int rank) {
 }
 
 // Rank 0: hands out the plan's tasks to itself and to the ranks that ask, until every task has
-// ended; returns the outcome.
+// ended; returns the outcome. After a stop request (rank 0's own signal, or a rank's Stop) it
+// hands out nothing more: the runs not started stay pending, the running ones stop resumably
+// where the signal reached them, and the same sweep command continues them all.
 SweepOutcome coordinate(const Sweep& sweep, const SweepPlan& plan, SweepRunPool& pool, int ranks) {
   SweepOutcome outcome;
   outcome.skipped = plan.skipped;
@@ -190,7 +197,15 @@ SweepOutcome coordinate(const Sweep& sweep, const SweepPlan& plan, SweepRunPool&
   };
   std::vector<RankState> state(static_cast<std::size_t>(ranks));
   int ranks_working = ranks - 1;
+  const auto stop = [&](int signal_number, int where) {
+    if (outcome.stop_signal != 0) return;
+    outcome.stop_signal = signal_number;
+    std::fprintf(stderr, "sweep %s: rank %d was asked to stop (%s): %zu run(s) not started stay pending\n",
+                 sweep.name.c_str(), where, stop_signal_name(signal_number), queue.size());
+    queue.clear();
+  };
   while (!(queue.empty() && pool.idle() && ranks_working == 0)) {
+    if (const int signal_number = stop_requested(); signal_number != 0) stop(signal_number, kRoot);
     bool progressed = false;
     while (auto result = pool.wait(/*block=*/false)) {
       note_task_result(outcome, sweep, *result, kRoot);
@@ -232,6 +247,11 @@ SweepOutcome coordinate(const Sweep& sweep, const SweepPlan& plan, SweepRunPool&
                          fs::absolute(sweep.runs[result.run].run_dir).string();
         }
         note_task_result(outcome, sweep, result, from);
+      } else if (status.MPI_TAG == kStop) {
+        int signal_number = 0;
+        MPI_Recv(&signal_number, 1, MPI_INT, from, kStop, MPI_COMM_WORLD, MPI_STATUS_IGNORE);
+        rank.told_no_more = true;  // it asks for nothing more
+        stop(signal_number, from);
       } else {
         throw Error(fmt::format("sweep: unexpected message (tag {}) from rank {}", status.MPI_TAG, from));
       }
@@ -246,9 +266,15 @@ SweepOutcome coordinate(const Sweep& sweep, const SweepPlan& plan, SweepRunPool&
 }
 
 // Every other rank: asks for a run whenever a slot is free, trains it, reports how it ended.
+// Once asked to stop (the pool forwards the signal to the runs), it tells rank 0 and asks for
+// nothing more.
 void work(const Sweep& sweep, SweepRunPool& pool) {
   bool no_more = false;
   while (true) {
+    if (const int signal_number = stop_requested(); signal_number != 0 && !no_more) {
+      MPI_Send(&signal_number, 1, MPI_INT, kRoot, kStop, MPI_COMM_WORLD);
+      no_more = true;
+    }
     while (!no_more && !pool.full()) {
       MPI_Send(nullptr, 0, MPI_INT, kRoot, kRequest, MPI_COMM_WORLD);
       int reply[2] = {-1, 0};

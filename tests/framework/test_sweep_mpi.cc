@@ -1,6 +1,6 @@
 // Sweeps across MPI ranks: `mpirun -np 2 marl sweep` gives what the local pool gives, with
 // both ranks training; a run that fails on a rank is reported by rank 0; a killed rank loses no
-// finished run. Skipped only when mpirun is not installed (scripts/install_deps.sh installs it).
+// finished run; a SIGTERM to every rank stops the sweep resumably. Skipped only when mpirun is not installed (scripts/install_deps.sh installs it).
 //
 // mpirun runs here with: OMPI_ALLOW_RUN_AS_ROOT=1 and OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 (CI and
 // containers run as root), --oversubscribe (a 1-core machine has fewer slots than 2 ranks),
@@ -411,6 +411,64 @@ TEST(SweepMpi, AKilledRankLosesNoFinishedRun) {
   for (const auto& run : sweep.runs) EXPECT_EQ(run_status(run.run_dir), RunStatus::Finished) << run.name;
   for (const auto& [name, train] : finished_train)
     EXPECT_EQ(read_text_file(out / "mpi" / "runs" / name / "train.csv"), train) << name;
+}
+
+// SIGTERM to every rank (what a scheduler such as Slurm sends when a job's time is up): each
+// rank forwards it to the run it trains, which checkpoints and stops; rank 0 hands out nothing
+// more, so the runs not started stay untouched; the job exits with 143 and says the same command
+// continues; and that command then finishes every run, the two stopped ones resumed.
+TEST(SweepMpi, ASigtermToEveryRankStopsTheSweepResumably) {
+  const auto mpirun = find_mpirun();
+  if (!mpirun) GTEST_SKIP() << "mpirun is not installed (scripts/install_deps.sh installs openmpi-bin)";
+  if (!sweep_mpi_available()) GTEST_SKIP() << "marl is built without MPI support (the previous test checks its refusal)";
+  TempDir dir;
+  const fs::path out = dir.path() / "out";
+  // The random learner, six runs of 20,000 one-step episodes with a checkpoint every 1,000.
+  const auto file = dir.write(
+      "s.toml", "[sweep]\nname = \"mpi\"\nout_dir = \"" + out.string() + "\"\nconfigs = [\"" +
+                    fs::absolute("configs/matrix_game/climbing.toml").string() + "\", \"" +
+                    fs::absolute("configs/matrix_game/penalty.toml").string() +
+                    "\"]\nset = [\"trainer.episodes=20000\", \"trainer.eval_every=10000\", \"trainer.eval_episodes=3\", "
+                    "\"trainer.checkpoint_every=1000\"]\n[grid]\n\"run.seed\" = [1, 2, 3]\n");
+  const Sweep sweep = load_sweep(file.string());
+  ASSERT_EQ(sweep.runs.size(), 6u);
+  const pid_t launcher = spawn(mpirun_command(*mpirun, file, 2), dir.path() / "out.txt");
+  // Once two runs (one per rank) have a checkpoint, signal both ranks (mpirun's children).
+  const auto checkpointed = [](const SweepRun& run) {
+    return fs::is_directory(run.run_dir / "checkpoints") && !fs::is_empty(run.run_dir / "checkpoints");
+  };
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(90);
+  int running = 0;
+  while (std::chrono::steady_clock::now() < deadline && running < 2) {
+    running = 0;
+    for (const auto& run : sweep.runs) running += checkpointed(run) && run_status(run.run_dir) != RunStatus::Finished;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ASSERT_EQ(running, 2) << read_text_file(dir.path() / "out.txt");
+  const std::vector<pid_t> ranks = children_of(launcher);
+  ASSERT_EQ(ranks.size(), 2u) << read_text_file(dir.path() / "out.txt");
+  for (const pid_t rank : ranks) ::kill(rank, SIGTERM);
+  EXPECT_EQ(exit_code_of(launcher), 128 + SIGTERM) << read_text_file(dir.path() / "out.txt");
+  const std::string output = read_text_file(dir.path() / "out.txt");
+  EXPECT_THAT(output, HasSubstr("stopped by SIGTERM; 2 run(s) stopped with a checkpoint; the same marl sweep command "
+                                "continues them"));
+  EXPECT_THAT(output, HasSubstr("was asked to stop (SIGTERM): 4 run(s) not started stay pending")) << output;
+  int stopped = 0, untouched = 0;
+  for (const auto& run : sweep.runs) {
+    if (!fs::exists(run.run_dir / "config.toml")) {
+      ++untouched;
+      continue;
+    }
+    EXPECT_EQ(run_status(run.run_dir), RunStatus::Started) << run.name;
+    ++stopped;
+  }
+  EXPECT_EQ(stopped, 2) << output;
+  EXPECT_EQ(untouched, 4) << "a run was started after the signal:\n" << output;
+  const Finished rerun = run(mpirun_command(*mpirun, file, 2), dir.path() / "rerun.txt");
+  EXPECT_EQ(rerun.exit_code, 0) << rerun.output;
+  EXPECT_THAT(rerun.output, HasSubstr("6 run(s) trained, 0 already finished, 0 failed"));
+  EXPECT_THAT(rerun.output, HasSubstr("resuming"));
+  for (const auto& run : sweep.runs) EXPECT_EQ(run_status(run.run_dir), RunStatus::Finished) << run.name;
 }
 
 }  // namespace
