@@ -49,21 +49,24 @@ def find(entries, prefix, threads):
 def update_table(results):
     entries = medians(load(results / "dqn_update.json"))
     rows = [
-        ("cpu preset: [128, 128], batch 64, PER", "BM_DqnUpdateCpuPreset2x128Batch64Prioritized"),
-        ("[256, 256], batch 256, PER", "BM_DqnUpdateCpu2x256Prioritized"),
-        ("paper: [1024] x 4, batch 256, PER", "BM_DqnUpdatePaper4x1024Prioritized"),
+        ("cpu preset: [128, 128], batch 64, PER", "BM_DqnUpdateCpuPreset2x128Batch64Prioritized",
+         "BM_NativePassesCpuPreset2x128Batch64"),
+        ("[256, 256], batch 256, PER", "BM_DqnUpdateCpu2x256Prioritized", "BM_NativePassesCpu2x256"),
+        ("paper: [1024] x 4, batch 256, PER", "BM_DqnUpdatePaper4x1024Prioritized", "BM_NativePassesPaper4x1024"),
     ]
     lines = ["| 4-agent Double DQN update | threads | torch backend | native backend | native speed-up | "
-             "native GFLOP/s | matmul limit GFLOP/s | limit / native |",
-             "|---|---|---|---|---|---|---|---|"]
-    for label, prefix in rows:
+             "native GFLOP/s | matmul limit GFLOP/s | limit / native | native passes alone | update / passes |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for label, prefix, passes_name in rows:
         for threads in (1, 2):
             torch_entry, native_entry = find(entries, prefix, threads), find(entries, prefix + "Native", threads)
             limit = find(entries, "BM_TorchMatmul1024", threads)["GFLOP/s"]
             torch_ms, native_ms = milliseconds(torch_entry), milliseconds(native_entry)
+            passes_ms = milliseconds(find(entries, passes_name, threads))
             gflops = native_entry["GFLOP/s"]
             lines.append(f"| {label} | {threads} | {torch_ms:.2f} ms | {native_ms:.2f} ms | {torch_ms / native_ms:.2f}x | "
-                         f"{gflops:.0f} | {limit:.0f} | {limit / gflops:.2f}x |")
+                         f"{gflops:.0f} | {limit:.0f} | {limit / gflops:.2f}x | {passes_ms:.2f} ms | "
+                         f"{native_ms / passes_ms:.2f}x |")
     return "\n".join(lines)
 
 
@@ -87,15 +90,21 @@ def training_table(results):
 def population_table(results):
     p = load(results / "population.json")
     one_torch, one_native = p["one_run_torch_s"], p["one_run_native_s"]
+    alone = p["each_seed_alone_native_s"]
+    # What two cores can do at best with the eight runs: half their time alone.
+    ideal = sum(alone) / 2
     rows = [
         ("one run, torch backend (the preset as committed)", one_torch),
         ("one run, native backend", one_native),
+        (f"seeds 1-8 alone, one after the other, native (each {min(alone):.1f}-{max(alone):.1f} s)", sum(alone)),
         ("8 seeds in one process: marl train --seeds 1-8, native", p["population_8_native_s"]),
         ("8 seeds as separate processes, 2 at a time, native", p["separate_8_native_2_at_a_time_s"]),
     ]
-    lines = ["| proposed_cpu (300 episodes each) | wall s | / one torch run | / one native run |", "|---|---|---|---|"]
+    lines = ["| proposed_cpu (300 episodes each, seed 1 unless said) | wall s | / one torch run | / one native run "
+             "| / (seeds 1-8 alone) / 2 cores |", "|---|---|---|---|---|"]
     for label, seconds in rows:
-        lines.append(f"| {label} | {seconds:.1f} | {seconds / one_torch:.2f}x | {seconds / one_native:.2f}x |")
+        lines.append(f"| {label} | {seconds:.1f} | {seconds / one_torch:.2f}x | {seconds / one_native:.2f}x "
+                     f"| {seconds / ideal:.2f}x |")
     return "\n".join(lines)
 
 

@@ -126,11 +126,13 @@ torch::Tensor ValueDecompositionLearner<Sampler>::mixer_inputs(const std::vector
 
 template <typename Sampler>
 double ValueDecompositionLearner<Sampler>::gradient_norm() const {
+  // Each parameter's sum in float, added up in double on the device and read once (a read per
+  // parameter would wait on a GPU for each).
   torch::NoGradGuard no_grad;
-  double squared = 0.0;
+  torch::Tensor squared = torch::zeros({}, torch::TensorOptions().dtype(torch::kDouble).device(device_));
   for (const auto& parameter : parameters_)
-    if (parameter.grad().defined()) squared += parameter.grad().pow(2).sum().item<double>();
-  return std::sqrt(squared);
+    if (parameter.grad().defined()) squared += parameter.grad().pow(2).sum().to(torch::kDouble);
+  return std::sqrt(squared.item<double>());
 }
 
 template <typename Sampler>

@@ -7,9 +7,12 @@
 #include <benchmark/benchmark.h>
 #include <torch/torch.h>
 
+#include <cmath>
+
 #include "algorithms/dqn/dqn_learner.h"
 #include "framework/config/loader.h"
 #include "framework/core/registry.h"
+#include "framework/nn/native_mlp.h"
 #include "framework/nn/threads.h"
 #include "framework/train/episode.h"
 #include "framework/train/experiment.h"
@@ -100,6 +103,65 @@ BENCHMARK(BM_DqnUpdateCpu2x256Uniform)->Arg(1)->Arg(2)->UseRealTime()->Unit(benc
 BENCHMARK(BM_DqnUpdateCpu2x256Prioritized)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_DqnUpdateCpu2x256UniformNative)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_DqnUpdateCpu2x256PrioritizedNative)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
+
+// The matrix work of a native update alone, what the update cannot go below with this BLAS:
+// the same NativeBatchedMlp passes on networks of the same shapes (the online network over
+// [s; s'], the target over s', the backward pass over s with each member's gradient norm) on
+// random parameters, without replay, targets, loss, Adam or target update. The same FLOP count
+// as the update's, so "update / passes" is what the rest of the update costs.
+void run_native_passes(benchmark::State& state, const std::vector<int>& hidden, int batch) {
+  nn::set_torch_threads(static_cast<int>(state.range(0)));
+  const EnvSpec spec = uavbs_sized_spec();
+  const int members = spec.num_agents;
+  const nn::MlpShape shape{spec.obs_dim, hidden, spec.num_actions};
+  const nn::NativeBatchedMlp network(members, shape, nn::Activation::kRelu);
+  Rng rng(4);
+  const auto random_values = [&](std::size_t count, double scale) {
+    std::vector<float> values(count);
+    for (auto& x : values) x = static_cast<float>(rng.uniform(-scale, scale));
+    return values;
+  };
+  // Online, target and gradient tensors: [M, in, out] weights and [M, out] biases per layer.
+  std::vector<std::vector<float>> storage;
+  const auto tensors = [&](bool random) {
+    nn::MlpTensors out;
+    for (int layer = 0; layer < network.num_layers(); ++layer) {
+      const double scale = 1.0 / std::sqrt(static_cast<double>(network.width(layer)));
+      storage.push_back(random ? random_values(members * network.weight_size(layer), scale)
+                               : std::vector<float>(members * network.weight_size(layer)));
+      out.weights.push_back(storage.back().data());
+      storage.push_back(random ? random_values(members * network.bias_size(layer), scale)
+                               : std::vector<float>(members * network.bias_size(layer)));
+      out.biases.push_back(storage.back().data());
+    }
+    return out;
+  };
+  storage.reserve(6 * static_cast<std::size_t>(network.num_layers()));
+  const nn::MlpTensors online = tensors(true), target = tensors(true), gradients = tensors(false);
+  const std::vector<float> online_input = random_values(static_cast<std::size_t>(members) * 2 * batch * spec.obs_dim, 1.0);
+  const std::vector<float> target_input = random_values(static_cast<std::size_t>(members) * batch * spec.obs_dim, 1.0);
+  // One TD gradient per row, on the taken action, as the update's.
+  std::vector<float> grad_output(static_cast<std::size_t>(members) * batch * spec.num_actions, 0.0f);
+  for (std::size_t row = 0; row < grad_output.size() / spec.num_actions; ++row)
+    grad_output[row * spec.num_actions + rng.uniform_int(spec.num_actions)] = static_cast<float>(rng.normal()) / batch;
+  nn::MlpWorkspace online_workspace, target_workspace;
+  std::vector<double> norms(members);
+  for (auto _ : state) {
+    network.forward_pair(online, online_input.data(), 2 * batch, online_workspace, target, target_input.data(), batch,
+                         target_workspace);
+    network.backward(online, online_input.data(), batch, online_workspace, grad_output, gradients, norms);
+    benchmark::DoNotOptimize(norms.data());
+  }
+  const double flops = 5.0 * static_cast<double>(nn::mlp_forward_flops(shape)) * batch * spec.num_agents;
+  state.counters["GFLOP/s"] = benchmark::Counter(flops * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
+}
+
+void BM_NativePassesCpuPreset2x128Batch64(benchmark::State& state) { run_native_passes(state, {128, 128}, 64); }
+void BM_NativePassesCpu2x256(benchmark::State& state) { run_native_passes(state, {256, 256}, 256); }
+void BM_NativePassesPaper4x1024(benchmark::State& state) { run_native_passes(state, kPaperHidden, 256); }
+BENCHMARK(BM_NativePassesCpuPreset2x128Batch64)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_NativePassesCpu2x256)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_NativePassesPaper4x1024)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond)->MinTime(2.0);
 
 // The training phase end to end: uavbs with M = 4 UAVs and N = 40 users (observation 126, 47
 // actions), the Double DQN learner with [256, 256] hidden units, batch 256, one update per

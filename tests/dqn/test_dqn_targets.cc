@@ -12,6 +12,7 @@
 #include "framework/core/archive.h"
 #include "framework/core/registry.h"
 #include "framework/train/experiment.h"
+#include "tests/dqn/native_backend_agreement.h"
 
 namespace marl::algorithms {
 namespace {
@@ -240,10 +241,8 @@ std::vector<torch::Tensor> online_parameters(Learner& learner) {
   throw Error("not a DqnLearner");
 }
 
-// network.backend = "native" computes what the torch backend computes: over a few updates of
-// every target rule, sampler, loss, parameter sharing and clipping, the same losses, the same
-// gradients and the same parameters (to float rounding: the kernels sum in other orders), the
-// same greedy actions, and each backend's checkpoint loads into the other.
+// network.backend = "native" computes what the torch backend computes (native_backend_agreement.h)
+// for every target rule, sampler, loss, parameter sharing and clipping.
 TEST(DqnLearner, NativeBackendUpdatesAndActsAsTheTorchBackend) {
   const EnvSpec spec = spec_of(3, 5, 4);
   const std::vector<std::vector<std::string>> variants = {
@@ -259,58 +258,15 @@ TEST(DqnLearner, NativeBackendUpdatesAndActsAsTheTorchBackend) {
                                   "learning_rate=0.01"};
     sets.insert(sets.end(), variant.begin(), variant.end());
     SCOPED_TRACE(fmt::format("{}", fmt::join(variant, " ")));
-    std::vector<std::string> native_sets = sets;
-    native_sets.push_back("network.backend=\"native\"");
-    auto torch_learner = make_dqn_learner(spec, DqnConfig::from_params(dqn_params(sets)), context_with_seed(7));
-    auto native_learner = make_dqn_learner(spec, DqnConfig::from_params(dqn_params(native_sets)), context_with_seed(7));
-    fill_with_transitions(*torch_learner, spec, 40, 12);
-    fill_with_transitions(*native_learner, spec, 40, 12);
-    for (int update = 0; update < 4; ++update) {
-      const Stats a = torch_learner->update();
-      const Stats b = native_learner->update();
-      for (const char* key : {"loss", "q_mean", "td_abs_mean", "grad_norm"})
-        EXPECT_NEAR(a.at(key), b.at(key), 1e-4 * std::max(1.0, std::abs(a.at(key)))) << key << " at update " << update;
-    }
-    const std::vector<torch::Tensor> torch_parameters = online_parameters(*torch_learner);
-    const std::vector<torch::Tensor> native_parameters = online_parameters(*native_learner);
-    ASSERT_EQ(torch_parameters.size(), native_parameters.size());
-    for (std::size_t i = 0; i < torch_parameters.size(); ++i) {
-      EXPECT_TRUE(torch::allclose(torch_parameters[i], native_parameters[i], 1e-4, 1e-5)) << "parameter " << i;
-      EXPECT_TRUE(torch::allclose(torch_parameters[i].grad(), native_parameters[i].grad(), 1e-3, 1e-5))
-          << "gradient of parameter " << i;
-    }
-    // Each backend's checkpoint loads into the other (one format).
-    BinaryWriter torch_bytes, native_bytes;
-    torch_learner->save(torch_bytes);
-    native_learner->save(native_bytes);
-    auto native_from_torch = make_dqn_learner(spec, DqnConfig::from_params(dqn_params(native_sets)), context_with_seed(1));
-    auto torch_from_native = make_dqn_learner(spec, DqnConfig::from_params(dqn_params(sets)), context_with_seed(1));
-    BinaryReader torch_in(torch_bytes.bytes(), "torch"), native_in(native_bytes.bytes(), "native");
-    native_from_torch->load(torch_in);
-    torch_from_native->load(native_in);
-    Rng rng(3);
-    for (int probe = 0; probe < 20; ++probe) {
-      std::vector<float> observations(spec.num_agents * spec.obs_dim);
-      for (auto& x : observations) x = static_cast<float>(rng.uniform(-1.0, 1.0));
-      std::vector<std::uint8_t> masks(spec.num_agents * spec.num_actions, 1);
-      masks[probe % masks.size()] = 0;
-      const std::vector<float> rewards(spec.num_agents, 0.0f);
-      StepView view;
-      view.observations = observations;
-      view.action_masks = masks;
-      view.rewards = rewards;
-      std::vector<int> from_torch(spec.num_agents), from_native(spec.num_agents), loaded(spec.num_agents);
-      torch_learner->act(view, ActMode::Greedy, rng, from_torch);
-      native_learner->act(view, ActMode::Greedy, rng, from_native);
-      native_from_torch->act(view, ActMode::Greedy, rng, loaded);
-      EXPECT_EQ(from_torch, from_native) << "probe " << probe;
-      EXPECT_EQ(from_torch, loaded) << "probe " << probe;
-    }
-    const Stats continued_torch = torch_learner->update();
-    const Stats continued_native = native_from_torch->update();
-    EXPECT_NEAR(continued_torch.at("loss"), continued_native.at("loss"), 1e-4 * std::max(1.0, continued_torch.at("loss")));
-    const Stats continued_other = torch_from_native->update();
-    EXPECT_TRUE(std::isfinite(continued_other.at("loss")));
+    marl::testing::expect_native_backend_agrees(
+        spec,
+        [&](bool native, std::uint64_t seed) {
+          std::vector<std::string> with = sets;
+          if (native) with.push_back("network.backend=\"native\"");
+          return make_dqn_learner(spec, DqnConfig::from_params(dqn_params(with)), context_with_seed(seed));
+        },
+        online_parameters, [&](Learner& learner) { fill_with_transitions(learner, spec, 40, 12); },
+        {"loss", "q_mean", "td_abs_mean", "grad_norm"});
   }
 }
 
@@ -319,8 +275,8 @@ TEST(DqnLearner, NativeBackendRefusesADeviceOtherThanTheCpu) {
     DqnConfig::from_params(dqn_params({"network.backend=\"native\"", "device=\"auto\""}));
     FAIL() << "native on device auto was accepted";
   } catch (const Error& error) {
-    EXPECT_THAT(error.what(), testing::HasSubstr("network.backend"));
-    EXPECT_THAT(error.what(), testing::HasSubstr("device = \"cpu\""));
+    EXPECT_THAT(error.what(), ::testing::HasSubstr("network.backend"));
+    EXPECT_THAT(error.what(), ::testing::HasSubstr("device = \"cpu\""));
   }
 }
 

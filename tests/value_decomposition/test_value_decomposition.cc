@@ -13,6 +13,7 @@
 #include "framework/config/loader.h"
 #include "framework/core/archive.h"
 #include "framework/core/registry.h"
+#include "tests/dqn/native_backend_agreement.h"
 #include "tests/framework/test_helpers.h"
 
 namespace marl::algorithms {
@@ -293,10 +294,9 @@ std::vector<torch::Tensor> online_parameters(Learner& learner) {
   throw Error("not a ValueDecompositionLearner");
 }
 
-// VDN's network.backend = "native" computes what the torch backend computes: over a few updates
-// of both target rules and samplers, both losses, parameter sharing, clipping and hard target
-// updates, the same statistics, gradients and parameters (to float rounding), the same greedy
-// actions, and each backend's checkpoint loads into the other.
+// VDN's network.backend = "native" computes what the torch backend computes
+// (tests/dqn/native_backend_agreement.h) for both target rules, samplers, losses and team
+// rewards, parameter sharing, clipping and hard target updates.
 TEST(Vdn, NativeBackendUpdatesAndActsAsTheTorchBackend) {
   const int M = 3, D = 5, A = 4, S = 6;
   const EnvSpec spec = learner_test_spec(M, D, A, S);
@@ -313,13 +313,7 @@ TEST(Vdn, NativeBackendUpdatesAndActsAsTheTorchBackend) {
                                   "learning_rate=0.01"};
     sets.insert(sets.end(), variant.begin(), variant.end());
     SCOPED_TRACE(::testing::PrintToString(variant));
-    std::vector<std::string> native_sets = sets;
-    native_sets.push_back("network.backend=\"native\"");
-    const auto make = [&](const std::vector<std::string>& with, std::uint64_t seed) {
-      return make_value_decomposition_learner(spec, config_of(MixerKind::Vdn, with), learner_context(seed));
-    };
-    auto torch_learner = make(sets, 7), native_learner = make(native_sets, 7);
-    for (Learner* learner : {torch_learner.get(), native_learner.get()}) {
+    const auto fill = [&](Learner& learner) {
       Rng data(12);
       for (int t = 0; t < 40; ++t) {
         std::vector<float> observations(M * D), next_observations(M * D), rewards(M), state(S), next_state(S);
@@ -330,53 +324,18 @@ TEST(Vdn, NativeBackendUpdatesAndActsAsTheTorchBackend) {
         if (t % 7 == 3) std::fill(next_masks.begin(), next_masks.begin() + A, 0);  // agent 0: none legal
         std::vector<int> actions(M);
         for (auto& a : actions) a = static_cast<int>(data.uniform_int(A));
-        learner->observe({observations, masks, state, actions, rewards, next_observations, next_masks, next_state,
-                          t % 5 == 4, false});
+        learner.observe({observations, masks, state, actions, rewards, next_observations, next_masks, next_state,
+                         t % 5 == 4, false});
       }
-    }
-    for (int update = 0; update < 4; ++update) {
-      const Stats a = torch_learner->update();
-      const Stats b = native_learner->update();
-      for (const char* key : {"loss", "q_total_mean", "q_mean", "td_abs_mean", "grad_norm"})
-        EXPECT_NEAR(a.at(key), b.at(key), 1e-4 * std::max(1.0, std::abs(a.at(key)))) << key << " at update " << update;
-    }
-    const std::vector<torch::Tensor> torch_parameters = online_parameters(*torch_learner);
-    const std::vector<torch::Tensor> native_parameters = online_parameters(*native_learner);
-    ASSERT_EQ(torch_parameters.size(), native_parameters.size());
-    for (std::size_t i = 0; i < torch_parameters.size(); ++i) {
-      EXPECT_TRUE(torch::allclose(torch_parameters[i], native_parameters[i], 1e-4, 1e-5)) << "parameter " << i;
-      EXPECT_TRUE(torch::allclose(torch_parameters[i].grad(), native_parameters[i].grad(), 1e-3, 1e-5))
-          << "gradient of parameter " << i;
-    }
-    BinaryWriter torch_bytes, native_bytes;
-    torch_learner->save(torch_bytes);
-    native_learner->save(native_bytes);
-    auto native_from_torch = make(native_sets, 1), torch_from_native = make(sets, 1);
-    BinaryReader torch_in(torch_bytes.bytes(), "torch"), native_in(native_bytes.bytes(), "native");
-    native_from_torch->load(torch_in);
-    torch_from_native->load(native_in);
-    Rng rng(3);
-    for (int probe = 0; probe < 20; ++probe) {
-      std::vector<float> observations(M * D);
-      for (auto& x : observations) x = static_cast<float>(rng.uniform(-1.0, 1.0));
-      std::vector<std::uint8_t> masks(M * A, 1);
-      masks[probe % masks.size()] = 0;
-      const std::vector<float> rewards(M, 0.0f);
-      StepView view;
-      view.observations = observations;
-      view.action_masks = masks;
-      view.rewards = rewards;
-      std::vector<int> from_torch(M), from_native(M), loaded(M);
-      torch_learner->act(view, ActMode::Greedy, rng, from_torch);
-      native_learner->act(view, ActMode::Greedy, rng, from_native);
-      native_from_torch->act(view, ActMode::Greedy, rng, loaded);
-      EXPECT_EQ(from_torch, from_native) << "probe " << probe;
-      EXPECT_EQ(from_torch, loaded) << "probe " << probe;
-    }
-    const Stats continued_torch = torch_learner->update();
-    const Stats continued_native = native_from_torch->update();
-    EXPECT_NEAR(continued_torch.at("loss"), continued_native.at("loss"), 1e-4 * std::max(1.0, continued_torch.at("loss")));
-    EXPECT_TRUE(std::isfinite(torch_from_native->update().at("loss")));
+    };
+    marl::testing::expect_native_backend_agrees(
+        spec,
+        [&](bool native, std::uint64_t seed) {
+          std::vector<std::string> with = sets;
+          if (native) with.push_back("network.backend=\"native\"");
+          return make_value_decomposition_learner(spec, config_of(MixerKind::Vdn, with), learner_context(seed));
+        },
+        online_parameters, fill, {"loss", "q_total_mean", "q_mean", "td_abs_mean", "grad_norm"});
   }
 }
 
