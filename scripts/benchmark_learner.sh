@@ -1,23 +1,24 @@
 #!/usr/bin/env bash
 # The learner-speed figures of docs/performance.md, measured side by side in one run on this
 # machine, into docs/results/performance/ (or DIR), then the doc's tables regenerated from them:
-#   dqn_update.json      BM_DqnUpdate* (torch and native backends), BM_NativePasses* (the native
-#                        update's matrix passes alone) and BM_TorchMatmul1024, the matmul limit of
-#                        the same libtorch and BLAS, 1 and 2 threads, 3 repetitions
+#   dqn_update.json      BM_DqnUpdate* (torch and native backends), BM_NativePasses* and
+#                        BM_NativeFinish* (the native update's matrix passes and its Adam pass
+#                        alone) and BM_TorchMatmul1024, the matmul limit of the same libtorch and
+#                        BLAS, 1 and 2 threads, 3 repetitions
 #   training_phase_P.json  BM_TrainingPhaseUavbs2x256Prioritized* (uavbs N = 40, [256, 256],
 #                        batch 256, one update per step), both backends, 1 and 2 threads, under
 #                        OMP_WAIT_POLICY P = passive and active
 #   peer_P_threads_N.json  the plain PyTorch peer of the training phase (benchmarks/python_peer/)
-#   population.json      wall seconds of proposed_cpu: one run per backend, seeds 1-8 alone one
-#                        after the other, and 8 seeds in one process (marl train --seeds 1-8) and
-#                        as 8 separate processes, 2 at a time
+#   population.json      wall seconds of proposed_cpu: one run per backend (and native without
+#                        checkpoints), seeds 1-8 alone one after the other, and 8 seeds in one
+#                        process (marl train --seeds 1-8) and as 8 separate processes, 2 at a time
 #   wait_policy.json     2-thread updates under PASSIVE, GOMP_SPINCOUNT=10000 and ACTIVE, with
 #                        the other core idle and busy (a shell loop)
 #
-# Usage: scripts/benchmark_learner.sh [--out DIR] [--skip-peer] [--only wait_policy|updates]
-# Needs a build with benchmarks (scripts/build.sh -DMARL_BUILD_BENCHMARKS=ON); about 15 minutes
-# on two cores (--only updates: about 4). Run it on an otherwise idle machine: every figure is
-# a wall-clock time.
+# Usage: scripts/benchmark_learner.sh [--out DIR] [--skip-peer] [--only wait_policy|updates|population]
+# Needs a build with benchmarks (scripts/build.sh -DMARL_BUILD_BENCHMARKS=ON); about 17 minutes
+# on two cores (--only updates: about 4; --only population: about 2). Run it on an otherwise
+# idle machine: every figure is a wall-clock time.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-PASSIVE}"
@@ -30,8 +31,8 @@ while (($#)); do
     --out) out=$2; shift 2 ;;
     --skip-peer) skip_peer=1; shift ;;
     --only) only=$2; shift 2 ;;
-    -h | --help) sed -n '2,20p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
-    *) echo "benchmark_learner.sh: unknown argument '$1' (allowed: --out DIR, --skip-peer, --only wait_policy|updates)" >&2; exit 2 ;;
+    -h | --help) sed -n '2,21p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    *) echo "benchmark_learner.sh: unknown argument '$1' (allowed: --out DIR, --skip-peer, --only wait_policy|updates|population)" >&2; exit 2 ;;
   esac
 done
 bench=build/benchmarks/dqn/marl_dqn_bench
@@ -70,20 +71,57 @@ EOF2
 
 updates() {
   echo "== updates against the matmul limit"
-  "$bench" --benchmark_filter='BM_DqnUpdate(CpuPreset2x128|Cpu2x256Prioritized|Paper4x1024Prioritized)|BM_NativePasses|BM_TorchMatmul1024' \
+  "$bench" --benchmark_filter='BM_DqnUpdate(CpuPreset2x128|Cpu2x256Prioritized|Paper4x1024Prioritized)|BM_NativePasses|BM_NativeFinish|BM_TorchMatmul1024' \
     --benchmark_repetitions=3 --benchmark_report_aggregates_only=true \
     --benchmark_out="$tmp/dqn_update.json" --benchmark_out_format=json
 }
 
+population() {
+echo "== a population of proposed_cpu runs"
+python3 - "$tmp/population.json" <<'EOF'
+import json, subprocess, sys, tempfile, time
+
+def timed(command):
+    started = time.monotonic()
+    subprocess.run(command, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return time.monotonic() - started
+
+preset = "configs/uavbs/proposed_cpu.toml"
+native = ["--set", 'algo.network.backend="native"']
+results = {}
+with tempfile.TemporaryDirectory() as scratch:
+    results["one_run_torch_s"] = timed(["build/marl", "train", preset, "--out", f"{scratch}/torch"])
+    results["one_run_native_s"] = timed(["build/marl", "train", preset, *native, "--out", f"{scratch}/native"])
+    # What its checkpoints (every 50 episodes, the replay included) cost that run.
+    results["one_run_native_no_checkpoints_s"] = timed(["build/marl", "train", preset, *native, "--set",
+                                                        "trainer.checkpoint_every=0", "--out", f"{scratch}/native_0"])
+    # Seeds differ in work (an episode lasts until every user is served), so the population is
+    # also compared with its own seeds trained alone, one after the other.
+    results["each_seed_alone_native_s"] = [
+        timed(["build/marl", "train", preset, *native, "--set", f"run.seed={seed}", "--out", f"{scratch}/alone_{seed}"])
+        for seed in range(1, 9)]
+    results["population_8_native_s"] = timed(["build/marl", "train", preset, *native, "--seeds", "1-8",
+                                              "--out", f"{scratch}/population"])
+    results["separate_8_native_2_at_a_time_s"] = timed(
+        ["bash", "-c", f"printf '%s\\n' {' '.join(str(s) for s in range(1, 9))} | xargs -P2 -I{{}} "
+                       f"build/marl train {preset} --set 'algo.network.backend=\"native\"' --set run.seed={{}} "
+                       f"--out {scratch}/separate/seed_{{}} > /dev/null"])
+for key, value in results.items():
+    print(f"{key} = {value}")
+json.dump(results, open(sys.argv[1], "w"), indent=2)
+EOF
+}
+
 # One table again (a run that another user of the machine disturbed): its figures are still
 # measured side by side, in that one run.
-if [[ $only == wait_policy || $only == updates ]]; then
+declare -A only_file=([wait_policy]=wait_policy [updates]=dqn_update [population]=population)
+if [[ -n $only && -n ${only_file[$only]:-} ]]; then
   $only
-  cp "$tmp/$( [[ $only == updates ]] && echo dqn_update || echo wait_policy ).json" "$out"/
+  cp "$tmp/${only_file[$only]}.json" "$out"/
   python3 scripts/performance_tables.py "$out" --write docs/performance.md
   exit 0
 elif [[ -n $only ]]; then
-  echo "benchmark_learner.sh: --only takes wait_policy or updates" >&2
+  echo "benchmark_learner.sh: --only takes wait_policy, updates or population" >&2
   exit 2
 fi
 
@@ -104,36 +142,7 @@ done
 
 wait_policy
 
-echo "== a population of proposed_cpu runs"
-python3 - "$tmp/population.json" <<'EOF'
-import json, subprocess, sys, tempfile, time
-
-def timed(command):
-    started = time.monotonic()
-    subprocess.run(command, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    return time.monotonic() - started
-
-preset = "configs/uavbs/proposed_cpu.toml"
-native = ["--set", 'algo.network.backend="native"']
-results = {}
-with tempfile.TemporaryDirectory() as scratch:
-    results["one_run_torch_s"] = timed(["build/marl", "train", preset, "--out", f"{scratch}/torch"])
-    results["one_run_native_s"] = timed(["build/marl", "train", preset, *native, "--out", f"{scratch}/native"])
-    # Seeds differ in work (an episode lasts until every user is served), so the population is
-    # also compared with its own seeds trained alone, one after the other.
-    results["each_seed_alone_native_s"] = [
-        timed(["build/marl", "train", preset, *native, "--set", f"run.seed={seed}", "--out", f"{scratch}/alone_{seed}"])
-        for seed in range(1, 9)]
-    results["population_8_native_s"] = timed(["build/marl", "train", preset, *native, "--seeds", "1-8",
-                                              "--out", f"{scratch}/population"])
-    results["separate_8_native_2_at_a_time_s"] = timed(
-        ["bash", "-c", f"printf '%s\\n' {' '.join(str(s) for s in range(1, 9))} | xargs -P2 -I{{}} "
-                       f"build/marl train {preset} --set 'algo.network.backend=\"native\"' --set run.seed={{}} "
-                       f"--out {scratch}/separate/seed_{{}} > /dev/null"])
-for key, value in results.items():
-    print(f"{key} = {value}")
-json.dump(results, open(sys.argv[1], "w"), indent=2)
-EOF
+population
 
 rmdir "$tmp"/peer_* 2>/dev/null || true
 cp "$tmp"/*.json "$out"/

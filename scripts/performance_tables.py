@@ -50,23 +50,27 @@ def update_table(results):
     entries = medians(load(results / "dqn_update.json"))
     rows = [
         ("cpu preset: [128, 128], batch 64, PER", "BM_DqnUpdateCpuPreset2x128Batch64Prioritized",
-         "BM_NativePassesCpuPreset2x128Batch64"),
-        ("[256, 256], batch 256, PER", "BM_DqnUpdateCpu2x256Prioritized", "BM_NativePassesCpu2x256"),
-        ("paper: [1024] x 4, batch 256, PER", "BM_DqnUpdatePaper4x1024Prioritized", "BM_NativePassesPaper4x1024"),
+         "BM_NativePassesCpuPreset2x128Batch64", "BM_NativeFinishCpuPreset2x128"),
+        ("[256, 256], batch 256, PER", "BM_DqnUpdateCpu2x256Prioritized", "BM_NativePassesCpu2x256",
+         "BM_NativeFinishCpu2x256"),
+        ("paper: [1024] x 4, batch 256, PER", "BM_DqnUpdatePaper4x1024Prioritized", "BM_NativePassesPaper4x1024",
+         "BM_NativeFinishPaper4x1024"),
     ]
     lines = ["| 4-agent Double DQN update | threads | torch backend | native backend | native speed-up | "
-             "native GFLOP/s | matmul limit GFLOP/s | limit / native | native passes alone | update / passes |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
-    for label, prefix, passes_name in rows:
+             "native GFLOP/s | matmul limit GFLOP/s | limit / native | native passes alone | update / passes | "
+             "Adam pass alone |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for label, prefix, passes_name, finish_name in rows:
         for threads in (1, 2):
             torch_entry, native_entry = find(entries, prefix, threads), find(entries, prefix + "Native", threads)
             limit = find(entries, "BM_TorchMatmul1024", threads)["GFLOP/s"]
             torch_ms, native_ms = milliseconds(torch_entry), milliseconds(native_entry)
             passes_ms = milliseconds(find(entries, passes_name, threads))
+            finish_ms = milliseconds(find(entries, finish_name, threads))
             gflops = native_entry["GFLOP/s"]
             lines.append(f"| {label} | {threads} | {torch_ms:.2f} ms | {native_ms:.2f} ms | {torch_ms / native_ms:.2f}x | "
                          f"{gflops:.0f} | {limit:.0f} | {limit / gflops:.2f}x | {passes_ms:.2f} ms | "
-                         f"{native_ms / passes_ms:.2f}x |")
+                         f"{native_ms / passes_ms:.2f}x | {finish_ms:.2f} ms |")
     return "\n".join(lines)
 
 
@@ -96,6 +100,7 @@ def population_table(results):
     rows = [
         ("one run, torch backend (the preset as committed)", one_torch),
         ("one run, native backend", one_native),
+        ("one run, native backend, no checkpoints", p["one_run_native_no_checkpoints_s"]),
         (f"seeds 1-8 alone, one after the other, native (each {min(alone):.1f}-{max(alone):.1f} s)", sum(alone)),
         ("8 seeds in one process: marl train --seeds 1-8, native", p["population_8_native_s"]),
         ("8 seeds as separate processes, 2 at a time, native", p["separate_8_native_2_at_a_time_s"]),

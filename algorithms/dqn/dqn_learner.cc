@@ -226,11 +226,8 @@ Stats DqnLearner<TargetRule, Sampler>::native_update() {
   for (const float norm : norms) norm_sum += norm;
   const double grad_norm_mean = norm_sum / static_cast<double>(members_);
   if (!std::isfinite(loss_value) || !std::isfinite(grad_norm_mean)) {
-    const auto as_tensor = [](std::vector<float>& values, torch::IntArrayRef shape) {
-      return torch::from_blob(values.data(), shape, torch::kFloat).clone();
-    };
-    report_update_fault(as_tensor(q_taken_, {agents, batch}), as_tensor(targets_, {agents, batch}),
-                        as_tensor(agent_losses_, {agents}), as_tensor(norms, {members_}), loss_value);
+    report_update_fault(tensor_copy(q_taken_, {agents, batch}), tensor_copy(targets_, {agents, batch}),
+                        tensor_copy(agent_losses_, {agents}), tensor_copy(norms, {members_}), loss_value);
   }
   std::span<const float> scales;  // empty: no clipping
   if (config_.grad_clip_norm > 0) {

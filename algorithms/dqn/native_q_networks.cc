@@ -23,6 +23,10 @@ ElementwiseLoss elementwise_td_loss(float q, float target, LossKind loss, float 
   return {td * td, -2.0f * td};
 }
 
+torch::Tensor tensor_copy(std::span<const float> values, torch::IntArrayRef shape) {
+  return torch::from_blob(const_cast<float*>(values.data()), shape, torch::kFloat).clone();
+}
+
 NativeQNetworks::NativeQNetworks(const EnvSpec& spec, const nn::BatchedMlpOptions& options, bool share_parameters)
     : agents_(spec.num_agents),
       obs_dim_(spec.obs_dim),

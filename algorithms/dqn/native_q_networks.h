@@ -35,6 +35,10 @@ struct ElementwiseLoss {
 };
 ElementwiseLoss elementwise_td_loss(float q, float target, LossKind loss, float huber_delta);
 
+// A tensor holding a copy of `values` (the native update's host arrays, for the NumericalFault
+// reports that read tensors).
+torch::Tensor tensor_copy(std::span<const float> values, torch::IntArrayRef shape);
+
 class NativeQNetworks {
  public:
   // The networks' shape and activation are `options`'; with share_parameters one member takes

@@ -257,11 +257,8 @@ Stats ValueDecompositionLearner<Sampler>::native_update() {
   for (const double norm : native_->backward(*online_)) squared += norm * norm;
   const double grad_norm = std::sqrt(squared);
   if (!std::isfinite(loss_value) || !std::isfinite(grad_norm)) {
-    const auto as_tensor = [](std::vector<float>& values, torch::IntArrayRef shape) {
-      return torch::from_blob(values.data(), shape, torch::kFloat).clone();
-    };
-    report_update_fault(as_tensor(q_taken_, {agents, batch}), as_tensor(q_total_, {batch}),
-                        as_tensor(targets_, {batch}), loss_value, grad_norm);
+    report_update_fault(tensor_copy(q_taken_, {agents, batch}), tensor_copy(q_total_, {batch}),
+                        tensor_copy(targets_, {batch}), loss_value, grad_norm);
   }
   clip_scales_.clear();  // empty: no clipping
   if (config_.grad_clip_norm > 0 && grad_norm > config_.grad_clip_norm)

@@ -156,6 +156,51 @@ void run_native_passes(benchmark::State& state, const std::vector<int>& hidden, 
   state.counters["GFLOP/s"] = benchmark::Counter(flops * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
 }
 
+// The native update's last pass alone (NativeBatchedMlp::finish_update): the Adam step of every
+// parameter on its moments and the soft target update, no clipping, on networks of the same
+// shapes. It reads and writes memory and computes little; the counter is the bytes it moves
+// (parameters, gradients, both moments and the target read, four of them written).
+void run_native_finish(benchmark::State& state, const std::vector<int>& hidden) {
+  nn::set_torch_threads(static_cast<int>(state.range(0)));
+  const EnvSpec spec = uavbs_sized_spec();
+  const int members = spec.num_agents;
+  const nn::NativeBatchedMlp network(members, nn::MlpShape{spec.obs_dim, hidden, spec.num_actions}, nn::Activation::kRelu);
+  Rng rng(5);
+  // Per tensor (each layer's weights, then biases): online, target, gradient and both moments.
+  std::vector<std::vector<float>> online_values, target_values, gradient_values, first, second;
+  nn::MlpTensors online, target;
+  std::vector<nn::AdamSlot> adam;
+  std::int64_t floats = 0;
+  for (int layer = 0; layer < network.num_layers(); ++layer)
+    for (const std::int64_t member_size : {network.weight_size(layer), network.bias_size(layer)}) {
+      const auto size = static_cast<std::size_t>(members * member_size);
+      for (auto* field : {&online_values, &target_values, &gradient_values, &first, &second}) {
+        field->emplace_back(size);
+        for (auto& x : field->back()) x = static_cast<float>(rng.uniform(-0.1, 0.1));
+      }
+      for (auto& x : second.back()) x = std::abs(x);
+      (member_size == network.bias_size(layer) ? online.biases : online.weights).push_back(online_values.back().data());
+      (member_size == network.bias_size(layer) ? target.biases : target.weights).push_back(target_values.back().data());
+      adam.push_back({online_values.back().data(), gradient_values.back().data(), first.back().data(),
+                      second.back().data(), static_cast<std::int64_t>(size), member_size, 1});
+      floats += static_cast<std::int64_t>(size);
+    }
+  const nn::AdamHyperparameters hyper;
+  for (auto _ : state) {
+    network.finish_update({}, adam, hyper, &target, online, 0.01f);
+    for (auto& slot : adam) ++slot.step;
+  }
+  state.counters["GB/s"] = benchmark::Counter(static_cast<double>(floats) * sizeof(float) * 9 * 1e-9,
+                                              benchmark::Counter::kIsIterationInvariantRate);
+}
+
+void BM_NativeFinishCpuPreset2x128(benchmark::State& state) { run_native_finish(state, {128, 128}); }
+void BM_NativeFinishCpu2x256(benchmark::State& state) { run_native_finish(state, {256, 256}); }
+void BM_NativeFinishPaper4x1024(benchmark::State& state) { run_native_finish(state, kPaperHidden); }
+BENCHMARK(BM_NativeFinishCpuPreset2x128)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_NativeFinishCpu2x256)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_NativeFinishPaper4x1024)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
+
 void BM_NativePassesCpuPreset2x128Batch64(benchmark::State& state) { run_native_passes(state, {128, 128}, 64); }
 void BM_NativePassesCpu2x256(benchmark::State& state) { run_native_passes(state, {256, 256}, 256); }
 void BM_NativePassesPaper4x1024(benchmark::State& state) { run_native_passes(state, kPaperHidden, 256); }

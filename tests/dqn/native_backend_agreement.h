@@ -21,14 +21,18 @@
 
 namespace marl::testing {
 
-// `make(native, seed)` builds a learner of the config under test with either backend;
+// `make(sets, seed)` builds a learner of the config under test from its [algo] overrides; the
+// native one gets `sets` and network.backend = "native", the torch one `sets` alone;
 // `online_parameters` gives a learner's online network parameters; `fill` feeds it the same
 // transitions each time; `stats` are the update statistics to compare.
 inline void expect_native_backend_agrees(
-    const EnvSpec& spec, const std::function<std::unique_ptr<Learner>(bool native, std::uint64_t seed)>& make,
+    const EnvSpec& spec, const std::vector<std::string>& sets,
+    const std::function<std::unique_ptr<Learner>(const std::vector<std::string>& sets, std::uint64_t seed)>& make,
     const std::function<std::vector<torch::Tensor>(Learner&)>& online_parameters,
     const std::function<void(Learner&)>& fill, const std::vector<std::string>& stats) {
-  auto torch_learner = make(false, 7), native_learner = make(true, 7);
+  std::vector<std::string> native_sets = sets;
+  native_sets.push_back("network.backend=\"native\"");
+  auto torch_learner = make(sets, 7), native_learner = make(native_sets, 7);
   fill(*torch_learner);
   fill(*native_learner);
   for (int update = 0; update < 4; ++update) {
@@ -49,7 +53,7 @@ inline void expect_native_backend_agrees(
   BinaryWriter torch_bytes, native_bytes;
   torch_learner->save(torch_bytes);
   native_learner->save(native_bytes);
-  auto native_from_torch = make(true, 1), torch_from_native = make(false, 1);
+  auto native_from_torch = make(native_sets, 1), torch_from_native = make(sets, 1);
   BinaryReader torch_in(torch_bytes.bytes(), "torch"), native_in(native_bytes.bytes(), "native");
   native_from_torch->load(torch_in);
   torch_from_native->load(native_in);

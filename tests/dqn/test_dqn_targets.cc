@@ -259,10 +259,8 @@ TEST(DqnLearner, NativeBackendUpdatesAndActsAsTheTorchBackend) {
     sets.insert(sets.end(), variant.begin(), variant.end());
     SCOPED_TRACE(fmt::format("{}", fmt::join(variant, " ")));
     marl::testing::expect_native_backend_agrees(
-        spec,
-        [&](bool native, std::uint64_t seed) {
-          std::vector<std::string> with = sets;
-          if (native) with.push_back("network.backend=\"native\"");
+        spec, sets,
+        [&](const std::vector<std::string>& with, std::uint64_t seed) {
           return make_dqn_learner(spec, DqnConfig::from_params(dqn_params(with)), context_with_seed(seed));
         },
         online_parameters, [&](Learner& learner) { fill_with_transitions(learner, spec, 40, 12); },

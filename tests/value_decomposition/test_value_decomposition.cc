@@ -329,10 +329,8 @@ TEST(Vdn, NativeBackendUpdatesAndActsAsTheTorchBackend) {
       }
     };
     marl::testing::expect_native_backend_agrees(
-        spec,
-        [&](bool native, std::uint64_t seed) {
-          std::vector<std::string> with = sets;
-          if (native) with.push_back("network.backend=\"native\"");
+        spec, sets,
+        [&](const std::vector<std::string>& with, std::uint64_t seed) {
           return make_value_decomposition_learner(spec, config_of(MixerKind::Vdn, with), learner_context(seed));
         },
         online_parameters, fill, {"loss", "q_total_mean", "q_mean", "td_abs_mean", "grad_norm"});
