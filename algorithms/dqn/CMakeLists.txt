@@ -1,1 +1,1 @@
-marl_add_component(marl_algorithm_dqn TORCH SOURCES dqn_config.cc dqn_learner.cc native_q_networks.cc)
+marl_add_component(marl_algorithm_dqn TORCH SOURCES dqn_config.cc dqn_learner.cc)

@@ -5,7 +5,6 @@
 #include <algorithm>
 #include <cmath>
 
-#include "algorithms/dqn/epsilon_greedy.h"
 #include "framework/core/archive.h"
 #include "framework/core/error.h"
 #include "framework/core/registry.h"
@@ -19,20 +18,16 @@ DqnLearner<TargetRule, Sampler>::DqnLearner(const EnvSpec& spec, DqnConfig confi
       context_(context),
       device_(nn::resolve_device(config_.device)),
       members_(config_.share_parameters ? 1 : spec.num_agents),
-      buffer_(ReplayStorage(static_cast<std::size_t>(config_.capacity), spec, GlobalState::kDropped), make_sampler()),
+      buffer_(ReplayStorage(static_cast<std::size_t>(config_.capacity), spec, GlobalState::kDropped),
+              make_replay_sampler<Sampler>(config_, spec.num_agents)),
       sample_rng_(derive_seed(context.seed, 2)) {
   const nn::BatchedMlpOptions options = agent_q_network_options(spec_, config_.hidden, config_.activation,
                                                                 config_.share_parameters, context.seed);
   nn::make_online_and_target(options, device_, online_, target_);
   optimizer_ = std::make_unique<torch::optim::Adam>(online_->parameters(),
                                                     torch::optim::AdamOptions(config_.learning_rate));
-  if (config_.backend == NetworkBackend::Native) native_.emplace(spec_, options, config_.share_parameters);
-}
-
-template <typename TargetRule, typename Sampler>
-Sampler DqnLearner<TargetRule, Sampler>::make_sampler() const {
-  if constexpr (Sampler::kPrioritized) return Sampler(static_cast<std::size_t>(config_.capacity), spec_.num_agents, config_.per);
-  else return Sampler();
+  if (config_.backend == NetworkBackend::Native)
+    native_.emplace(spec_, options, config_.share_parameters, nn::AdamHyperparameters(config_.learning_rate));
 }
 
 template <typename TargetRule, typename Sampler>
@@ -42,30 +37,18 @@ torch::Tensor DqnLearner<TargetRule, Sampler>::q_values(const torch::Tensor& obs
 
 template <typename TargetRule, typename Sampler>
 double DqnLearner<TargetRule, Sampler>::epsilon() const {
-  return config_.epsilon.value(static_cast<double>(config_.epsilon_unit == ScheduleUnit::Episode ? episodes_ : steps_));
+  return config_.exploration_rate(episodes_, steps_);
 }
 
 template <typename TargetRule, typename Sampler>
 double DqnLearner<TargetRule, Sampler>::beta() const {
-  return annealed_beta(config_.beta_start, config_.beta_end, episodes_, context_.total_episodes);
+  return config_.importance_exponent(episodes_, context_.total_episodes);
 }
 
 template <typename TargetRule, typename Sampler>
 void DqnLearner<TargetRule, Sampler>::act(const StepView& view, ActMode mode, Rng& rng, std::span<int> actions) {
-  const int agents = spec_.num_agents;
-  // Decide first which agents explore, so that the network runs only when someone is greedy.
-  const bool any_greedy = draw_explorers(agents, mode == ActMode::Explore ? epsilon() : 0.0, rng, explore_);
-  torch::Tensor q;
-  const float* q_host = nullptr;  // [agents, A]
-  if (any_greedy && native_) {
-    q_host = native_->act(*online_, view.observations.data());
-  } else if (any_greedy) {
-    torch::NoGradGuard no_grad;
-    auto observations = torch::from_blob(const_cast<float*>(view.observations.data()), {agents, 1, spec_.obs_dim});
-    q = q_values(observations.to(device_)).to(torch::kCPU).contiguous();
-    q_host = q.data_ptr<float>();
-  }
-  choose_epsilon_greedy(spec_, view, explore_, q_host, mode, steps_, rng, actions, legal_);
+  act_epsilon_greedy(spec_, view, mode, epsilon(), *online_, native_ ? &*native_ : nullptr, config_.share_parameters,
+                     device_, steps_, rng, actions, acting_);
 }
 
 template <typename TargetRule, typename Sampler>
@@ -77,8 +60,7 @@ void DqnLearner<TargetRule, Sampler>::observe(const TransitionView& transition) 
 
 template <typename TargetRule, typename Sampler>
 int DqnLearner<TargetRule, Sampler>::updates_due() {
-  if (buffer_.size() < static_cast<std::size_t>(config_.warmup_transitions)) return 0;
-  return steps_ % config_.train_every == 0 ? config_.updates_per_step : 0;
+  return config_.updates_due(buffer_.size(), steps_);
 }
 
 template <typename TargetRule, typename Sampler>

@@ -1,5 +1,6 @@
 #pragma once
-// The multi-agent Q-learner, templated on its bootstrap target rule and its replay sampler:
+// The multi-agent Q-learner, templated on its bootstrap target rule and its replay sampler (the
+// Q-learning kit's, algorithms/q_learning/):
 //   DqnLearner<DqnTarget, UniformSampler>           MADQN (the paper's baseline)
 //   DqnLearner<DoubleDqnTarget, PrioritizedSampler> the paper's method (with the dual action space)
 // Each agent m has its own Q-network theta_m (or all share one with a one-hot agent id); the M
@@ -13,62 +14,14 @@
 #include <optional>
 
 #include "algorithms/dqn/dqn_config.h"
-#include "algorithms/dqn/native_q_networks.h"
+#include "algorithms/q_learning/agent_q_networks.h"
+#include "algorithms/q_learning/bootstrap_targets.h"
+#include "algorithms/q_learning/native_q_networks.h"
 #include "framework/core/learner.h"
 #include "framework/nn/torch_modules.h"
 #include "framework/replay/replay_buffer.h"
 
 namespace marl::algorithms {
-
-// eq. (34): the value of the next state is the target network's largest legal Q-value.
-struct DqnTarget {
-  static constexpr const char* kName = "dqn";
-  static constexpr bool kUsesOnlineNext = false;
-  static torch::Tensor next_value(const torch::Tensor& /*online_next*/, const torch::Tensor& target_next,
-                                  const torch::Tensor& next_mask) {
-    return nn::masked_max(target_next, next_mask);
-  }
-};
-
-// eq. (35): the online network picks the legal argmax, the target network evaluates it.
-struct DoubleDqnTarget {
-  static constexpr const char* kName = "double";
-  static constexpr bool kUsesOnlineNext = true;
-  static torch::Tensor next_value(const torch::Tensor& online_next, const torch::Tensor& target_next,
-                                  const torch::Tensor& next_mask) {
-    const torch::Tensor best = nn::masked_argmax(online_next, next_mask);
-    return target_next.gather(-1, best.unsqueeze(-1)).squeeze(-1);
-  }
-};
-
-// y = r + gamma * (1 - terminated) * next_value. A truncated transition (the horizon, not a
-// terminal state) still bootstraps.
-inline torch::Tensor bootstrap_targets(const torch::Tensor& rewards, const torch::Tensor& next_value,
-                                       const torch::Tensor& terminated, double gamma) {
-  return rewards + gamma * (1.0 - terminated) * next_value;
-}
-
-// A next-state mask with no legal action (possible only after a terminal state, where the value
-// is multiplied by 0) is replaced by an all-legal row so that max and argmax stay defined.
-inline torch::Tensor usable_next_mask(const torch::Tensor& next_mask) {
-  const torch::Tensor any_legal = next_mask.to(torch::kBool).any(-1, /*keepdim=*/true);
-  return torch::logical_or(next_mask.to(torch::kBool), any_legal.logical_not());
-}
-
-// The per-agent Q-networks of the replay Q-learners (dqn, vdn, qmix): one member per agent, or
-// one shared member whose input carries the one-hot agent id; seeded from the learner's seed.
-inline nn::BatchedMlpOptions agent_q_network_options(const EnvSpec& spec, const std::vector<int>& hidden,
-                                                     nn::Activation activation, bool share_parameters,
-                                                     std::uint64_t learner_seed) {
-  nn::BatchedMlpOptions options;
-  options.members = share_parameters ? 1 : spec.num_agents;
-  options.shape.input_dim = spec.obs_dim + (share_parameters ? spec.num_agents : 0);
-  options.shape.hidden = hidden;
-  options.shape.output_dim = spec.num_actions;
-  options.activation = activation;
-  options.seed = derive_seed(learner_seed, 1);
-  return options;
-}
 
 template <typename TargetRule, typename Sampler>
 class DqnLearner final : public Learner {
@@ -99,7 +52,6 @@ class DqnLearner final : public Learner {
   nn::BatchedMlp& target() { return target_; }
 
  private:
-  Sampler make_sampler() const;
   // network.backend = "native": the same update through NativeQNetworks (native_q_networks.h)
   // on the parameters of online_ and target_.
   Stats native_update();
@@ -124,8 +76,7 @@ class DqnLearner final : public Learner {
   std::int64_t steps_ = 0, episodes_ = 0, updates_ = 0;
   SampledIndices indices_;
   ReplayBatch batch_;
-  std::vector<int> legal_;
-  std::vector<char> explore_;
+  EpsilonGreedyScratch acting_;
   // The native backend and its update's buffers (allocated once, reused by every update).
   std::optional<NativeQNetworks> native_;
   std::vector<float> q_taken_, targets_, td_, agent_losses_, clip_scales_;

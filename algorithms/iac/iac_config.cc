@@ -1,6 +1,5 @@
 #include "algorithms/iac/iac_config.h"
 
-#include "algorithms/iac/actor_critic_params.h"
 
 namespace marl::algorithms {
 

@@ -4,7 +4,7 @@
 
 #include <cmath>
 
-#include "algorithms/iac/actor_critic_common.h"
+#include "algorithms/actor_critic/actor_critic_step.h"
 #include "framework/core/archive.h"
 #include "framework/core/error.h"
 #include "framework/core/registry.h"
@@ -34,27 +34,18 @@ std::vector<float> segment_returns(const std::vector<float>& rewards, const std:
 }
 
 IacLearner::IacLearner(const EnvSpec& spec, IacConfig config, const LearnerContext& context)
-    : spec_(spec), config_(std::move(config)), device_(nn::resolve_device(config_.device)) {
-  nn::BatchedMlpOptions actor;
-  actor.members = spec_.num_agents;
-  actor.shape = {spec_.obs_dim, config_.actor_hidden, spec_.num_actions};
-  actor.activation = config_.activation;
-  actor.seed = derive_seed(context.seed, 1);
-  nn::BatchedMlpOptions critic = actor;
-  critic.shape = {spec_.obs_dim, config_.critic_hidden, 1};
-  critic.seed = derive_seed(context.seed, 3);
-  actor_ = nn::BatchedMlp(actor);
-  critic_ = nn::BatchedMlp(critic);
-  actor_->to(device_);
-  critic_->to(device_);
-  actor_optimizer_ = std::make_unique<torch::optim::Adam>(actor_->parameters(),
-                                                          torch::optim::AdamOptions(config_.actor_learning_rate));
-  critic_optimizer_ = std::make_unique<torch::optim::Adam>(critic_->parameters(),
-                                                           torch::optim::AdamOptions(config_.critic_learning_rate));
-}
+    : spec_(spec),
+      config_(std::move(config)),
+      device_(nn::resolve_device(config_.device)),
+      networks_(ac::make_actor_critic(config_,
+                                      {.members = spec_.num_agents,
+                                       .actor_input_dim = spec_.obs_dim,
+                                       .num_actions = spec_.num_actions,
+                                       .critic_input_dim = spec_.obs_dim},
+                                      context.seed, device_)) {}
 
 torch::Tensor IacLearner::policy(const torch::Tensor& observations, const torch::Tensor& masks) {
-  return nn::masked_softmax(actor_->forward(observations), masks);
+  return nn::masked_softmax(networks_.actor->forward(observations), masks);
 }
 
 void IacLearner::act(const StepView& view, ActMode mode, Rng& rng, std::span<int> actions) {
@@ -65,7 +56,7 @@ void IacLearner::act(const StepView& view, ActMode mode, Rng& rng, std::span<int
   const auto masks =
       torch::from_blob(const_cast<std::uint8_t*>(view.action_masks.data()), {agents, 1, num_actions}, torch::kUInt8)
           .to(device_);
-  const torch::Tensor logits = actor_->forward(observations);
+  const torch::Tensor logits = networks_.actor->forward(observations);
   ac::act_from_logits(logits, masks, view, mode, steps_, rng, actions);
 }
 
@@ -104,7 +95,7 @@ Stats IacLearner::update_segment() {
   torch::Tensor next_values;
   {
     torch::NoGradGuard no_grad;
-    next_values = critic_->forward(next_observations).squeeze(-1).to(torch::kCPU).contiguous();  // [N, T]
+    next_values = networks_.critic->forward(next_observations).squeeze(-1).to(torch::kCPU).contiguous();  // [N, T]
   }
   std::vector<float> returns_host(static_cast<std::size_t>(agents * length));
   std::vector<float> rewards(length), next(length);
@@ -119,8 +110,8 @@ Stats IacLearner::update_segment() {
   }
   const torch::Tensor returns = ac::to_tensor(returns_host, {agents, length}, torch::kFloat, device_);
 
-  const torch::Tensor values = critic_->forward(observations).squeeze(-1);  // [N, T]
-  const torch::Tensor logits = actor_->forward(observations);              // [N, T, A]
+  const torch::Tensor values = networks_.critic->forward(observations).squeeze(-1);  // [N, T]
+  const torch::Tensor logits = networks_.actor->forward(observations);              // [N, T, A]
   torch::Tensor advantages = (returns - values).detach();
   if (config_.normalize_advantage && length > 1)
     advantages = (advantages - advantages.mean(1, true)) / (advantages.std(1, true, true) + 1e-8);
@@ -133,7 +124,7 @@ Stats IacLearner::update_segment() {
   const torch::Tensor critic_loss = config_.value_coef * (returns - values).pow(2).mean(1).sum();
 
   const ac::ActorCriticStepScalars step = ac::step_actor_and_critic(
-      actor_, critic_, *actor_optimizer_, *critic_optimizer_, actor_loss, critic_loss, agents, config_.grad_clip_norm,
+      networks_.actor, networks_.critic, *networks_.actor_optimizer, *networks_.critic_optimizer, actor_loss, critic_loss, agents, config_.grad_clip_norm,
       updates_ + 1, steps_, [&](NumericalFault& fault, const torch::Tensor& actor_norms, const torch::Tensor& critic_norms) {
         // Per-agent losses, computed only now, to say whose they are.
         const torch::Tensor agent_actor_losses =
@@ -169,7 +160,7 @@ Stats IacLearner::update_segment() {
           {"critic_grad_norm", critic_norm_mean}};
 }
 
-InferenceCost IacLearner::inference_cost() const { return ac::actor_inference_cost(actor_, spec_.num_agents); }
+InferenceCost IacLearner::inference_cost() const { return ac::actor_inference_cost(networks_.actor, spec_.num_agents); }
 
 Stats IacLearner::end_episode() {
   ++episodes_;
@@ -191,10 +182,10 @@ void IacLearner::save(BinaryWriter& out) const {
   out.write<std::int64_t>(episodes_);
   out.write<std::int64_t>(updates_);
   out.write<double>(last_entropy_);
-  out.write_vector(nn::save_module_bytes(*actor_));
-  out.write_vector(nn::save_module_bytes(*critic_));
-  out.write_vector(nn::save_optimizer_bytes(*actor_optimizer_));
-  out.write_vector(nn::save_optimizer_bytes(*critic_optimizer_));
+  out.write_vector(nn::save_module_bytes(*networks_.actor));
+  out.write_vector(nn::save_module_bytes(*networks_.critic));
+  out.write_vector(nn::save_optimizer_bytes(*networks_.actor_optimizer));
+  out.write_vector(nn::save_optimizer_bytes(*networks_.critic_optimizer));
   out.write_vector(observations_);
   out.write_vector(next_observations_);
   out.write_vector(rewards_);
@@ -215,10 +206,10 @@ void IacLearner::load(BinaryReader& in) {
   episodes_ = in.read<std::int64_t>();
   updates_ = in.read<std::int64_t>();
   last_entropy_ = in.read<double>();
-  nn::load_module_bytes(*actor_, in.read_vector<std::uint8_t>());
-  nn::load_module_bytes(*critic_, in.read_vector<std::uint8_t>());
-  nn::load_optimizer_bytes(*actor_optimizer_, in.read_vector<std::uint8_t>());
-  nn::load_optimizer_bytes(*critic_optimizer_, in.read_vector<std::uint8_t>());
+  nn::load_module_bytes(*networks_.actor, in.read_vector<std::uint8_t>());
+  nn::load_module_bytes(*networks_.critic, in.read_vector<std::uint8_t>());
+  nn::load_optimizer_bytes(*networks_.actor_optimizer, in.read_vector<std::uint8_t>());
+  nn::load_optimizer_bytes(*networks_.critic_optimizer, in.read_vector<std::uint8_t>());
   observations_ = in.read_vector<float>();
   next_observations_ = in.read_vector<float>();
   rewards_ = in.read_vector<float>();

@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "algorithms/iac/iac_config.h"
+#include "algorithms/actor_critic/actor_critic_networks.h"
 #include "framework/core/learner.h"
 #include "framework/nn/torch_modules.h"
 
@@ -44,12 +45,12 @@ class IacLearner final : public Learner {
   // The actors (one forward per agent, batch 1); the critics are training-only.
   InferenceCost inference_cost() const override;
   // The network greedy acting runs (marl export).
-  std::optional<ExportedNetwork> export_acting_network() const override { return nn::export_network(*actor_, "actor", false); }
+  std::optional<ExportedNetwork> export_acting_network() const override { return nn::export_network(*networks_.actor, "actor", false); }
 
   // Action probabilities [M, B, A] of observations [M, B, obs] under masks [M, B, A].
   torch::Tensor policy(const torch::Tensor& observations, const torch::Tensor& masks);
-  nn::BatchedMlp& actor() { return actor_; }
-  nn::BatchedMlp& critic() { return critic_; }
+  nn::BatchedMlp& actor() { return networks_.actor; }
+  nn::BatchedMlp& critic() { return networks_.critic; }
   std::size_t segment_length() const { return terminated_.size(); }
 
  private:
@@ -58,8 +59,7 @@ class IacLearner final : public Learner {
   EnvSpec spec_;
   IacConfig config_;
   torch::Device device_;
-  nn::BatchedMlp actor_{nullptr}, critic_{nullptr};
-  std::unique_ptr<torch::optim::Adam> actor_optimizer_, critic_optimizer_;
+  ac::ActorCritic networks_;  // actor, critic and their optimisers (the actor-critic kit)
   std::int64_t steps_ = 0, episodes_ = 0, updates_ = 0;
   // The current on-policy segment, transition-major: [T, N, ...].
   std::vector<float> observations_, next_observations_, rewards_;

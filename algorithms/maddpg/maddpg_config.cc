@@ -1,6 +1,5 @@
 #include "algorithms/maddpg/maddpg_config.h"
 
-#include "algorithms/iac/actor_critic_params.h"
 
 namespace marl::algorithms {
 
@@ -13,7 +12,7 @@ const config::BoundSchema<MaddpgConfig>& maddpg_parameters() {
     s.bind("temperature", &C::temperature, "Gumbel-Softmax temperature of the straight-through relaxed actions")
         .above(0);
     s.bind("logit_regularization", &C::logit_regularization, "weight of mean(logits^2) in the actor loss").at_least(0);
-    s.bind("batch_size", &C::batch_size, "minibatch (Table V: 256)").range(1, 1 << 20);
+    s.bind("batch_size", &C::batch_size, "minibatch (Table V: 256, the uavbs presets')").range(1, 1 << 20);
     s.bind("replay.capacity", &C::capacity, "transitions kept").at_least(1);
     s.bind("replay.warmup", &C::warmup_transitions, "transitions stored before the first update").at_least(1);
     s.bind("train_every", &C::train_every, "environment steps between update rounds").at_least(1);

@@ -1,32 +1,25 @@
 #pragma once
 // The parameters of MADDPG ([algo] name = "maddpg"; Lowe et al. 2017, for discrete masked
-// actions with the straight-through Gumbel-Softmax), torch-free. Sizes follow the paper's
-// Section V-A: actors shaped like the DQN Q-network (4 x 1024 hidden, learning rate 1e-4),
-// critics with 512-unit hidden layers and learning rate 1e-3, where "four layers in all" is
-// read as input, two hidden layers of 512 and the output: critic.hidden = [512, 512].
+// actions with the straight-through Gumbel-Softmax), torch-free: the actor-critic kit's networks
+// (algorithms/actor_critic/) and the replay and target networks'. The paper's sizes (Section
+// V-A, Table V's minibatch of 256) are configs/uavbs/maddpg.toml's.
 
 #include <string>
 #include <vector>
 
+#include "algorithms/actor_critic/actor_critic_params.h"
 #include "framework/config/bound_schema.h"
 #include "framework/config/params.h"
 #include "framework/core/schedule.h"
-#include "framework/nn/mlp_shape.h"
 
 namespace marl::algorithms {
 
 // Each member's initial value is its parameter's default (maddpg_parameters() binds them).
-struct MaddpgConfig {
-  std::vector<int> actor_hidden{1024, 1024, 1024, 1024};
-  std::vector<int> critic_hidden{512, 512};
-  nn::Activation activation = nn::Activation::kRelu;
-  double actor_learning_rate = 1e-4;
-  double critic_learning_rate = 1e-3;
-  double gamma = 0.99;
+struct MaddpgConfig : ActorCriticNetworkConfig {
   double tau = 0.01;
   double temperature = 1.0;        // Gumbel-Softmax temperature of the relaxed actions
   double logit_regularization = 1e-3;  // weight of mean(logits^2) in the actor loss (MADDPG's code)
-  int batch_size = 256;
+  int batch_size = 64;
   int capacity = 50000;
   int warmup_transitions = 1000;
   int train_every = 1;

@@ -4,7 +4,7 @@
 
 #include <cmath>
 
-#include "algorithms/iac/actor_critic_common.h"
+#include "algorithms/actor_critic/actor_critic_step.h"
 #include "framework/core/archive.h"
 #include "framework/core/error.h"
 #include "framework/core/registry.h"
@@ -71,30 +71,15 @@ MaddpgLearner::MaddpgLearner(const EnvSpec& spec, MaddpgConfig config, const Lea
     : spec_(spec),
       config_(std::move(config)),
       device_(nn::resolve_device(config_.device)),
+      // The critic values the global state and every agent's action (one-hot, side by side).
+      networks_(ac::make_actor_critic(config_,
+                                      {.members = spec_.num_agents,
+                                       .actor_input_dim = spec_.obs_dim,
+                                       .num_actions = spec_.num_actions,
+                                       .critic_input_dim = global_dim() + spec_.num_agents * spec_.num_actions},
+                                      context.seed, device_, /*with_targets=*/true)),
       buffer_(ReplayStorage(static_cast<std::size_t>(config_.capacity), spec)),
-      sample_rng_(derive_seed(context.seed, 2)) {
-  nn::BatchedMlpOptions actor;
-  actor.members = spec_.num_agents;
-  actor.shape = {spec_.obs_dim, config_.actor_hidden, spec_.num_actions};
-  actor.activation = config_.activation;
-  actor.seed = derive_seed(context.seed, 1);
-  nn::BatchedMlpOptions critic = actor;
-  critic.shape = {global_dim() + spec_.num_agents * spec_.num_actions, config_.critic_hidden, 1};
-  critic.seed = derive_seed(context.seed, 3);
-  actor_ = nn::BatchedMlp(actor);
-  target_actor_ = nn::BatchedMlp(actor);
-  critic_ = nn::BatchedMlp(critic);
-  target_critic_ = nn::BatchedMlp(critic);
-  nn::hard_copy(*target_actor_, *actor_);
-  nn::hard_copy(*target_critic_, *critic_);
-  for (auto* net : {&actor_, &target_actor_, &critic_, &target_critic_}) (*net)->to(device_);
-  for (auto* net : {&target_actor_, &target_critic_})
-    for (auto& parameter : (*net)->parameters()) parameter.set_requires_grad(false);
-  actor_optimizer_ = std::make_unique<torch::optim::Adam>(actor_->parameters(),
-                                                          torch::optim::AdamOptions(config_.actor_learning_rate));
-  critic_optimizer_ = std::make_unique<torch::optim::Adam>(critic_->parameters(),
-                                                           torch::optim::AdamOptions(config_.critic_learning_rate));
-}
+      sample_rng_(derive_seed(context.seed, 2)) {}
 
 int MaddpgLearner::global_dim() const {
   return global_state_size(spec_);
@@ -107,7 +92,7 @@ void MaddpgLearner::act(const StepView& view, ActMode mode, Rng& rng, std::span<
   torch::NoGradGuard no_grad;
   const auto observations =
       torch::from_blob(const_cast<float*>(view.observations.data()), {agents, 1, spec_.obs_dim}).to(device_);
-  const torch::Tensor logits = actor_->forward(observations).to(torch::kCPU).contiguous();
+  const torch::Tensor logits = networks_.actor->forward(observations).to(torch::kCPU).contiguous();
   const float* values = logits.data_ptr<float>();
   ac::check_finite_logits(values, agents, num_actions, view, mode, steps_);
   const double eps = mode == ActMode::Explore ? epsilon() : 0.0;
@@ -175,21 +160,21 @@ Stats MaddpgLearner::update() {
   torch::Tensor targets;
   {
     torch::NoGradGuard no_grad;
-    const torch::Tensor next_logits = target_actor_->forward(next_observations);
+    const torch::Tensor next_logits = networks_.target_actor->forward(next_observations);
     const torch::Tensor mask = usable_mask(next_masks);
     const torch::Tensor next_actions =
         config_.target_sample
             ? gumbel_softmax_st(next_logits, mask, gumbel_noise(sample_rng_, next_logits.sizes(), device_),
                                 config_.temperature)
             : one_hot(nn::masked_argmax(next_logits, mask), num_actions);
-    const torch::Tensor next_q = target_critic_->forward(critic_input(next_global, next_actions)).squeeze(-1);  // [N, B]
+    const torch::Tensor next_q = networks_.target_critic->forward(critic_input(next_global, next_actions)).squeeze(-1);  // [N, B]
     targets = rewards + config_.gamma * (1.0 - terminated) * next_q;
   }
-  const torch::Tensor q = critic_->forward(critic_input(global, actions)).squeeze(-1);  // [N, B]
+  const torch::Tensor q = networks_.critic->forward(critic_input(global, actions)).squeeze(-1);  // [N, B]
   const torch::Tensor critic_loss = (targets - q).pow(2).mean(1).sum();
-  critic_optimizer_->zero_grad();
+  networks_.critic_optimizer->zero_grad();
   critic_loss.backward();
-  const torch::Tensor critic_norms = ac::member_gradient_norms(critic_);
+  const torch::Tensor critic_norms = ac::member_gradient_norms(networks_.critic);
   // Numerical guard, before the critics' step: the loss carries every Q-value and target of
   // the batch, the norms are the ones clipping uses; both scalars are read for the statistics.
   const double critic_loss_value = critic_loss.item<double>();
@@ -205,23 +190,23 @@ Stats MaddpgLearner::update() {
       fault.quantity = "critic_loss";
     throw NumericalError(fault);
   }
-  if (config_.grad_clip_norm > 0) ac::clip_member_gradients(critic_, critic_norms, config_.grad_clip_norm);
-  critic_optimizer_->step();
+  if (config_.grad_clip_norm > 0) ac::clip_member_gradients(networks_.critic, critic_norms, config_.grad_clip_norm);
+  networks_.critic_optimizer->step();
 
   // Actors: each through its own critic, the other agents' actions from the replay. The
   // critics' weights need no gradient here (the backward pass then skips their weight grads).
-  for (auto& parameter : critic_->parameters()) parameter.set_requires_grad(false);
-  const torch::Tensor logits = actor_->forward(observations);
+  for (auto& parameter : networks_.critic->parameters()) parameter.set_requires_grad(false);
+  const torch::Tensor logits = networks_.actor->forward(observations);
   const torch::Tensor own = gumbel_softmax_st(logits, masks, gumbel_noise(sample_rng_, logits.sizes(), device_),
                                               config_.temperature);
   const torch::Tensor q_policy =
-      critic_->forward(critic_inputs_with_own_actions(global, actions, own)).squeeze(-1);  // [N, B]
+      networks_.critic->forward(critic_inputs_with_own_actions(global, actions, own)).squeeze(-1);  // [N, B]
   const torch::Tensor actor_loss =
       -q_policy.mean(1).sum() + config_.logit_regularization * logits.pow(2).mean({1, 2}).sum();
-  actor_optimizer_->zero_grad();
+  networks_.actor_optimizer->zero_grad();
   actor_loss.backward();
-  for (auto& parameter : critic_->parameters()) parameter.set_requires_grad(true);
-  const torch::Tensor actor_norms = ac::member_gradient_norms(actor_);
+  for (auto& parameter : networks_.critic->parameters()) parameter.set_requires_grad(true);
+  const torch::Tensor actor_norms = ac::member_gradient_norms(networks_.actor);
   const double actor_loss_value = actor_loss.item<double>();
   const double actor_norm_mean = actor_norms.mean().item<double>();
   if (!std::isfinite(actor_loss_value) || !std::isfinite(actor_norm_mean)) {
@@ -236,11 +221,11 @@ Stats MaddpgLearner::update() {
       fault.quantity = "actor_loss";
     throw NumericalError(fault);
   }
-  if (config_.grad_clip_norm > 0) ac::clip_member_gradients(actor_, actor_norms, config_.grad_clip_norm);
-  actor_optimizer_->step();
+  if (config_.grad_clip_norm > 0) ac::clip_member_gradients(networks_.actor, actor_norms, config_.grad_clip_norm);
+  networks_.actor_optimizer->step();
 
-  nn::soft_update(*target_actor_, *actor_, config_.tau);
-  nn::soft_update(*target_critic_, *critic_, config_.tau);
+  nn::soft_update(*networks_.target_actor, *networks_.actor, config_.tau);
+  nn::soft_update(*networks_.target_critic, *networks_.critic, config_.tau);
   ++updates_;
   return {{"critic_loss", critic_loss_value / agents},
           {"actor_loss", actor_loss_value / agents},
@@ -249,7 +234,7 @@ Stats MaddpgLearner::update() {
           {"critic_grad_norm", critic_norm_mean}};
 }
 
-InferenceCost MaddpgLearner::inference_cost() const { return ac::actor_inference_cost(actor_, spec_.num_agents); }
+InferenceCost MaddpgLearner::inference_cost() const { return ac::actor_inference_cost(networks_.actor, spec_.num_agents); }
 
 Stats MaddpgLearner::end_episode() {
   ++episodes_;
@@ -272,9 +257,9 @@ void MaddpgLearner::save(BinaryWriter& out) const {
   out.write<std::int64_t>(episodes_);
   out.write<std::int64_t>(updates_);
   write_rng_state(out, sample_rng_.state());
-  for (const auto* net : {&actor_, &target_actor_, &critic_, &target_critic_}) out.write_vector(nn::save_module_bytes(**net));
-  out.write_vector(nn::save_optimizer_bytes(*actor_optimizer_));
-  out.write_vector(nn::save_optimizer_bytes(*critic_optimizer_));
+  for (const auto* net : {&networks_.actor, &networks_.target_actor, &networks_.critic, &networks_.target_critic}) out.write_vector(nn::save_module_bytes(**net));
+  out.write_vector(nn::save_optimizer_bytes(*networks_.actor_optimizer));
+  out.write_vector(nn::save_optimizer_bytes(*networks_.critic_optimizer));
   buffer_.save(out);
 }
 
@@ -293,10 +278,10 @@ void MaddpgLearner::load(BinaryReader& in) {
   episodes_ = in.read<std::int64_t>();
   updates_ = in.read<std::int64_t>();
   sample_rng_.set_state(read_rng_state(in));
-  for (auto* net : {&actor_, &target_actor_, &critic_, &target_critic_})
+  for (auto* net : {&networks_.actor, &networks_.target_actor, &networks_.critic, &networks_.target_critic})
     nn::load_module_bytes(**net, in.read_vector<std::uint8_t>());
-  nn::load_optimizer_bytes(*actor_optimizer_, in.read_vector<std::uint8_t>());
-  nn::load_optimizer_bytes(*critic_optimizer_, in.read_vector<std::uint8_t>());
+  nn::load_optimizer_bytes(*networks_.actor_optimizer, in.read_vector<std::uint8_t>());
+  nn::load_optimizer_bytes(*networks_.critic_optimizer, in.read_vector<std::uint8_t>());
   buffer_.load(in);
 }
 

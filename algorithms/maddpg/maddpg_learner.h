@@ -22,6 +22,7 @@
 #include <memory>
 
 #include "algorithms/maddpg/maddpg_config.h"
+#include "algorithms/actor_critic/actor_critic_networks.h"
 #include "framework/core/learner.h"
 #include "framework/nn/torch_modules.h"
 #include "framework/replay/replay_buffer.h"
@@ -67,22 +68,21 @@ class MaddpgLearner final : public Learner {
   // the target networks are training-only.
   InferenceCost inference_cost() const override;
   // The network greedy acting runs (marl export).
-  std::optional<ExportedNetwork> export_acting_network() const override { return nn::export_network(*actor_, "actor", false); }
+  std::optional<ExportedNetwork> export_acting_network() const override { return nn::export_network(*networks_.actor, "actor", false); }
 
   double epsilon() const;
   int global_dim() const;
-  nn::BatchedMlp& actor() { return actor_; }
-  nn::BatchedMlp& critic() { return critic_; }
-  nn::BatchedMlp& target_actor() { return target_actor_; }
-  nn::BatchedMlp& target_critic() { return target_critic_; }
+  nn::BatchedMlp& actor() { return networks_.actor; }
+  nn::BatchedMlp& critic() { return networks_.critic; }
+  nn::BatchedMlp& target_actor() { return networks_.target_actor; }
+  nn::BatchedMlp& target_critic() { return networks_.target_critic; }
   const UniformReplayBuffer& buffer() const { return buffer_; }
 
  private:
   EnvSpec spec_;
   MaddpgConfig config_;
   torch::Device device_;
-  nn::BatchedMlp actor_{nullptr}, critic_{nullptr}, target_actor_{nullptr}, target_critic_{nullptr};
-  std::unique_ptr<torch::optim::Adam> actor_optimizer_, critic_optimizer_;
+  ac::ActorCritic networks_;  // actor, critic, their targets and optimisers (the actor-critic kit)
   UniformReplayBuffer buffer_;
   Rng sample_rng_;
   std::int64_t steps_ = 0, episodes_ = 0, updates_ = 0;

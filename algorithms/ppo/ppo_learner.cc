@@ -6,7 +6,7 @@
 #include <cmath>
 #include <numeric>
 
-#include "algorithms/iac/actor_critic_common.h"
+#include "algorithms/actor_critic/actor_critic_step.h"
 #include "framework/core/archive.h"
 #include "framework/core/error.h"
 #include "framework/core/registry.h"
@@ -44,26 +44,16 @@ PpoLearner::PpoLearner(const EnvSpec& spec, PpoConfig config, const LearnerConte
     : spec_(spec),
       config_(std::move(config)),
       device_(nn::resolve_device(config_.device)),
+      // A shared actor and critic read the one-hot agent id after their input.
+      networks_(ac::make_actor_critic(config_,
+                                      {.members = config_.share_parameters ? 1 : spec_.num_agents,
+                                       .actor_input_dim = spec_.obs_dim + (config_.share_parameters ? spec_.num_agents : 0),
+                                       .num_actions = spec_.num_actions,
+                                       .critic_input_dim =
+                                           critic_input_dim() + (config_.share_parameters ? spec_.num_agents : 0)},
+                                      context.seed, device_)),
       minibatch_rng_(derive_seed(context.seed, 5)),
-      streams_(static_cast<std::size_t>(config_.num_envs)) {
-  const int agent_id = config_.share_parameters ? spec_.num_agents : 0;
-  nn::BatchedMlpOptions actor;
-  actor.members = config_.share_parameters ? 1 : spec_.num_agents;
-  actor.shape = {spec_.obs_dim + agent_id, config_.actor_hidden, spec_.num_actions};
-  actor.activation = config_.activation;
-  actor.seed = derive_seed(context.seed, 1);
-  nn::BatchedMlpOptions critic = actor;
-  critic.shape = {critic_input_dim() + agent_id, config_.critic_hidden, 1};
-  critic.seed = derive_seed(context.seed, 3);
-  actor_ = nn::BatchedMlp(actor);
-  critic_ = nn::BatchedMlp(critic);
-  actor_->to(device_);
-  critic_->to(device_);
-  actor_optimizer_ = std::make_unique<torch::optim::Adam>(actor_->parameters(),
-                                                          torch::optim::AdamOptions(config_.actor_learning_rate));
-  critic_optimizer_ = std::make_unique<torch::optim::Adam>(critic_->parameters(),
-                                                           torch::optim::AdamOptions(config_.critic_learning_rate));
-}
+      streams_(static_cast<std::size_t>(config_.num_envs)) {}
 
 int PpoLearner::critic_input_dim() const {
   if (config_.critic_input == CriticInput::Observation) return spec_.obs_dim;
@@ -71,14 +61,14 @@ int PpoLearner::critic_input_dim() const {
 }
 
 torch::Tensor PpoLearner::policy(const torch::Tensor& observations, const torch::Tensor& masks) {
-  return nn::masked_softmax(nn::agent_network_forward(*actor_, observations, config_.share_parameters), masks);
+  return nn::masked_softmax(nn::agent_network_forward(*networks_.actor, observations, config_.share_parameters), masks);
 }
 
 torch::Tensor PpoLearner::values(const torch::Tensor& observations, const torch::Tensor& states) {
   const torch::Tensor input = config_.critic_input == CriticInput::Observation
                                   ? observations
                                   : states.unsqueeze(0).expand({spec_.num_agents, states.size(0), states.size(1)});
-  return nn::agent_network_forward(*critic_, input, config_.share_parameters).squeeze(-1);
+  return nn::agent_network_forward(*networks_.critic, input, config_.share_parameters).squeeze(-1);
 }
 
 void PpoLearner::act(const StepView& view, ActMode mode, Rng& rng, std::span<int> actions) {
@@ -89,7 +79,7 @@ void PpoLearner::act(const StepView& view, ActMode mode, Rng& rng, std::span<int
   const auto masks =
       torch::from_blob(const_cast<std::uint8_t*>(view.action_masks.data()), {agents, 1, num_actions}, torch::kUInt8)
           .to(device_);
-  const torch::Tensor logits = nn::agent_network_forward(*actor_, observations, config_.share_parameters);
+  const torch::Tensor logits = nn::agent_network_forward(*networks_.actor, observations, config_.share_parameters);
   ac::act_from_logits(logits, masks, view, mode, steps_, rng, actions);
 }
 
@@ -168,7 +158,7 @@ Stats PpoLearner::update_rollout() {
     torch::NoGradGuard no_grad;
     old_values = values(obs, state);  // [M, N], normalised units
     next_values = values(next_obs, next_state);
-    old_log_probabilities = nn::masked_log_softmax(nn::agent_network_forward(*actor_, obs, config_.share_parameters), mask)
+    old_log_probabilities = nn::masked_log_softmax(nn::agent_network_forward(*networks_.actor, obs, config_.share_parameters), mask)
                                 .gather(2, action.unsqueeze(-1))
                                 .squeeze(-1);
   }
@@ -218,7 +208,7 @@ Stats PpoLearner::update_rollout() {
           torch::from_blob(order.data() + begin, {end - begin}, torch::kLong).clone().to(device_);
       const torch::Tensor obs_mb = obs.index_select(1, index);
       const torch::Tensor mask_mb = mask.index_select(1, index);
-      const torch::Tensor logits = nn::agent_network_forward(*actor_, obs_mb, config_.share_parameters);
+      const torch::Tensor logits = nn::agent_network_forward(*networks_.actor, obs_mb, config_.share_parameters);
       const torch::Tensor log_probabilities =
           nn::masked_log_softmax(logits, mask_mb).gather(2, action.index_select(1, index).unsqueeze(-1)).squeeze(-1);
       const torch::Tensor entropy = nn::masked_entropy(logits, mask_mb);
@@ -244,7 +234,7 @@ Stats PpoLearner::update_rollout() {
       const torch::Tensor actor_loss = agent_actor_losses.sum(), critic_loss = agent_critic_losses.sum();
 
       const ac::ActorCriticStepScalars step = ac::step_actor_and_critic(
-          actor_, critic_, *actor_optimizer_, *critic_optimizer_, actor_loss, critic_loss, agents, config_.grad_clip_norm,
+          networks_.actor, networks_.critic, *networks_.actor_optimizer, *networks_.critic_optimizer, actor_loss, critic_loss, agents, config_.grad_clip_norm,
           updates_ + 1, steps_,
           [&](NumericalFault& fault, const torch::Tensor& actor_norms, const torch::Tensor& critic_norms) {
             if (ac::attribute_fault(fault, {{"return", &returns}, {"value", &predicted}, {"policy_logit", &logits}}))
@@ -288,7 +278,7 @@ Stats PpoLearner::update_rollout() {
   return stats;
 }
 
-InferenceCost PpoLearner::inference_cost() const { return ac::actor_inference_cost(actor_, spec_.num_agents); }
+InferenceCost PpoLearner::inference_cost() const { return ac::actor_inference_cost(networks_.actor, spec_.num_agents); }
 
 Stats PpoLearner::diagnostics() const {
   return {{"policy_entropy", last_entropy_}, {"updates", static_cast<double>(updates_)}};
@@ -315,10 +305,10 @@ void PpoLearner::save(BinaryWriter& out) const {
   out.write<double>(moments_.count);
   out.write<double>(moments_.mean);
   out.write<double>(moments_.m2);
-  out.write_vector(nn::save_module_bytes(*actor_));
-  out.write_vector(nn::save_module_bytes(*critic_));
-  out.write_vector(nn::save_optimizer_bytes(*actor_optimizer_));
-  out.write_vector(nn::save_optimizer_bytes(*critic_optimizer_));
+  out.write_vector(nn::save_module_bytes(*networks_.actor));
+  out.write_vector(nn::save_module_bytes(*networks_.critic));
+  out.write_vector(nn::save_optimizer_bytes(*networks_.actor_optimizer));
+  out.write_vector(nn::save_optimizer_bytes(*networks_.critic_optimizer));
   for (const Stream& s : streams_) {
     out.write_vector(s.observations);
     out.write_vector(s.next_observations);
@@ -352,10 +342,10 @@ void PpoLearner::load(BinaryReader& in) {
   moments_.count = in.read<double>();
   moments_.mean = in.read<double>();
   moments_.m2 = in.read<double>();
-  nn::load_module_bytes(*actor_, in.read_vector<std::uint8_t>());
-  nn::load_module_bytes(*critic_, in.read_vector<std::uint8_t>());
-  nn::load_optimizer_bytes(*actor_optimizer_, in.read_vector<std::uint8_t>());
-  nn::load_optimizer_bytes(*critic_optimizer_, in.read_vector<std::uint8_t>());
+  nn::load_module_bytes(*networks_.actor, in.read_vector<std::uint8_t>());
+  nn::load_module_bytes(*networks_.critic, in.read_vector<std::uint8_t>());
+  nn::load_optimizer_bytes(*networks_.actor_optimizer, in.read_vector<std::uint8_t>());
+  nn::load_optimizer_bytes(*networks_.critic_optimizer, in.read_vector<std::uint8_t>());
   for (Stream& s : streams_) {
     s.observations = in.read_vector<float>();
     s.next_observations = in.read_vector<float>();

@@ -1,6 +1,6 @@
 #include "algorithms/value_decomposition/value_decomposition_config.h"
 
-#include "algorithms/dqn/q_learning_params.h"
+#include "algorithms/q_learning/q_learning_params.h"
 
 namespace marl::algorithms {
 namespace {

@@ -1,13 +1,10 @@
 #pragma once
 // The parameters of the value-decomposition learners ([algo] name = "vdn" or "qmix"),
-// torch-free. The per-agent Q-networks, replay, target networks and exploration are declared
-// as dqn declares them (algorithms/dqn/q_learning_params.h); what is new is how the agents'
+// torch-free. The per-agent Q-networks, replay, target networks and exploration are the
+// Q-learning kit's (algorithms/q_learning/q_learning_params.h), as dqn's; what is new is how the agents'
 // values become the team's (the mixer) and how their rewards become the team reward.
 
-#include <string>
-#include <vector>
-
-#include "algorithms/dqn/dqn_config.h"
+#include "algorithms/q_learning/q_learning_params.h"
 #include "framework/config/bound_schema.h"
 #include "framework/config/params.h"
 
@@ -21,39 +18,14 @@ enum class TeamReward { Sum, Mean };
 
 // Each member's initial value is its parameter's default (vdn_parameters() and
 // qmix_parameters() bind them).
-struct ValueDecompositionConfig {
+struct ValueDecompositionConfig : QLearningConfig {
   MixerKind mixer = MixerKind::Vdn;  // the algorithm's name, not a key
   TeamReward team_reward = TeamReward::Sum;
   int mixing_embed = 32;     // QMIX: width of the mixing layer
   int hypernet_hidden = 64;  // QMIX: hidden width of the weight hypernetworks (0: one linear layer)
 
-  // As DqnConfig (the same names, the same defaults: the paper's Q-network and Table V).
-  TargetRuleKind target = TargetRuleKind::Double;
-  ReplayKind replay = ReplayKind::Prioritized;
-  std::vector<int> hidden{1024, 1024, 1024, 1024};
-  nn::Activation activation = nn::Activation::kRelu;
-  bool share_parameters = false;
-  double learning_rate = 1e-4;
-  double gamma = 0.99;
-  int batch_size = 256;
-  int warmup_transitions = 1000;
-  int capacity = 50000;
-  int train_every = 1;
-  int updates_per_step = 1;
-  LossKind loss = LossKind::Mse;
-  double huber_delta = 1.0;
-  double grad_clip_norm = 10.0;  // over every parameter (agents and mixer) together
-  bool soft_target_update = true;
-  double tau = 0.01;
-  int hard_update_every = 1000;
-  Schedule epsilon{.kind = Schedule::Kind::LinearRate, .start = 0.7, .end = 0.01, .duration = 1000, .rate = 0.00035};
-  ScheduleUnit epsilon_unit = ScheduleUnit::Episode;
-  // One priority per joint transition, from the team TD error.
-  PrioritizedConfig per{.alpha = 0.6, .epsilon = 1e-6, .mode = PriorityMode::kSharedMax};
-  double beta_start = 0.4;
-  double beta_end = 1.0;
-  std::string device = "cpu";
-  NetworkBackend backend = NetworkBackend::Torch;  // vdn only: network.backend
+  // One priority per joint transition, from the team TD error (replay.priority is not a key).
+  ValueDecompositionConfig() { per.mode = PriorityMode::kSharedMax; }
 
   static ValueDecompositionConfig from_params(const config::Params& params, MixerKind mixer);
 };

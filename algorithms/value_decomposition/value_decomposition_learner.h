@@ -24,7 +24,8 @@
 #include <memory>
 #include <optional>
 
-#include "algorithms/dqn/native_q_networks.h"
+#include "algorithms/q_learning/agent_q_networks.h"
+#include "algorithms/q_learning/native_q_networks.h"
 #include "algorithms/value_decomposition/mixers.h"
 #include "algorithms/value_decomposition/value_decomposition_config.h"
 #include "framework/core/learner.h"
@@ -66,12 +67,11 @@ class ValueDecompositionLearner final : public Learner {
   QmixMixer& mixer() { return mixer_; }  // empty for VDN
 
  private:
-  Sampler make_sampler() const;
   // The mixer inputs [B, mixer_input_dim()] of a gathered batch (its state or its observations).
   torch::Tensor mixer_inputs(const std::vector<float>& state, const torch::Tensor& observations) const;
   double gradient_norm() const;  // L2 over every trained parameter
   // network.backend = "native" (VDN): the same update through NativeQNetworks
-  // (algorithms/dqn/native_q_networks.h) on the parameters of online_ and target_.
+  // (the Q-learning kit's native_q_networks.h) on the parameters of online_ and target_.
   Stats native_update();
   [[noreturn]] void report_update_fault(const torch::Tensor& q_taken, const torch::Tensor& q_total,
                                         const torch::Tensor& targets, double loss_value, double grad_norm) const;
@@ -90,8 +90,7 @@ class ValueDecompositionLearner final : public Learner {
   std::int64_t steps_ = 0, episodes_ = 0, updates_ = 0;
   SampledIndices indices_;
   ReplayBatch batch_;
-  std::vector<int> legal_;
-  std::vector<char> explore_;
+  EpsilonGreedyScratch acting_;
   // The native backend and its update's buffers (allocated once, reused by every update).
   std::optional<NativeQNetworks> native_;
   std::vector<float> q_taken_, q_total_, targets_, td_, clip_scales_;

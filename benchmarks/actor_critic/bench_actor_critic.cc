@@ -35,13 +35,20 @@ EnvSpec bench_spec() {
 
 using Synthetic = benchmarks::SyntheticTransitions;
 
+// The networks of `label`: the paper's (Section V-A, the uavbs presets') or the cpu presets'.
+template <typename Config>
+void size_networks(Config& config, std::int64_t which) {
+  config.actor_hidden = which == 0 ? std::vector<int>{1024, 1024, 1024, 1024} : std::vector<int>{128, 128};
+  config.critic_hidden = which == 0 ? std::vector<int>{512, 512} : std::vector<int>{128, 128};
+}
+
 const char* label(std::int64_t which) { return which == 0 ? "paper: actor 4x1024, critic 2x512" : "cpu presets: actor 2x128, critic 2x128"; }
 
 void BM_MaddpgUpdate(benchmark::State& state) {
   nn::set_torch_threads(kThreads);
   const EnvSpec spec = bench_spec();
   MaddpgConfig config;
-  if (state.range(0) == 1) config.actor_hidden = config.critic_hidden = {128, 128};
+  size_networks(config, state.range(0));
   config.batch_size = 256;
   config.capacity = 2000;
   config.warmup_transitions = 1000;
@@ -57,7 +64,7 @@ void BM_IacEpisodeUpdate(benchmark::State& state) {
   nn::set_torch_threads(kThreads);
   const EnvSpec spec = bench_spec();
   IacConfig config;
-  if (state.range(0) == 1) config.actor_hidden = config.critic_hidden = {128, 128};
+  size_networks(config, state.range(0));
   IacLearner learner(spec, config, LearnerContext{});
   Synthetic data(spec);
   for (auto _ : state) {

@@ -185,7 +185,7 @@ void run_native_finish(benchmark::State& state, const std::vector<int>& hidden) 
                       second.back().data(), static_cast<std::int64_t>(size), member_size, 1});
       floats += static_cast<std::int64_t>(size);
     }
-  const nn::AdamHyperparameters hyper;
+  const nn::AdamHyperparameters hyper(1e-4);
   for (auto _ : state) {
     network.finish_update({}, adam, hyper, &target, online, 0.01f);
     for (auto& slot : adam) ++slot.step;

@@ -110,7 +110,8 @@ void BM_NativeTrainStep(benchmark::State& state) {
   const MlpShape shape = shape_for(state.range(0));
   BatchedMlp net(BatchedMlpOptions{kAgents, shape, Activation::kRelu, 1});
   const NativeBatchedMlp native(kAgents, shape, Activation::kRelu);
-  torch::optim::Adam adam(net->parameters(), torch::optim::AdamOptions(1e-4));
+  const AdamHyperparameters hyper(1e-4);
+  torch::optim::Adam adam(net->parameters(), torch::optim::AdamOptions(hyper.learning_rate));
   const torch::Tensor input = torch::randn({kAgents, kTrainBatch, shape.input_dim});
   const torch::Tensor target = torch::randn({kAgents, kTrainBatch, shape.output_dim});
   const float* target_values = target.data_ptr<float>();
@@ -122,7 +123,7 @@ void BM_NativeTrainStep(benchmark::State& state) {
     const float* output = native.forward(parameters, input.data_ptr<float>(), kTrainBatch, workspace);
     for (std::size_t i = 0; i < grad_output.size(); ++i) grad_output[i] = scale * (output[i] - target_values[i]);
     native.backward(parameters, input.data_ptr<float>(), kTrainBatch, workspace, grad_output, gradients);
-    native_adam_step(adam);
+    native_adam_step(adam, hyper);
     benchmark::DoNotOptimize(output);
   }
   report_flops(state, 3.0 * kAgents * kTrainBatch * static_cast<double>(mlp_forward_flops(shape)), shape_label(state.range(0)));

@@ -29,10 +29,8 @@ void update_benchmark(benchmark::State& state, MixerKind mixer, NetworkBackend b
   config.mixer = mixer;
   config.backend = backend;
   const bool cpu = state.range(0) == 1;
-  if (cpu) {
-    config.hidden = {128, 128};
-    config.batch_size = 64;
-  }
+  config.hidden = cpu ? std::vector<int>{128, 128} : std::vector<int>{1024, 1024, 1024, 1024};
+  config.batch_size = cpu ? 64 : 256;
   config.capacity = 2000;
   config.warmup_transitions = 1000;
   ValueDecompositionLearner<PrioritizedSampler> learner(spec, config, LearnerContext{});

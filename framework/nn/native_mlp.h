@@ -46,8 +46,11 @@ struct MlpWorkspace {
 //   m <- beta1 m + (1 - beta1) g,  v <- beta2 v + (1 - beta2) g^2,
 //   p <- p - lr / (1 - beta1^t) * m / (sqrt(v) / sqrt(1 - beta2^t) + eps),
 // over one contiguous array of parameters, `step` being t after this step (>= 1).
+// The learning rate has no default here: it is the learner's parameter, passed from its config.
+// The betas and eps are libtorch's AdamOptions defaults, which every marl learner builds with.
 struct AdamHyperparameters {
-  double learning_rate = 1e-3;
+  explicit AdamHyperparameters(double learning_rate_of_config) : learning_rate(learning_rate_of_config) {}
+  double learning_rate;
   double beta1 = 0.9;
   double beta2 = 0.999;
   double eps = 1e-8;

@@ -436,7 +436,7 @@ auto optimizer_state_key(const torch::Tensor& parameter) {
 
 }  // namespace
 
-std::vector<AdamSlot> native_adam_slots(torch::optim::Adam& optimizer, AdamHyperparameters& hyper) {
+std::vector<AdamSlot> native_adam_slots(torch::optim::Adam& optimizer) {
   if (optimizer.param_groups().size() != 1) throw Error("native_adam_slots: one parameter group is supported");
   auto& group = optimizer.param_groups().front();
   const auto& options = static_cast<const torch::optim::AdamOptions&>(group.options());
@@ -444,10 +444,6 @@ std::vector<AdamSlot> native_adam_slots(torch::optim::Adam& optimizer, AdamHyper
     throw Error("native Adam steps plain Adam (weight_decay = 0, amsgrad = false), the options every marl learner "
                 "builds its optimiser with; this optimiser has weight_decay = " + std::to_string(options.weight_decay()) +
                 ", amsgrad = " + (options.amsgrad() ? "true" : "false"));
-  hyper = AdamHyperparameters{.learning_rate = options.lr(),
-                              .beta1 = std::get<0>(options.betas()),
-                              .beta2 = std::get<1>(options.betas()),
-                              .eps = options.eps()};
   std::vector<AdamSlot> slots;
   for (torch::Tensor& parameter : group.params()) {
     if (!parameter.grad().defined()) continue;
@@ -474,9 +470,8 @@ std::vector<AdamSlot> native_adam_slots(torch::optim::Adam& optimizer, AdamHyper
   return slots;
 }
 
-void native_adam_step(torch::optim::Adam& optimizer) {
-  AdamHyperparameters hyper;
-  for (const AdamSlot& slot : native_adam_slots(optimizer, hyper)) {
+void native_adam_step(torch::optim::Adam& optimizer, const AdamHyperparameters& hyper) {
+  for (const AdamSlot& slot : native_adam_slots(optimizer)) {
     const auto count = static_cast<std::size_t>(slot.size);
     adam_step(std::span<float>(slot.values, count), std::span<const float>(slot.gradients, count),
               std::span<float>(slot.first_moment, count), std::span<float>(slot.second_moment, count), slot.step, hyper);

@@ -141,17 +141,19 @@ void load_module_bytes(torch::nn::Module& module, std::span<const std::uint8_t> 
 torch::Device resolve_device(const std::string& device);
 
 // One step of `optimizer` through native_mlp.h's adam_step (one fused loop per parameter instead
-// of libtorch's several passes and temporaries), on the gradients in each parameter's grad().
+// of libtorch's several passes and temporaries) with `hyper`, on the gradients in each
+// parameter's grad().
 // The moments and step counts are the optimiser's own state, created as torch::optim::Adam
 // creates them, so save_optimizer_bytes and a later optimizer.step() carry on from it. CPU
 // float parameters only. Plain Adam only, which is what every learner builds: an optimiser with
 // weight decay or amsgrad is refused (marl::Error), rather than stepped as something else.
-void native_adam_step(torch::optim::Adam& optimizer);
+void native_adam_step(torch::optim::Adam& optimizer, const AdamHyperparameters& hyper);
 // The same preparation for code that steps the parameters itself (NativeBatchedMlp::finish_update,
 // member by member): each parameter's state is created if missing and its step count advanced,
 // and the slots say where values, gradients and moments are (member_size: numel / size(0)).
-// `hyper` receives the optimiser's options (one parameter group; marl::Error otherwise).
-std::vector<AdamSlot> native_adam_slots(torch::optim::Adam& optimizer, AdamHyperparameters& hyper);
+// The hyperparameters are the caller's (its config's), not read back out of the optimiser: one
+// parameter group of plain Adam (marl::Error otherwise).
+std::vector<AdamSlot> native_adam_slots(torch::optim::Adam& optimizer);
 
 std::vector<std::uint8_t> save_optimizer_bytes(const torch::optim::Optimizer& optimizer);
 void load_optimizer_bytes(torch::optim::Optimizer& optimizer, std::span<const std::uint8_t> bytes);

@@ -138,7 +138,10 @@ TEST(NativeMlp, AdamStepsEqualTorchAdam) {
   torch::Tensor parameter = torch::randn({257}).set_requires_grad(true);
   torch::optim::Adam optimizer({parameter}, torch::optim::AdamOptions(3e-3).betas({0.85, 0.995}).eps(1e-7));
   std::vector<float> native = values_of(parameter), first(257, 0.0f), second(257, 0.0f);
-  AdamHyperparameters hyper{.learning_rate = 3e-3, .beta1 = 0.85, .beta2 = 0.995, .eps = 1e-7};
+  AdamHyperparameters hyper(3e-3);
+  hyper.beta1 = 0.85;
+  hyper.beta2 = 0.995;
+  hyper.eps = 1e-7;
   for (int step = 1; step <= 25; ++step) {
     const torch::Tensor gradient = torch::randn({257}) * (step % 3 == 0 ? 1e-3 : 1.0);
     parameter.mutable_grad() = gradient.clone();

@@ -1,4 +1,4 @@
-#include "algorithms/dqn/native_q_networks.h"
+#include "algorithms/q_learning/native_q_networks.h"
 
 #include <algorithm>
 #include <cmath>
@@ -27,11 +27,13 @@ torch::Tensor tensor_copy(std::span<const float> values, torch::IntArrayRef shap
   return torch::from_blob(const_cast<float*>(values.data()), shape, torch::kFloat).clone();
 }
 
-NativeQNetworks::NativeQNetworks(const EnvSpec& spec, const nn::BatchedMlpOptions& options, bool share_parameters)
+NativeQNetworks::NativeQNetworks(const EnvSpec& spec, const nn::BatchedMlpOptions& options, bool share_parameters,
+                                 const nn::AdamHyperparameters& adam)
     : agents_(spec.num_agents),
       obs_dim_(spec.obs_dim),
       num_actions_(spec.num_actions),
       share_parameters_(share_parameters),
+      adam_(adam),
       network_(share_parameters ? 1 : spec.num_agents, options.shape, options.activation) {}
 
 std::size_t NativeQNetworks::row(int agent, int sample, int block, int blocks, int batch) const {
@@ -120,12 +122,11 @@ std::span<const double> NativeQNetworks::backward(nn::BatchedMlpImpl& online) {
 
 void NativeQNetworks::finish(std::span<const float> scales, torch::optim::Adam& optimizer, nn::BatchedMlpImpl& online,
                              nn::BatchedMlpImpl* soft_target, float tau) {
-  nn::AdamHyperparameters hyper;
-  const std::vector<nn::AdamSlot> adam = nn::native_adam_slots(optimizer, hyper);
+  const std::vector<nn::AdamSlot> adam = nn::native_adam_slots(optimizer);
   const nn::MlpTensors online_tensors = nn::native_parameters(online);
   nn::MlpTensors target_tensors;
   if (soft_target != nullptr) target_tensors = nn::native_parameters(*soft_target);
-  network_.finish_update(scales, adam, hyper, soft_target != nullptr ? &target_tensors : nullptr, online_tensors, tau);
+  network_.finish_update(scales, adam, adam_, soft_target != nullptr ? &target_tensors : nullptr, online_tensors, tau);
 }
 
 }  // namespace marl::algorithms

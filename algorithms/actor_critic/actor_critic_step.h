@@ -1,9 +1,8 @@
 #pragma once
-// Torch helpers shared by the actor-critic learners (iac, maddpg): device selection, host
-// buffers as tensors, per-member gradient norms and clipping of a BatchedMlp (each agent's
-// network clipped by its own norm, as M separate networks would be), sampling an action from a
-// host probability row, and the numerical guards' helpers. A torch header: torch translation
-// units only.
+// The actor-critic kit's step (iac, ppo, maddpg): host buffers as tensors, per-member gradient
+// norms and clipping of a BatchedMlp (each agent's network clipped by its own norm, as M separate
+// networks would be), one optimiser step of an actor and a critic, acting from masked-softmax
+// logits, and the numerical guards' helpers. A torch header: torch translation units only.
 
 #include <torch/torch.h>
 

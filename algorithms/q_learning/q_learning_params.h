@@ -1,21 +1,90 @@
 #pragma once
-// The parameters every replay-based Q-learner declares the same way (dqn; vdn and qmix in
-// algorithms/value_decomposition/): bootstrap target, replay, network, optimiser, TD loss,
-// target-network updates, epsilon-greedy exploration and the device. Torch-free, like the
-// configs. Each Config has members of the same names as DqnConfig's.
+// The Q-learning kit's parameters: what every replay-based Q-learner (dqn;
+// vdn and qmix in algorithms/value_decomposition/) declares the same way: bootstrap target,
+// replay, network, optimiser, TD loss, target-network updates, epsilon-greedy exploration and the
+// device. Torch-free, so that reports and tests can size the networks without including torch.
+//
+// A learner's config derives from QLearningConfig (its members, their defaults) and its schema
+// calls bind_q_learning_params(); from_params calls check_q_learning_params(). The defaults suit
+// a small scenario (two hidden layers of 64, minibatch 32); the paper's sizes (Table V,
+// Section V-A: 4 x 1024, minibatch 256) are the uavbs presets' (configs/uavbs/dqn_base.toml).
 
+#include <algorithm>
+#include <cstddef>
+#include <cstdint>
 #include <string>
+#include <vector>
 
-#include "algorithms/dqn/dqn_config.h"
 #include "framework/config/bound_schema.h"
+#include "framework/config/params.h"
+#include "framework/core/schedule.h"
+#include "framework/nn/mlp_shape.h"
+#include "framework/replay/samplers.h"
 
 namespace marl::algorithms {
+
+enum class TargetRuleKind { Dqn, Double };      // eq. (34) / eq. (35)
+enum class ReplayKind { Uniform, Prioritized };
+enum class LossKind { Mse, Huber };
+enum class ScheduleUnit { Episode, Step };
+// Who computes the networks: libtorch (any device), or framework/nn/native_mlp.h's BLAS calls on
+// the CPU (the same parameters, no per-operation dispatch; faster for small networks).
+enum class NetworkBackend { Torch, Native };
+
+// Each member's initial value is its parameter's default (bind_q_learning_params binds them).
+struct QLearningConfig {
+  TargetRuleKind target = TargetRuleKind::Double;
+  ReplayKind replay = ReplayKind::Prioritized;
+  std::vector<int> hidden{64, 64};
+  nn::Activation activation = nn::Activation::kRelu;
+  bool share_parameters = false;  // one network for all agents, with a one-hot agent id input
+  double learning_rate = 1e-4;
+  double gamma = 0.99;
+  int batch_size = 32;
+  int warmup_transitions = 1000;
+  int capacity = 50000;
+  int train_every = 1;       // environment steps between update rounds
+  int updates_per_step = 1;  // gradient steps per update round
+  LossKind loss = LossKind::Mse;
+  double huber_delta = 1.0;
+  double grad_clip_norm = 10.0;  // 0 disables
+  bool soft_target_update = true;
+  double tau = 0.01;
+  int hard_update_every = 1000;  // updates between hard copies when soft_target_update = false
+  Schedule epsilon{.kind = Schedule::Kind::LinearRate, .start = 0.7, .end = 0.01, .duration = 1000, .rate = 0.00035};
+  ScheduleUnit epsilon_unit = ScheduleUnit::Episode;
+  // replay.priority's default is per agent; a learner that does not declare the key (a joint TD
+  // error) sets the mode it uses.
+  PrioritizedConfig per{.alpha = 0.6, .epsilon = 1e-6, .mode = PriorityMode::kPerAgent};
+  double beta_start = 0.4;  // annealed linearly to beta_end over the planned training episodes
+  double beta_end = 1.0;
+  std::string device = "cpu";
+  NetworkBackend backend = NetworkBackend::Torch;  // declared by learners with a native backend
+
+  // The exploration rate after `episodes` episodes and `steps` steps (epsilon.unit says which
+  // one the schedule counts).
+  double exploration_rate(std::int64_t episodes, std::int64_t steps) const {
+    return epsilon.value(static_cast<double>(epsilon_unit == ScheduleUnit::Episode ? episodes : steps));
+  }
+  // PER's importance-sampling exponent after `episodes` of `total_episodes` planned: annealed
+  // linearly from beta_start to beta_end (beta_end when none are planned).
+  double importance_exponent(std::int64_t episodes, std::int64_t total_episodes) const {
+    const double progress =
+        total_episodes > 0 ? std::min(1.0, static_cast<double>(episodes) / static_cast<double>(total_episodes)) : 1.0;
+    return beta_start + (beta_end - beta_start) * progress;
+  }
+  // Update rounds due after `steps` environment steps with `stored` transitions in the replay.
+  int updates_due(std::size_t stored, std::int64_t steps) const {
+    if (stored < static_cast<std::size_t>(warmup_transitions)) return 0;
+    return steps % train_every == 0 ? updates_per_step : 0;
+  }
+};
 
 struct QLearningParamsOptions {
   // replay.priority: whether PER may keep one priority per agent. Learners whose TD error is
   // joint (a mixing network's) have one priority per transition and do not declare the key.
   bool priority_modes = true;
-  std::string batch_help = "minibatch per agent (Table V: 256)";
+  std::string batch_help = "minibatch per agent (Table V: 256, the uavbs presets')";
   std::string clip_help = "clip each agent's gradient to this L2 norm (0: no clipping)";
   std::string share_help = "one network for all agents with a one-hot agent id input (default: one network per agent, theta_m)";
 };
@@ -43,7 +112,7 @@ void bind_q_learning_params(config::BoundSchema<Config>& s, const QLearningParam
   s.bind("replay.priority_epsilon", [](C& c) -> auto& { return c.per.epsilon; },
          "added to |TD error| so that no priority is zero")
       .above(0);
-  s.bind("network.hidden", &C::hidden, "hidden layer widths (Section V-A: 4 x 1024)").at_least(1);
+  s.bind("network.hidden", &C::hidden, "hidden layer widths (Section V-A: 4 x 1024, the uavbs presets')").at_least(1);
   s.bind_choice("network.activation", &C::activation, nn::activation_choices(), "hidden activation");
   s.bind("network.share_parameters", &C::share_parameters, options.share_help);
   s.bind("learning_rate", &C::learning_rate, "Adam learning rate (Table V: 0.0001)").above(0).at_most(1);
@@ -78,7 +147,7 @@ void bind_q_learning_params(config::BoundSchema<Config>& s, const QLearningParam
       .one_of({"cpu", "cuda", "auto"});
 }
 
-// network.backend, for the learners with a native backend (dqn, vdn: algorithms/dqn/native_q_networks.h).
+// network.backend, for the learners with a native backend (dqn, vdn: native_q_networks.h).
 template <typename Config>
 void bind_network_backend(config::BoundSchema<Config>& s) {
   s.bind_choice("network.backend", &Config::backend,
@@ -92,6 +161,14 @@ template <typename Config>
 void check_network_backend(const Config& c, const config::Params& p) {
   if (c.backend == NetworkBackend::Native && c.device != "cpu")
     p.fail("network.backend", "\"native\" computes on the CPU; it needs device = \"cpu\" (got \"" + c.device + "\")");
+}
+
+// The replay sampler of `config` for `agents` agents: PER with its capacity and priorities, or
+// uniform.
+template <typename Sampler>
+Sampler make_replay_sampler(const QLearningConfig& config, int agents) {
+  if constexpr (Sampler::kPrioritized) return Sampler(static_cast<std::size_t>(config.capacity), agents, config.per);
+  else return Sampler();
 }
 
 // The cross-key checks of those parameters: marl::Error naming the key.

@@ -1,6 +1,6 @@
 #pragma once
-// The native backend (network.backend = "native") of the Q-learners with per-agent networks,
-// dqn and vdn: their agents' online and target Q-networks computed by framework/nn/native_mlp.h
+// The Q-learning kit's native backend (network.backend = "native") for learners with per-agent
+// networks, dqn and vdn: their agents' online and target Q-networks computed by framework/nn/native_mlp.h
 // on the parameters of libtorch's BatchedMlp modules, so that checkpoints, export and the torch
 // backend see the same weights. It does what is the same for both learners: the network input
 // (with the one-hot agent id of a shared network), the forward passes of an update, the backward
@@ -15,7 +15,7 @@
 #include <span>
 #include <vector>
 
-#include "algorithms/dqn/dqn_config.h"
+#include "algorithms/q_learning/q_learning_params.h"
 #include "framework/core/env.h"
 #include "framework/nn/native_mlp.h"
 #include "framework/nn/torch_modules.h"
@@ -42,8 +42,10 @@ torch::Tensor tensor_copy(std::span<const float> values, torch::IntArrayRef shap
 class NativeQNetworks {
  public:
   // The networks' shape and activation are `options`'; with share_parameters one member takes
-  // every agent's rows, the one-hot agent id appended.
-  NativeQNetworks(const EnvSpec& spec, const nn::BatchedMlpOptions& options, bool share_parameters);
+  // every agent's rows, the one-hot agent id appended. `adam` is the learner's optimiser
+  // configuration (its learning rate from the learner's config).
+  NativeQNetworks(const EnvSpec& spec, const nn::BatchedMlpOptions& options, bool share_parameters,
+                  const nn::AdamHyperparameters& adam);
 
   // Greedy acting: the Q-values [agents, A] of one step's observations [agents, obs].
   const float* act(nn::BatchedMlpImpl& online, const float* observations);
@@ -67,8 +69,9 @@ class NativeQNetworks {
   std::span<const double> backward(nn::BatchedMlpImpl& online);
 
   // The rest of the update in one pass over each member's parameters: gradients times scales[m]
-  // (empty: no clipping), the Adam step of `optimizer` (which steps online's parameters alone),
-  // and with `soft_target` the soft update target += tau (online - target).
+  // (empty: no clipping), the Adam step (the constructor's hyperparameters, on the moments and
+  // step counts of `optimizer`, which steps online's parameters alone), and with `soft_target`
+  // the soft update target += tau (online - target).
   void finish(std::span<const float> scales, torch::optim::Adam& optimizer, nn::BatchedMlpImpl& online,
               nn::BatchedMlpImpl* soft_target, float tau);
 
@@ -85,6 +88,7 @@ class NativeQNetworks {
 
   int agents_, obs_dim_, num_actions_;
   bool share_parameters_;
+  nn::AdamHyperparameters adam_;
   nn::NativeBatchedMlp network_;
   nn::MlpWorkspace online_workspace_, target_workspace_, act_workspace_;
   std::vector<float> online_input_, target_input_, act_input_, grad_output_;

@@ -1,6 +1,6 @@
 #pragma once
-// Masked epsilon-greedy acting over per-agent Q-values, shared by the replay-based Q-learners
-// (dqn; vdn and qmix). Torch-free: the Q-values arrive as a host array.
+// The Q-learning kit's masked epsilon-greedy acting over per-agent Q-values (dqn; vdn and qmix). Torch-free: the Q-values arrive as a host array (agent_q_networks.h
+// computes them).
 //
 // The draws, in this order, are what every such learner's runs (and checkpoints) depend on:
 // one uniform per agent deciding whether it explores, then one uniform index into the legal
@@ -68,14 +68,6 @@ inline void choose_epsilon_greedy(const EnvSpec& spec, const StepView& view, con
     if (best < 0) throw Error(fmt::format("{}: agent {} has no legal action at step {}", spec.name, agent, view.step));
     actions[agent] = best;
   }
-}
-
-// PER's importance-sampling exponent, annealed linearly from beta_start to beta_end over the
-// planned training episodes (beta_end when none are planned).
-inline double annealed_beta(double beta_start, double beta_end, std::int64_t episodes, std::int64_t total_episodes) {
-  const double progress =
-      total_episodes > 0 ? std::min(1.0, static_cast<double>(episodes) / static_cast<double>(total_episodes)) : 1.0;
-  return beta_start + (beta_end - beta_start) * progress;
 }
 
 }  // namespace marl::algorithms

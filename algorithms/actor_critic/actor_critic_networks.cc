@@ -1,0 +1,38 @@
+#include "algorithms/actor_critic/actor_critic_networks.h"
+
+#include "framework/core/rng.h"
+
+namespace marl::algorithms::ac {
+
+ActorCriticOptions actor_critic_options(const ActorCriticShapes& shapes, std::uint64_t learner_seed) {
+  ActorCriticOptions options;
+  options.actor.members = shapes.members;
+  options.actor.shape = {shapes.actor_input_dim, shapes.actor_hidden, shapes.num_actions};
+  options.actor.activation = shapes.activation;
+  options.actor.seed = derive_seed(learner_seed, 1);
+  options.critic = options.actor;
+  options.critic.shape = {shapes.critic_input_dim, shapes.critic_hidden, 1};
+  options.critic.seed = derive_seed(learner_seed, 3);
+  return options;
+}
+
+ActorCritic make_actor_critic(const ActorCriticOptions& options, double actor_learning_rate,
+                              double critic_learning_rate, const torch::Device& device, bool with_targets) {
+  ActorCritic networks;
+  if (with_targets) {
+    nn::make_online_and_target(options.actor, device, networks.actor, networks.target_actor);
+    nn::make_online_and_target(options.critic, device, networks.critic, networks.target_critic);
+  } else {
+    networks.actor = nn::BatchedMlp(options.actor);
+    networks.critic = nn::BatchedMlp(options.critic);
+    networks.actor->to(device);
+    networks.critic->to(device);
+  }
+  networks.actor_optimizer = std::make_unique<torch::optim::Adam>(networks.actor->parameters(),
+                                                                  torch::optim::AdamOptions(actor_learning_rate));
+  networks.critic_optimizer = std::make_unique<torch::optim::Adam>(networks.critic->parameters(),
+                                                                   torch::optim::AdamOptions(critic_learning_rate));
+  return networks;
+}
+
+}  // namespace marl::algorithms::ac

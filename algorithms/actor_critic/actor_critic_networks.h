@@ -1,0 +1,72 @@
+#pragma once
+// The actor-critic kit's networks: one masked-softmax actor and one critic per agent (or one of
+// each shared by the agents), as BatchedMlp members, each with its own Adam optimiser, and
+// optionally their target copies (maddpg). iac, ppo and maddpg build theirs here, so that the
+// seeds, shapes and optimisers of every actor-critic learner are made one way.
+//
+// A torch header: include it only from torch translation units.
+
+#include <torch/torch.h>
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "framework/nn/torch_modules.h"
+
+namespace marl::algorithms::ac {
+
+// What the networks are: `members` networks of each kind, the actor mapping actor_input_dim to
+// one logit per action, the critic mapping critic_input_dim to one value.
+struct ActorCriticShapes {
+  int members = 1;
+  int actor_input_dim = 0;
+  int num_actions = 0;
+  int critic_input_dim = 0;
+  std::vector<int> actor_hidden, critic_hidden;
+  nn::Activation activation = nn::Activation::kRelu;
+};
+
+// The BatchedMlp options of the actor (seeded derive_seed(learner_seed, 1)) and the critic
+// (derive_seed(learner_seed, 3)).
+struct ActorCriticOptions {
+  nn::BatchedMlpOptions actor, critic;
+};
+ActorCriticOptions actor_critic_options(const ActorCriticShapes& shapes, std::uint64_t learner_seed);
+
+struct ActorCritic {
+  nn::BatchedMlp actor{nullptr}, critic{nullptr};
+  std::unique_ptr<torch::optim::Adam> actor_optimizer, critic_optimizer;
+  // With targets: copies of actor and critic that no optimiser steps (requires_grad off).
+  nn::BatchedMlp target_actor{nullptr}, target_critic{nullptr};
+};
+
+// The networks of `options` on `device`, each optimiser plain Adam on its network's parameters.
+ActorCritic make_actor_critic(const ActorCriticOptions& options, double actor_learning_rate,
+                              double critic_learning_rate, const torch::Device& device, bool with_targets);
+
+// The networks' inputs and outputs; their widths, activation and learning rates are the config's.
+struct ActorCriticDims {
+  int members = 1;  // networks of each kind: one per agent, or one shared
+  int actor_input_dim = 0;
+  int num_actions = 0;
+  int critic_input_dim = 0;
+};
+
+// A learner's networks from its config: any config with actor_hidden, critic_hidden, activation,
+// actor_learning_rate and critic_learning_rate (ActorCriticNetworkConfig's members; ppo's too).
+template <typename Config>
+ActorCritic make_actor_critic(const Config& config, const ActorCriticDims& dims, std::uint64_t learner_seed,
+                              const torch::Device& device, bool with_targets = false) {
+  const ActorCriticShapes shapes{.members = dims.members,
+                                 .actor_input_dim = dims.actor_input_dim,
+                                 .num_actions = dims.num_actions,
+                                 .critic_input_dim = dims.critic_input_dim,
+                                 .actor_hidden = config.actor_hidden,
+                                 .critic_hidden = config.critic_hidden,
+                                 .activation = config.activation};
+  return make_actor_critic(actor_critic_options(shapes, learner_seed), config.actor_learning_rate,
+                           config.critic_learning_rate, device, with_targets);
+}
+
+}  // namespace marl::algorithms::ac
