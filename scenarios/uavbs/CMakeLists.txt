@@ -11,9 +11,11 @@ marl_add_component(marl_uavbs_physics CORE SOURCES geometry.cc path_loss.cc sinr
 set_source_files_properties(geometry.cc path_loss.cc PROPERTIES COMPILE_OPTIONS
   "$<$<CXX_COMPILER_ID:GNU,Clang>:-fno-math-errno;-fno-trapping-math;-ffp-contract=off>;$<$<CXX_COMPILER_ID:GNU>:-fvect-cost-model=dynamic>")
 
-# The environment (registered as scenario "uavbs"), the readers of its commands' input
+# The environment (registered as scenario "uavbs"), its configuration (uavbs_params.cc: the
+# parameters and from_params; layout_file.cc: the layout CSV), the readers of its commands' input
 # (uavbs_inputs.cc) and the commands (marl probe, marl rollout).
-marl_add_component(marl_scenario_uavbs CORE SOURCES uavbs_env.cc trace.cc uavbs_inputs.cc uavbs_commands.cc DEPENDS marl_uavbs_physics)
+marl_add_component(marl_scenario_uavbs CORE SOURCES uavbs_env.cc uavbs_params.cc layout_file.cc trace.cc uavbs_inputs.cc
+  uavbs_commands.cc DEPENDS marl_uavbs_physics)
 
 # The full-information baselines on uavbs (adapters of cbba and planner, registered beside the
 # scenario rather than in the algorithms' folders, which name no scenario).

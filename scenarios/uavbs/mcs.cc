@@ -13,8 +13,8 @@ using enum Modulation;
 // clang-format off
 constexpr std::array<McsEntry, kMcsCount> kTable = {{
     // index, SINR lower bound (dB), paper's upper end (dB), modulation, code rate x 1024
-    {0, -6.4, -4.4, qpsk, 120},
-    {1, -4.4, -2.4, qpsk, 193},
+    {0, kMinimumMcsSinrDb, kQpskSinrThresholdDb, qpsk, 120},
+    {1, kQpskSinrThresholdDb, -2.4, qpsk, 193},
     {2, -2.4, -0.1, qpsk, 308},
     {3, -0.1, 1.6, qpsk, 449},
     {4, 1.6, 4.2, qpsk, 602},
@@ -35,6 +35,8 @@ constexpr std::array<McsEntry, kMcsCount> kTable = {{
     {19, 17.6, 19.7, qam64, 873},
 }};
 // clang-format on
+
+constexpr std::array<NamedSinrThreshold, 3> kNamedThresholds = {{{"qpsk", 1}, {"16qam", 5}, {"64qam", 11}}};
 
 }  // namespace
 
@@ -81,11 +83,8 @@ double data_rate_bps(double sinr_db, double bandwidth_hz) {
   return data_rate_bps(mcs_for_sinr(sinr_db), bandwidth_hz);
 }
 
-std::optional<double> sinr_threshold_preset_db(std::string_view name) {
-  if (name == "qpsk") return kTable[1].sinr_lower_bound_db;
-  if (name == "16qam") return kTable[5].sinr_lower_bound_db;
-  if (name == "64qam") return kTable[11].sinr_lower_bound_db;
-  return std::nullopt;
-}
+double NamedSinrThreshold::sinr_db() const { return kTable[mcs_index].sinr_lower_bound_db; }
+
+std::span<const NamedSinrThreshold> named_sinr_thresholds() { return kNamedThresholds; }
 
 }  // namespace marl::uavbs

@@ -11,7 +11,6 @@
 // row's printed upper end (19.7 dB) MCS 19 still applies: the table ends there, the link does
 // not fail.
 
-#include <optional>
 #include <span>
 #include <string_view>
 
@@ -36,6 +35,9 @@ struct McsEntry {
 
 inline constexpr int kMcsCount = 20;
 inline constexpr double kMinimumMcsSinrDb = -6.4;  // below this there is no MCS
+// The lower bound of MCS 1, the QPSK association threshold: the default of the association
+// threshold Gamma (channel.sinr_threshold_db, constraint C3; MODEL.md section 3.4).
+inline constexpr double kQpskSinrThresholdDb = -4.4;
 
 // All 20 rows of Table III, index order (= ascending lower bound).
 std::span<const McsEntry> mcs_table();
@@ -47,8 +49,15 @@ const McsEntry* mcs_for_sinr(double sinr_db);
 double data_rate_bps(const McsEntry* entry, double bandwidth_hz);
 double data_rate_bps(double sinr_db, double bandwidth_hz);
 
-// Named association thresholds (channel.sinr_threshold_db presets): "qpsk" = -4.4, "16qam" = 4.2,
-// "64qam" = 10.0 dB, the lower bounds of MCS 1, 5 and 11. nullopt for another name.
-std::optional<double> sinr_threshold_preset_db(std::string_view name);
+// The association thresholds of the paper's evaluation, named by modulation: the lower bounds of
+// MCS 1 ("qpsk", kQpskSinrThresholdDb), 5 ("16qam") and 11 ("64qam"). The help text of
+// channel.sinr_threshold_db lists them; configs/uavbs/qpsk.toml, 16qam.toml and 64qam.toml set them.
+struct NamedSinrThreshold {
+  std::string_view name;
+  int mcs_index = 0;
+
+  double sinr_db() const;  // the lower bound of MCS mcs_index
+};
+std::span<const NamedSinrThreshold> named_sinr_thresholds();
 
 }  // namespace marl::uavbs

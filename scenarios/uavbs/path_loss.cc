@@ -328,10 +328,6 @@ void validate_channel_params(const ChannelParams& params) {
   require(std::isfinite(params.noise_dbm), "channel.noise_dbm", "must be finite", params.noise_dbm);
   require(params.bandwidth_mhz > 0.0 && std::isfinite(params.bandwidth_mhz),
           "channel.bandwidth_mhz", "must be positive", params.bandwidth_mhz);
-  require(std::isfinite(params.sinr_threshold_db), "channel.sinr_threshold_db", "must be finite",
-          params.sinr_threshold_db);
-  require(std::isfinite(params.sensing_snr_db), "channel.sensing_snr_db", "must be finite",
-          params.sensing_snr_db);
 }
 
 double dbm_to_mw(double power_dbm) { return std::pow(10.0, power_dbm / 10.0); }

@@ -30,6 +30,10 @@ enum class FloorLossModel { paper, winner_a1 };
 std::string_view floor_loss_model_name(FloorLossModel model);
 std::optional<FloorLossModel> parse_floor_loss_model(std::string_view name);
 
+// The channel's propagation and link-budget constants. The association and sensing thresholds
+// (channel.sinr_threshold_db, channel.sensing_snr_db) are not here: the path loss and the link
+// budget never read them; UavbsConfig holds them beside the association and observation code
+// that does.
 struct ChannelParams {
   double carrier_ghz = 2.0;            // channel.carrier_ghz: f_GHz of eq. (3)
   double g1 = 14.0;                    // channel.g1 (dB): eqs. (4), (5)
@@ -39,8 +43,6 @@ struct ChannelParams {
   double user_tx_dbm = 20.0;           // channel.user_tx_dbm: P_I, eq. (14)
   double noise_dbm = -120.0;           // channel.noise_dbm: sigma^2
   double bandwidth_mhz = 20.0;         // channel.bandwidth_mhz
-  double sinr_threshold_db = -4.4;     // channel.sinr_threshold_db: Gamma (constraint C3)
-  double sensing_snr_db = -6.4;        // channel.sensing_snr_db: observation threshold
   FloorLossModel floor_loss = FloorLossModel::paper;  // channel.floor_loss: "paper"|"winner_a1"
 };
 

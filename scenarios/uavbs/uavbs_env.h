@@ -2,7 +2,8 @@
 // The uavbs environment (scenarios/uavbs/MODEL.md, sections 1 and 4-8): M UAV base stations
 // around a building serve N indoor users with the dual movement/association action space of the
 // seed paper. The physics (geometry, path loss, SINR, MCS, energy) lives in the files beside
-// this one; this file composes them into episodes.
+// this one and the configuration (UavbsConfig, its parameters) in uavbs_params.h; this file
+// composes them into episodes.
 //
 // Action index per agent (A = 7 + users.max_count): 0 hover, 1 +x, 2 -x, 3 +y, 4 -y, 5 +z,
 // 6 -z (one grid step), 7 + i "associate with user slot i".
@@ -30,8 +31,6 @@
 #include <string>
 #include <vector>
 
-#include "framework/config/bound_schema.h"
-#include "framework/config/params.h"
 #include "framework/core/env.h"
 #include "framework/core/rng.h"
 #include "scenarios/uavbs/energy.h"
@@ -39,91 +38,9 @@
 #include "scenarios/uavbs/mcs.h"
 #include "scenarios/uavbs/path_loss.h"
 #include "scenarios/uavbs/sinr.h"
+#include "scenarios/uavbs/uavbs_params.h"
 
 namespace marl::uavbs {
-
-enum class LayoutMode { fixed, per_episode };
-enum class ActionSpace { dual, flat };
-enum class AssociationRule { joint, per_link };
-enum class RewardShaping { paper, potential };
-// The common term of eq. 33: the team's count (eq. 32) or a difference reward (Wolpert & Tumer):
-// the count minus the count without this UAV's request, which credits the UAV that broke a joint
-// request; within a slot a UAV's best action is unchanged (the subtracted term does not depend
-// on the UAV's own action).
-enum class CommonReward { team, difference };
-// Which UAVs are in association mode in the dual space: each UAV with a candidate (per_uav), or
-// every flying UAV when each of them has one and none otherwise (all_uavs: the paper's Section
-// III, "if any UAV-BS has no connectable indoor user, all UAV-BSs will move").
-enum class AssociationModeRule { per_uav, all_uavs };
-
-inline constexpr int kHover = 0;
-inline constexpr int kMoveActionCount = 7;  // hover + 6 moves; association slots follow
-// Names of the movement actions (EnvSpec::action_names, trace records).
-inline constexpr std::array<const char*, kMoveActionCount> kMoveActionNames = {"hover", "+x", "-x", "+y",
-                                                                               "-y", "+z", "-z"};
-
-// Every parameter of the scenario, resolved and validated (the [scenario] table). Each member's
-// initial value (and those of the physics structs it holds) is its parameter's default:
-// uavbs_parameters() binds every key to its member.
-struct UavbsConfig {
-  Building building;
-  UserLayoutParams users;          // users.count, users.margin_m, users.height_m
-  int max_users = 40;              // users.max_count (N_max, pads the observation and actions)
-  LayoutMode layout = LayoutMode::fixed;  // users.layout
-  std::string layout_file;         // users.layout_file (resolved path, "" when none)
-  std::vector<Vec3> file_users_m;  // the users read from layout_file (empty when none)
-
-  int uav_count = 4;               // uav.count
-  RegionParams region;             // uav.grid_step_m, offsets, heights, start offset
-  std::vector<Vec3> start_positions_m;  // uav.start_positions (empty: drawn with the layout)
-  double battery_mah = 5870.0;     // uav.battery_mah
-  double battery_v = 15.2;         // uav.battery_v
-  bool mask_out_of_region = false; // uav.mask_out_of_region
-  double speed_mps = 20.0;         // uav.speed_mps
-
-  ChannelParams channel;           // channel.* (sinr_threshold_db already resolved from presets)
-  std::string sinr_threshold_name; // channel.sinr_threshold: "" or a named threshold (MCS presets)
-  RotorcraftParams rotorcraft;     // energy.* (Table IV)
-  MoveEnergyModel move_model = MoveEnergyModel::paper;  // energy.move_model
-
-  int max_steps = 60;              // episode.max_steps (T)
-  double slot_s = 30.0;            // episode.slot_s (delta_t)
-
-  ActionSpace action_space = ActionSpace::dual;  // action_space
-  bool allow_hover_in_association = false;       // dual.allow_hover_in_association
-  AssociationModeRule mode_rule = AssociationModeRule::per_uav;  // dual.association_mode
-  bool repeat_failed_requests = true;             // dual.repeat_failed_requests
-  AssociationRule association = AssociationRule::joint;  // association.rule
-
-  RewardShaping shaping = RewardShaping::paper;  // reward.shaping
-  std::array<double, 5> w = {1.0, 1.0, 1.0, 1.0, 0.1};  // reward.w = [w1..w5]
-  double zeta1 = 1.0;              // reward.zeta1: value of the out-of-region term
-  double zeta2 = 1.0;              // reward.zeta2: value of the wrong-mode term
-  CommonReward common_reward = CommonReward::team;  // reward.common
-  double time_penalty = 0.0;       // reward.time_penalty (w6)
-  double gamma = 0.99;             // reward.gamma (potential shaping)
-  double snr_scale_db = 60.0;      // observation.snr_scale_db (D = clip(SNR_dB / scale, -1, 1))
-  bool observe_leakage = false;    // observation.leakage
-  bool observe_request_history = false;  // observation.request_history
-
-  double battery_j() const { return battery_energy_j(battery_mah, battery_v); }
-  int action_count() const { return kMoveActionCount + max_users; }
-  // Whether the environment keeps each UAV's failed requests (request history, no-repeat masks).
-  bool tracks_failed_requests() const { return observe_request_history || !repeat_failed_requests; }
-  // Offsets of the optional observation blocks (equal to obs_dim() when a block is off).
-  int leakage_offset() const { return 6 + 3 * max_users; }
-  int request_history_offset() const { return leakage_offset() + (observe_leakage ? max_users : 0); }
-  int obs_dim() const { return request_history_offset() + (observe_request_history ? 2 * max_users : 0); }
-
-  // Reads and validates the [scenario] table; cross-key errors name the key and where it was set.
-  static UavbsConfig from_params(const config::Params& params);
-};
-
-const config::BoundSchema<UavbsConfig>& uavbs_parameters();
-const config::Schema& uavbs_schema();
-
-// Reads a layout CSV (header "x,y,z", one user per row); errors name the file and line.
-std::vector<Vec3> read_layout_file(const std::string& path);
 
 // One association request of a slot, after duplicate removal (the trace's "requests").
 struct Request {
@@ -168,6 +85,7 @@ class UavbsEnv final : public MultiAgentEnv {
   const UavbsConfig& config() const { return config_; }
   const Building& building() const { return config_.building; }
   const ChannelParams& channel_params() const { return config_.channel; }
+  double sinr_threshold_db() const { return config_.sinr_threshold_db; }  // Gamma (C3)
   const PathLossModel& path_loss_model() const { return *model_; }
   const std::vector<OperationalRegion>& regions() const { return regions_; }
   int uav_count() const { return uav_count_; }

@@ -65,6 +65,8 @@ add_library(marl_fuzz_sources OBJECT
   ${MARL_ROOT}/scenarios/uavbs/mcs.cc
   ${MARL_ROOT}/scenarios/uavbs/energy.cc
   ${MARL_ROOT}/scenarios/uavbs/uavbs_env.cc
+  ${MARL_ROOT}/scenarios/uavbs/uavbs_params.cc
+  ${MARL_ROOT}/scenarios/uavbs/layout_file.cc
   ${MARL_ROOT}/scenarios/uavbs/uavbs_inputs.cc
   ${MARL_ROOT}/scenarios/uavbs/trace.cc
   ${MARL_ROOT}/scenarios/matrix_game/matrix_game.cc

@@ -1,4 +1,4 @@
-// Fuzz target: the uavbs layout CSV (scenarios/uavbs/uavbs_env.cc read_layout_file) and the
+// Fuzz target: the uavbs layout CSV (scenarios/uavbs/layout_file.cc read_layout_file) and the
 // checks UavbsConfig::from_params makes on the users it reads (users.layout_file).
 //
 // Input: the CSV file. An accepted file gives at least one user, every coordinate finite; an
@@ -9,7 +9,8 @@
 #include "framework/config/loader.h"
 #include "framework/core/registry.h"
 #include "framework/train/experiment.h"
-#include "scenarios/uavbs/uavbs_env.h"
+#include "scenarios/uavbs/layout_file.h"
+#include "scenarios/uavbs/uavbs_params.h"
 #include "tests/fuzz/fuzz_support.h"
 
 using namespace marl;

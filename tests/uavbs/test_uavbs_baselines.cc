@@ -7,6 +7,8 @@
 
 #include <cmath>
 #include <cstdio>
+#include <stdexcept>
+#include <string_view>
 #include <fmt/format.h>
 
 #include "scenarios/uavbs/baselines/region_snr_table.h"
@@ -107,6 +109,13 @@ const Reference kReferences[] = {
     {40, "64qam", {1.000, 14.54, 50, 50}, {0.812, 16.45, 22, 50}},
 };
 
+// The value of one of Table III's named thresholds (mcs.h).
+double named_threshold_db(std::string_view name) {
+  for (const uavbs::NamedSinrThreshold& threshold : uavbs::named_sinr_thresholds())
+    if (threshold.name == name) return threshold.sinr_db();
+  throw std::invalid_argument("no named SINR threshold " + std::string(name));
+}
+
 void expect_near_reference(const char* name, const Outcome& measured, const Outcome& reference) {
   EXPECT_NEAR(measured.connection, reference.connection, 0.02) << name;
   EXPECT_NEAR(measured.full, reference.full, 2) << name;
@@ -123,7 +132,8 @@ TEST(UavbsBaselines, ComparisonOverThresholdsAndLayouts) {
     const int users = reference.users;
     const char* threshold = reference.threshold;
     SCOPED_TRACE(fmt::format("N = {}, {}", users, threshold));
-    const std::string base = "users.count = " + std::to_string(users) + "\nchannel.sinr_threshold = \"" + threshold + "\"";
+    const std::string base =
+        fmt::format("users.count = {}\nchannel.sinr_threshold_db = {}", users, named_threshold_db(threshold));
     const Outcome planner = play(uavbs_experiment(dir, "planner", base + "\naction_space = \"flat\""), layouts);
     const Outcome cbba = play(uavbs_experiment(dir, "cbba", base), layouts);
     const Outcome random = play(uavbs_experiment(dir, "random", base), layouts);

@@ -73,17 +73,19 @@ TEST(UavbsEnv, SpecFollowsTheDefaults) {
   EXPECT_NEAR(env->battery_j(), 321206.4, 1e-6);
   EXPECT_NEAR(env->hover_energy_j(), 128.920 * 30, 0.05);
   EXPECT_NEAR(env->move_energy_j(), 170.330 * 30, 0.05);
-  EXPECT_NEAR(env->channel_params().sinr_threshold_db, -4.4, 1e-12);
+  EXPECT_NEAR(env->sinr_threshold_db(), -4.4, 1e-12);
   const StepView view = env->reset(3);
   EXPECT_EQ(view.observations.size(), 4u * 126);
   EXPECT_EQ(view.state.size(), 4u * 126);
   EXPECT_EQ(env->user_count(), 40);
 }
 
-TEST(UavbsEnv, ThresholdPresetOverridesTheNumber) {
-  EXPECT_NEAR(make_env({"channel.sinr_threshold=16qam"})->channel_params().sinr_threshold_db, 4.2, 1e-12);
-  EXPECT_NEAR(make_env({"channel.sinr_threshold=64qam", "channel.sinr_threshold_db=0"})->channel_params().sinr_threshold_db,
-              10.0, 1e-12);
+// One key sets Gamma: the former named key is refused and pointed to it; Gamma may not be below
+// the sensing threshold.
+TEST(UavbsEnv, OneKeySetsTheSinrThreshold) {
+  EXPECT_NEAR(make_env({"channel.sinr_threshold_db=4.2"})->sinr_threshold_db(), 4.2, 1e-12);
+  EXPECT_THAT(error_of([] { make_env({"channel.sinr_threshold=\"16qam\""}); }),
+              HasSubstr("did you mean 'scenario.channel.sinr_threshold_db'"));
   EXPECT_THAT(error_of([] { make_env({"channel.sinr_threshold_db=-10"}); }), HasSubstr("sensing_snr_db"));
 }
 
@@ -117,7 +119,7 @@ TEST(UavbsEnv, JointRuleIsAllOrNothingPerLinkIsNot) {
   const std::string users = "35,20,1\n39,39,1\n";
   const std::string starts = "[[45,20,2.5],[40,45,2.5]]";
   for (const std::string rule : {"joint", "per_link"}) {
-    Scene scene(users, starts, 2, {"channel.sinr_threshold=64qam", "association.rule=" + rule});
+    Scene scene(users, starts, 2, {"channel.sinr_threshold_db=10.0", "association.rule=" + rule});
     UavbsEnv& env = *scene.env;
     ASSERT_TRUE(env.is_candidate(0, 0));
     ASSERT_TRUE(env.is_candidate(1, 1));
@@ -147,7 +149,7 @@ TEST(UavbsEnv, JointRuleIsAllOrNothingPerLinkIsNot) {
       EXPECT_GT(env.associations()[0].rate_mbps, 0.0);
     }
     // A single request has no interferer: its SINR is its SNR.
-    Scene alone(users, starts, 2, {"channel.sinr_threshold=64qam", "association.rule=" + rule,
+    Scene alone(users, starts, 2, {"channel.sinr_threshold_db=10.0", "association.rule=" + rule,
                                    "dual.allow_hover_in_association=true"});
     alone.env->step(std::vector<int>{7, 0});
     ASSERT_EQ(alone.env->last_requests().size(), 1u);
@@ -478,7 +480,7 @@ TEST(UavbsEnv, LeakageAndRequestHistoryObservationBlocks) {
   const std::string users = "35,20,1\n39,39,1\n";
   const std::string starts = "[[45,20,2.5],[40,45,2.5]]";
   Scene scene(users, starts, 2,
-              {"channel.sinr_threshold=64qam", "users.max_count=4", "observation.leakage=true",
+              {"channel.sinr_threshold_db=10.0", "users.max_count=4", "observation.leakage=true",
                "observation.request_history=true"});
   UavbsEnv& env = *scene.env;
   const int D = 6 + 3 * 4, leakage = D, previous = D + 4;
@@ -528,7 +530,7 @@ TEST(UavbsEnv, LeakageAndRequestHistoryObservationBlocks) {
   EXPECT_EQ(obs(1, previous + 1), 1.0f);  // UAV 0 requested user 1 in this slot
   // A served user: no leakage (it no longer transmits), and a success is not a failure.
   Scene alone(users, starts, 2,
-              {"channel.sinr_threshold=64qam", "users.max_count=4", "observation.leakage=true",
+              {"channel.sinr_threshold_db=10.0", "users.max_count=4", "observation.leakage=true",
                "observation.request_history=true", "dual.allow_hover_in_association=true"});
   view = alone.env->step(std::vector<int>{0, 8});
   ASSERT_EQ(alone.env->served()[1], 1);
@@ -546,7 +548,7 @@ TEST(UavbsEnv, DifferenceRewardCreditsTheRequestThatBrokeTheJointAssociation) {
   // The joint-rule scene: UAV 1's link alone would succeed at 64-QAM, UAV 0's alone too, but
   // together UAV 0's falls below 10 dB and neither is served.
   const std::string users = "35,20,1\n39,39,1\n", starts = "[[45,20,2.5],[40,45,2.5]]";
-  const std::vector<std::string> sets = {"channel.sinr_threshold=64qam", "dual.allow_hover_in_association=true",
+  const std::vector<std::string> sets = {"channel.sinr_threshold_db=10.0", "dual.allow_hover_in_association=true",
                                          "reward.w=[0,1,0,0,0]"};
   auto difference = sets;
   difference.push_back("reward.common=difference");
@@ -581,7 +583,7 @@ TEST(UavbsEnv, DifferenceRewardCreditsTheRequestThatBrokeTheJointAssociation) {
 TEST(UavbsEnv, NoRepeatMasksTheUsersAUavFailedWithUntilTheyCoverItsCandidates) {
   // The joint-rule scene: both UAVs have both users as candidates; (7, 8) fails at 64-QAM.
   const std::string users = "35,20,1\n39,39,1\n", starts = "[[45,20,2.5],[40,45,2.5]]";
-  Scene scene(users, starts, 2, {"channel.sinr_threshold=64qam", "dual.repeat_failed_requests=false"});
+  Scene scene(users, starts, 2, {"channel.sinr_threshold_db=10.0", "dual.repeat_failed_requests=false"});
   UavbsEnv& env = *scene.env;
   ASSERT_EQ(legal_actions(env, 0), (std::vector<int>{7, 8}));
   env.step(std::vector<int>{7, 8});
@@ -590,7 +592,7 @@ TEST(UavbsEnv, NoRepeatMasksTheUsersAUavFailedWithUntilTheyCoverItsCandidates) {
   EXPECT_EQ(legal_actions(env, 1), (std::vector<int>{7}));
   EXPECT_THROW(env.step(std::vector<int>{7, 7}), IllegalActionError);
   // The default repeats freely.
-  Scene repeat(users, starts, 2, {"channel.sinr_threshold=64qam"});
+  Scene repeat(users, starts, 2, {"channel.sinr_threshold_db=10.0"});
   repeat.env->step(std::vector<int>{7, 8});
   EXPECT_EQ(legal_actions(*repeat.env, 0), (std::vector<int>{7, 8}));
   // Both swap users and fail again: each UAV has now failed with every candidate, so both
@@ -648,7 +650,7 @@ TEST(UavbsEnv, PresetsLoad) {
       {"qpsk", -4.4}, {"16qam", 4.2}, {"64qam", 10.0}};
   for (const auto& [name, value] : thresholds) {
     const Experiment e = load_experiment("configs/uavbs/" + name + ".toml", {});
-    EXPECT_EQ(UavbsConfig::from_params(e.scenario_params).channel.sinr_threshold_db, value);
+    EXPECT_EQ(UavbsConfig::from_params(e.scenario_params).sinr_threshold_db, value);
   }
   for (int n : {20, 24, 28, 32, 36, 40}) {
     const Experiment e = load_experiment(fmt::format("configs/uavbs/users{}.toml", n), {});

@@ -73,7 +73,7 @@ TEST(UavbsEval, MetricsGiveTheSuccessRateAndTheLinkQuality) {
   const double count = static_cast<double>(served.env.associations().size());
   EXPECT_DOUBLE_EQ(metrics.scalars.at("association_sinr_db_mean"), sinr / count);
   EXPECT_DOUBLE_EQ(metrics.scalars.at("association_rate_mbps_mean"), rate / count);
-  EXPECT_GE(metrics.scalars.at("association_sinr_db_mean"), served.env.channel_params().sinr_threshold_db);
+  EXPECT_GE(metrics.scalars.at("association_sinr_db_mean"), served.env.sinr_threshold_db());
 
   // At a 90 dB threshold nobody is ever a candidate: no success, no link quality.
   LayoutEnv idle({"scenario.channel.sinr_threshold_db=90"});

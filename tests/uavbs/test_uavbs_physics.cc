@@ -560,13 +560,18 @@ TEST(UavbsMcs, DataRateAndPresets) {
   EXPECT_DOUBLE_EQ(data_rate_bps(4.2, bandwidth_hz), 20e6 * 4 * 378 / 1024.0);
   EXPECT_DOUBLE_EQ(data_rate_bps(10.0, bandwidth_hz), 20e6 * 6 * 466 / 1024.0);
   EXPECT_DOUBLE_EQ(data_rate_bps(nullptr, bandwidth_hz), 0.0);
-  EXPECT_EQ(sinr_threshold_preset_db("qpsk"), -4.4);
-  EXPECT_EQ(sinr_threshold_preset_db("16qam"), 4.2);
-  EXPECT_EQ(sinr_threshold_preset_db("64qam"), 10.0);
-  EXPECT_FALSE(sinr_threshold_preset_db("256qam"));
-  EXPECT_EQ(mcs_for_sinr(*sinr_threshold_preset_db("qpsk"))->index, 1);
-  EXPECT_EQ(mcs_for_sinr(*sinr_threshold_preset_db("16qam"))->index, 5);
-  EXPECT_EQ(mcs_for_sinr(*sinr_threshold_preset_db("64qam"))->index, 11);
+  // The named thresholds: the lower bounds of MCS 1, 5 and 11; qpsk is Gamma's default.
+  const auto named = named_sinr_thresholds();
+  ASSERT_EQ(named.size(), 3u);
+  EXPECT_EQ(named[0].name, "qpsk");
+  EXPECT_EQ(named[0].sinr_db(), -4.4);
+  EXPECT_EQ(named[0].sinr_db(), kQpskSinrThresholdDb);
+  EXPECT_EQ(named[1].name, "16qam");
+  EXPECT_EQ(named[1].sinr_db(), 4.2);
+  EXPECT_EQ(named[2].name, "64qam");
+  EXPECT_EQ(named[2].sinr_db(), 10.0);
+  for (const NamedSinrThreshold& threshold : named)
+    EXPECT_EQ(mcs_for_sinr(threshold.sinr_db())->index, threshold.mcs_index) << threshold.name;
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -42,7 +42,7 @@ class UavbsCbba final : public Learner {
     if (!env_) throw Error("cbba: act() before attach()");
     if (!table_.built_for(*env_)) table_.build(*env_);
     const int M = env_->uav_count(), N = env_->user_count();
-    const double threshold = env_->channel_params().sinr_threshold_db;
+    const double threshold = env_->sinr_threshold_db();
     const auto received = env_->received_power_view();
     // Each UAV's best candidate (the interference the others assume of it).
     std::vector<int> best(M, -1);

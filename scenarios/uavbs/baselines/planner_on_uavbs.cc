@@ -39,7 +39,7 @@ class UavbsPlanner final : public planner::PlannerLearnerBase {
     if (!env_) throw Error("planner: act() before attach()");
     if (!table_.built_for(*env_)) table_.build(*env_);
     const int M = env_->uav_count(), N = env_->user_count();
-    const double threshold = env_->channel_params().sinr_threshold_db;
+    const double threshold = env_->sinr_threshold_db();
     std::vector<std::vector<planner::Candidate>> candidates(M);
     std::vector<double> scores(N);
     for (int m = 0; m < M; ++m) {

@@ -56,7 +56,7 @@ std::array<int, 3> RegionSnrTable::best_snr_point(const uavbs::UavbsEnv& env, in
 
 std::array<int, 3> RegionSnrTable::most_users_point(const uavbs::UavbsEnv& env, int uav) const {
   const auto served = env.served();
-  const double threshold = env.channel_params().sinr_threshold_db;
+  const double threshold = env.sinr_threshold_db();
   std::array<int, 3> best{-1, -1, -1};
   int best_count = -1;
   double best_snr = -std::numeric_limits<double>::infinity();
