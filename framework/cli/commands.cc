@@ -381,23 +381,37 @@ int finish_sweep(const Sweep& sweep, const SweepOutcome& outcome) {
   return outcome.failed ? 1 : 0;
 }
 
+// `marl sweep --out DIR`: the sweep folder itself, as `marl train --out` names the run folder;
+// empty when the flag was not given (the sweep file's out_dir and name decide).
+fs::path sweep_folder_option(const std::string& out, bool given) {
+  if (!given) return {};
+  if (out.empty()) throw Error("marl sweep --out: expected a folder for the sweep (its runs/, logs/ and results), got ''");
+  std::error_code ec;
+  if (fs::exists(out, ec) && !fs::is_directory(out, ec))
+    throw Error("marl sweep --out " + out + ": exists and is not a folder; --out names the sweep folder (created if missing)");
+  return fs::path(out).lexically_normal();
+}
+
 const CommandRegistrar sweep_command({"sweep", "run a grid of runs from a sweep file (skips finished runs, resumes started ones; "
                                                "spreads them across ranks under mpirun)",
   [](CLI::App& command) -> std::function<int()> {
     struct Options {
-      std::string file;
+      std::string file, out;
       int jobs = 1;
       bool dry_run = false;
     };
     auto o = std::make_shared<Options>();
     command.add_option("sweep", o->file, "sweep file (TOML with [sweep] and [grid])")->required();
+    CLI::Option* out = command.add_option("--out", o->out,
+                                          "sweep folder: its runs/, logs/ and results (default: <[sweep] out_dir>/<name>)");
     command.add_option("--jobs,-j", o->jobs, "runs trained at the same time (by each rank under mpirun)")->check(CLI::Range(1, 1024));
     command.add_flag("--dry-run", o->dry_run, "list the runs and their status, train nothing");
-    return [o] {
+    return [o, out] {
+      const fs::path folder = sweep_folder_option(o->out, out->count() > 0);
       const int ranks = mpi_ranks_from_environment();
       if (o->dry_run) {
         if (mpi_rank_from_environment() != 0) return 0;  // under mpirun, rank 0 lists
-        const Sweep sweep = load_sweep(o->file);
+        const Sweep sweep = load_sweep(o->file, folder);
         for (const auto& run : sweep.runs) {
           const RunStatus status = run_status(run.run_dir);
           std::printf("%-9s %s\n", status == RunStatus::Finished ? "finished" : status == RunStatus::Started ? "started" : "pending",
@@ -412,7 +426,7 @@ const CommandRegistrar sweep_command({"sweep", "run a grid of runs from a sweep 
       install_stop_handlers();
       if (ranks > 1) {
 #ifdef MARL_HAVE_MPI
-        return run_sweep_across_ranks(o->file, options, finish_sweep);
+        return run_sweep_across_ranks(o->file, folder, options, finish_sweep);
 #else
         // Without MPI every one of the processes would train every run, into the same folders.
         throw Error(fmt::format(
@@ -423,7 +437,7 @@ const CommandRegistrar sweep_command({"sweep", "run a grid of runs from a sweep 
             ranks));
 #endif
       }
-      const Sweep sweep = load_sweep(o->file);
+      const Sweep sweep = load_sweep(o->file, folder);
       return finish_sweep(sweep, run_sweep(sweep, options));
     };
   }});

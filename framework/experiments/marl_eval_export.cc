@@ -2,27 +2,103 @@
 
 #include <map>
 #include <set>
+#include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "framework/config/value.h"
+#include "framework/core/error.h"
 #include "framework/core/io.h"
+#include "framework/train/experiment.h"
+#include "framework/train/run_folder.h"
 #include "framework/train/table_file.h"
 
 namespace marl {
 namespace fs = std::filesystem;
 
+namespace {
+
+// Removes a dotted key ("scenario.users.count") from a nested table.
+void erase_dotted(config::Table& table, const std::string& key) {
+  const auto dot = key.find('.');
+  const auto found = table.find(key.substr(0, dot));
+  if (found == table.end()) return;
+  if (dot == std::string::npos) {
+    table.erase(found);
+  } else if (found->second.is_table()) {
+    erase_dotted(found->second.as_table(), key.substr(dot + 1));
+  }
+}
+
+// A base config's method apart from the sweep's grid, as `marl compare` groups runs
+// (method_of_run: the resolved config without [run] and the trainer keys that change no
+// result), split into what the learner is (everything but [scenario]) and what it is trained
+// on ([scenario]).
+struct ConfigParts {
+  std::string algorithm, scenario;
+};
+
+ConfigParts config_parts(const Sweep& sweep, const SweepRun& run) {
+  config::Table table = load_experiment(run.config, run.overrides).resolved;
+  table.erase("run");
+  if (auto trainer = table.find("trainer"); trainer != table.end() && trainer->second.is_table()) {
+    for (const char* key : kTrainerKeysWithoutEffectOnResults) trainer->second.as_table().erase(key);
+    trainer->second.as_table().erase("tensorboard");
+  }
+  for (const auto& axis : sweep.axes) erase_dotted(table, axis);
+  config::Table scenario;
+  if (auto found = table.find("scenario"); found != table.end()) {
+    scenario.insert(*found);
+    table.erase(found);
+  }
+  return {config::format_toml_document(table), config::format_toml_document(scenario)};
+}
+
+bool is_algo_axis(const std::string& axis) { return axis.rfind("algo.", 0) == 0; }
+
+}  // namespace
+
 int write_marl_eval_json(const Sweep& sweep) {
+  // Whether the sweep's base configs are methods (they differ in what the learner is: its
+  // [algo], its training; perhaps its [scenario] too, as an ablation's action space) or tasks
+  // (the same learner on other [scenario] tables). Decided by the sweep, not by which runs have
+  // finished, so that the labels stay the same while a sweep fills in.
+  std::map<std::string, ConfigParts> parts;  // base config -> its parts
+  for (const auto& run : sweep.runs)
+    if (!parts.count(run.config)) parts[run.config] = config_parts(sweep, run);
+  std::set<std::string> algorithm_parts;
+  for (const auto& [config, part] : parts) algorithm_parts.insert(part.algorithm);
+  const bool configs_are_methods = algorithm_parts.size() > 1;
+  const bool configs_are_tasks = !configs_are_methods && parts.size() > 1;
+
   nlohmann::json root = nlohmann::json::object();
+  std::map<std::string, std::string> exported_as;  // "env / task / algorithm / run_<seed>" -> run name
   int exported = 0;
   for (const auto& run : sweep.runs) {
     if (run_status(run.run_dir) != RunStatus::Finished) continue;
     const auto summary = nlohmann::json::parse(read_text_file(run.run_dir / "summary.json"));
-    std::string task, seed = std::to_string(summary.value("seed", 0));
+    const std::string stem = fs::path(run.config).stem().string();
+    const std::string env = summary.value("scenario", std::string("?")), seed = std::to_string(summary.value("seed", 0));
+    // The algorithm: the base config's stem where the configs are methods, else the learner's
+    // name; then the run's values of the grid's algo.* keys. The task: the stem where the
+    // configs are tasks, then the run's other grid values but the seed.
+    std::string algorithm = configs_are_methods ? stem : summary.value("algorithm", std::string("?"));
+    std::string task = configs_are_tasks ? stem : "";
     for (std::size_t a = 0; a < sweep.axes.size(); ++a) {
+      const std::string& axis = sweep.axes[a];
       const std::string& assignment = run.overrides[run.overrides.size() - sweep.axes.size() + a];
-      if (sweep.axes[a] == "run.seed") continue;
-      task += (task.empty() ? "" : ",") + assignment;
+      if (axis == "run.seed") continue;
+      if (is_algo_axis(axis)) {
+        if (axis != "algo.name" || configs_are_methods) algorithm += "," + assignment;  // else it is the name already
+      } else {
+        task += (task.empty() ? "" : ",") + assignment;
+      }
     }
     if (task.empty()) task = "default";
+    const std::string where = env + " / " + task + " / " + algorithm + " / run_" + seed;
+    if (const auto [other, inserted] = exported_as.emplace(where, run.name); !inserted)
+      throw Error(fmt::format("{}: runs {} and {} would both be {}: they differ in nothing that names a task, an "
+                              "algorithm or a seed",
+                              (sweep.folder / "marl_eval.json").string(), other->second, run.name, where));
     // Evaluations in order of training episode; metric -> values over that evaluation's episodes.
     std::map<long long, std::map<std::string, std::vector<double>>> evaluations;
     const TableFile eval = TableFile::read_all(run.run_dir / "eval.csv");
@@ -57,7 +133,7 @@ int write_marl_eval_json(const Sweep& sweep) {
       for (const auto& [metric, values] : evaluations.rbegin()->second) absolute[metric] = values;
       entry["absolute_metrics"] = absolute;
     }
-    root[summary.value("scenario", std::string("?"))][task][fs::path(run.config).stem().string()]["run_" + seed] = entry;
+    root[env][task][algorithm]["run_" + seed] = entry;
     ++exported;
   }
   // The marl-eval tools read the metric names of one run's last step and look them up in every

@@ -74,7 +74,7 @@ std::string last_part(const std::string& key) {
 
 }  // namespace
 
-Sweep load_sweep(const std::string& path) {
+Sweep load_sweep(const std::string& path, const fs::path& folder) {
   const Table tree = load_config_file(path);
   for (const auto& [key, value] : tree)
     if (key != "sweep" && key != "grid" && key != "report")
@@ -90,7 +90,7 @@ Sweep load_sweep(const std::string& path) {
   const Params params = validate_section("sweep", sweep_schema(), table("sweep"));
   Sweep sweep;
   sweep.name = params.get_string("name").empty() ? fs::path(path).stem().string() : params.get_string("name");
-  sweep.folder = fs::path(params.get_string("out_dir")) / sweep.name;
+  sweep.folder = folder.empty() ? fs::path(params.get_string("out_dir")) / sweep.name : folder;
   std::vector<std::string> configs;
   for (const auto& config : params.get_string_list("configs")) {
     fs::path resolved = config;

@@ -4,6 +4,7 @@
 //   [sweep]
 //   name = "cpu"                                   # default: the file's stem
 //   out_dir = "runs/sweeps"                        # the sweep folder is <out_dir>/<name>
+//                                                  # (`marl sweep --out DIR` makes it DIR)
 //   configs = ["../uavbs/proposed_cpu.toml", "../uavbs/madqn_cpu.toml"]   # relative to this file
 //   set = ["trainer.eval_episodes=5"]              # overrides for every run
 //
@@ -58,8 +59,10 @@ struct Sweep {
   ReportSpec report;
 };
 
-// Parses and expands a sweep file; validates every run's config (errors name the run).
-Sweep load_sweep(const std::string& path);
+// Parses and expands a sweep file; validates every run's config (errors name the run). A
+// non-empty `folder` is the sweep folder itself (`marl sweep --out DIR`), in place of
+// <[sweep] out_dir>/<name>; the sweep keeps its name.
+Sweep load_sweep(const std::string& path, const std::filesystem::path& folder = {});
 
 enum class RunStatus { Pending, Started, Finished };
 RunStatus run_status(const std::filesystem::path& run_dir);

@@ -299,7 +299,8 @@ void work(const Sweep& sweep, SweepRunPool& pool) {
 
 }  // namespace
 
-int run_sweep_across_ranks(const std::string& sweep_file, const SweepOptions& options, const SweepFinish& finish) {
+int run_sweep_across_ranks(const std::string& sweep_file, const fs::path& folder, const SweepOptions& options,
+                           const SweepFinish& finish) {
   // Launched by the environment's check (mpi_ranks_from_environment() > 1), before any thread
   // of ours exists; main.cc's re-execution for OMP_WAIT_POLICY happened before this, in the
   // same process, so the launcher sees one process per rank.
@@ -330,7 +331,7 @@ int run_sweep_across_ranks(const std::string& sweep_file, const SweepOptions& op
     Sweep sweep;
     std::string error;
     try {
-      sweep = load_sweep(sweep_file);
+      sweep = load_sweep(sweep_file, folder);
     } catch (const std::exception& e) {
       error = e.what();
     }
@@ -375,8 +376,8 @@ int run_sweep_across_ranks(const std::string& sweep_file, const SweepOptions& op
       } else if (found.empty()) {
         error = fmt::format(
             "on {}, {} does not exist: every rank trains into the sweep folder and rank 0 reads the runs back, so "
-            "[sweep] out_dir must be on a filesystem all ranks share (NFS, Lustre, ...), and every rank must start in "
-            "the same working directory (mpirun --wdir DIR) when out_dir is relative",
+            "the sweep folder (--out, else [sweep] out_dir) must be on a filesystem all ranks share (NFS, Lustre, ...), "
+            "and every rank must start in the same working directory (mpirun --wdir DIR) when it is relative",
             host_name(), seen.string());
       } else if (found != check) {
         error = fmt::format("on {}, {} holds '{}', not what rank 0 just wrote ('{}'): this rank sees another folder "

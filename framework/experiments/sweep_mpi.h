@@ -21,6 +21,7 @@
 // A killed rank takes its runs' child processes with it (they die with their parent), and
 // mpirun ends the other ranks; finished run folders stay, so rerunning the sweep skips them.
 
+#include <filesystem>
 #include <functional>
 #include <string>
 
@@ -33,8 +34,10 @@ namespace marl {
 using SweepFinish = std::function<int(const Sweep&, const SweepOutcome&)>;
 
 // Initialises MPI, trains the sweep across the ranks and finalises MPI; returns this rank's
-// exit status. Errors in the sweep file or the setup are printed by rank 0 (once, naming the
-// ranks they happened on) and every rank returns 1.
-int run_sweep_across_ranks(const std::string& sweep_file, const SweepOptions& options, const SweepFinish& finish);
+// exit status. `folder` is load_sweep's (`marl sweep --out DIR`; empty: the file's out_dir and
+// name); every rank must be given the same. Errors in the sweep file or the setup are printed
+// by rank 0 (once, naming the ranks they happened on) and every rank returns 1.
+int run_sweep_across_ranks(const std::string& sweep_file, const std::filesystem::path& folder,
+                           const SweepOptions& options, const SweepFinish& finish);
 
 }  // namespace marl

@@ -174,6 +174,55 @@ TEST(Sweep, ASigtermIsForwardedToEveryRunAndTheSameSweepFinishesThem) {
   for (const auto& run : sweep.runs) EXPECT_EQ(run_status(run.run_dir), RunStatus::Finished) << run.name;
 }
 
+// `marl sweep ... 2>&1`: its exit status and output.
+std::pair<int, std::string> marl_sweep(const std::string& arguments) {
+  std::string output;
+  FILE* pipe = ::popen((std::string(MARL_BINARY_PATH) + " sweep " + arguments + " 2>&1").c_str(), "r");
+  if (pipe == nullptr) return {-1, "popen failed"};
+  char buffer[4096];
+  while (std::fgets(buffer, sizeof(buffer), pipe)) output += buffer;
+  const int status = ::pclose(pipe);
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, output};
+}
+
+// `marl sweep --out DIR`, as `marl train --out`: DIR is the sweep folder (runs/, logs/, the
+// results), in place of the file's <out_dir>/<name>; the same command continues it, --dry-run
+// lists it, and a --out that cannot be a folder is refused naming the flag.
+TEST(Sweep, OutChoosesTheSweepFolder) {
+  TempDir dir;
+  const auto file = dir.write("s.toml", sweep_text(dir.path() / "default", 120));
+  const fs::path chosen = dir.path() / "chosen";
+  const std::string command = file.string() + " --out " + chosen.string() + " --jobs 2";
+  const auto [code, output] = marl_sweep(command);
+  ASSERT_EQ(code, 0) << output;
+  EXPECT_THAT(output, HasSubstr("6 run(s) trained, 0 already finished, 0 failed; 6 result row(s) in " +
+                                (chosen / "results.csv").string()));
+  for (const char* name : {"results.csv", "results.sqlite", "marl_eval.json", "logs/climbing__seed=2__noise_std=1.0.log"})
+    EXPECT_TRUE(fs::exists(chosen / name)) << name;
+  EXPECT_EQ(run_status(chosen / "runs" / "climbing__seed=3__noise_std=1.0"), RunStatus::Finished);
+  EXPECT_FALSE(fs::exists(dir.path() / "default")) << "the file's out_dir is not used";
+
+  const auto [listed_code, listed] = marl_sweep(file.string() + " --out " + chosen.string() + " --dry-run");
+  ASSERT_EQ(listed_code, 0) << listed;
+  EXPECT_THAT(listed, HasSubstr("finished  climbing__seed=1__noise_std=0.0"));
+  EXPECT_THAT(listed, HasSubstr("6 runs in " + chosen.string()));
+  const auto [again_code, again] = marl_sweep(command);
+  ASSERT_EQ(again_code, 0) << again;
+  EXPECT_THAT(again, HasSubstr("0 run(s) trained, 6 already finished, 0 failed"));
+  // Without --out, the file's folder, where nothing has run yet.
+  const auto [plain_code, plain] = marl_sweep(file.string() + " --dry-run");
+  EXPECT_EQ(plain_code, 0) << plain;
+  EXPECT_THAT(plain, HasSubstr("pending   climbing__seed=1__noise_std=0.0")) << plain;
+  EXPECT_THAT(plain, HasSubstr("6 runs in " + (dir.path() / "default" / "s").string()));
+
+  const auto [empty_code, empty] = marl_sweep(file.string() + " --out ''");
+  EXPECT_EQ(empty_code, 1);
+  EXPECT_THAT(empty, HasSubstr("marl sweep --out: expected a folder for the sweep"));
+  const auto [file_code, not_folder] = marl_sweep(file.string() + " --out " + file.string());
+  EXPECT_EQ(file_code, 1);
+  EXPECT_THAT(not_folder, HasSubstr("marl sweep --out " + file.string() + ": exists and is not a folder"));
+}
+
 // Two sweeps of one folder at a time are refused, naming the holder.
 TEST(Sweep, ASecondSweepOfTheSameFolderIsRefused) {
   TempDir dir;
@@ -188,7 +237,9 @@ TEST(Sweep, ASecondSweepOfTheSameFolderIsRefused) {
 
 #include <sqlite3.h>
 
+#include <map>
 #include <nlohmann/json.hpp>
+#include <set>
 
 #include "framework/core/registry.h"
 #include "framework/experiments/marl_eval_export.h"
@@ -246,8 +297,11 @@ TEST(ResultsStore, HoldsEveryFinishedRunAndFeedsTheReport) {
   EXPECT_EQ(write_marl_eval_json(sweep), 4);
   const auto exported = nlohmann::json::parse(read_text_file(sweep.folder / "marl_eval.json"));
   ASSERT_TRUE(exported.contains("matrix_game")) << exported.dump().substr(0, 300);
-  ASSERT_TRUE(exported["matrix_game"].contains("scenario.noise_std=0.5")) << exported["matrix_game"].dump().substr(0, 300);
-  const auto& run = exported["matrix_game"]["scenario.noise_std=0.5"]["penalty"]["run_1"];
+  // climbing and penalty train the same learner (random) on other payoffs: they are tasks, and
+  // the algorithm is the learner's name.
+  ASSERT_TRUE(exported["matrix_game"].contains("penalty,scenario.noise_std=0.5")) << exported["matrix_game"].dump().substr(0, 300);
+  EXPECT_EQ(exported["matrix_game"].size(), 4u);
+  const auto& run = exported["matrix_game"]["penalty,scenario.noise_std=0.5"]["random"]["run_1"];
   ASSERT_TRUE(run.contains("step_0"));
   EXPECT_EQ(run["step_0"]["step_count"], 20);
   EXPECT_EQ(run["step_0"]["return"].size(), 3u);
@@ -271,6 +325,57 @@ TEST(ResultsStore, HoldsEveryFinishedRunAndFeedsTheReport) {
 
 namespace marl {
 namespace {
+
+// The task and algorithm names of a marl_eval.json: env -> task -> algorithm -> runs.
+std::map<std::string, std::set<std::string>> algorithms_by_task(const nlohmann::json& exported, const std::string& env) {
+  std::map<std::string, std::set<std::string>> names;
+  for (const auto& [task, algorithms] : exported.at(env).items())
+    for (const auto& [algorithm, runs] : algorithms.items()) names[task].insert(algorithm);
+  return names;
+}
+
+// A grid over algo.* keys gives marl_eval.json algorithms, one per value; the grid's other keys
+// give tasks. Base configs that are other methods (here another learner) are algorithms, named
+// by their stems, with the algo.* values after them.
+TEST(MarlEvalExport, GridValuesOfAlgoKeysNameAlgorithmsAndTheOtherKeysTasks) {
+  TempDir dir;
+  const std::string climbing = fs::absolute("configs/matrix_game/climbing.toml").string();
+  const auto file = dir.write("s.toml", "[sweep]\nname = \"e\"\nout_dir = \"" + (dir.path() / "out").string() +
+                                            "\"\nconfigs = [\"" + climbing +
+                                            "\"]\nset = [\"trainer.episodes=20\", \"trainer.eval_episodes=2\"]\n"
+                                            "[grid]\n\"algo.name\" = [\"dqn\", \"random\"]\n\"scenario.noise_std\" = [0.0, 0.5]\n");
+  const Sweep sweep = load_sweep(file.string());
+  SweepOptions options;
+  options.jobs = 2;
+  options.marl_binary = MARL_BINARY_PATH;
+  const SweepOutcome outcome = run_sweep(sweep, options);
+  ASSERT_EQ(outcome.completed, 4) << (outcome.failures.empty() ? "" : outcome.failures[0]);
+  EXPECT_EQ(write_marl_eval_json(sweep), 4);
+  const auto exported = nlohmann::json::parse(read_text_file(sweep.folder / "marl_eval.json"));
+  const std::map<std::string, std::set<std::string>> expected = {{"scenario.noise_std=0.0", {"dqn", "random"}},
+                                                                 {"scenario.noise_std=0.5", {"dqn", "random"}}};
+  EXPECT_EQ(algorithms_by_task(exported, "matrix_game"), expected) << exported.dump().substr(0, 400);
+  const auto& dqn = exported["matrix_game"]["scenario.noise_std=0.5"]["dqn"]["run_1"];
+  EXPECT_EQ(dqn["step_0"]["step_count"], 20);
+  EXPECT_EQ(dqn["absolute_metrics"]["return"].size(), 2u);
+
+  // Two base configs that are two methods of one learner (DQN and Double DQN on the penalty
+  // game): "dqn" would name both, so their stems name the algorithms, the algo.* values after them.
+  const std::string penalty_dqn = fs::absolute("configs/tests/penalty_dqn.toml").string();
+  const auto double_dqn = dir.write("double_dqn.toml", "extends = \"" + penalty_dqn + "\"\n[algo]\ntarget = \"double\"\n");
+  const auto methods = dir.write(
+      "m.toml", "[sweep]\nname = \"m\"\nout_dir = \"" + (dir.path() / "out").string() + "\"\nconfigs = [\"" + penalty_dqn +
+                    "\", \"" + double_dqn.string() + "\"]\nset = [\"trainer.episodes=20\", \"trainer.eval_episodes=2\"]\n"
+                    "[grid]\n\"algo.learning_rate\" = [0.01]\n\"run.seed\" = [1, 2]\n");
+  const Sweep by_config = load_sweep(methods.string());
+  ASSERT_EQ(run_sweep(by_config, options).completed, 4);
+  EXPECT_EQ(write_marl_eval_json(by_config), 4);
+  const auto exported_methods = nlohmann::json::parse(read_text_file(by_config.folder / "marl_eval.json"));
+  const std::map<std::string, std::set<std::string>> expected_methods = {
+      {"default", {"double_dqn,algo.learning_rate=0.01", "penalty_dqn,algo.learning_rate=0.01"}}};
+  EXPECT_EQ(algorithms_by_task(exported_methods, "matrix_game"), expected_methods) << exported_methods.dump().substr(0, 400);
+  EXPECT_EQ(exported_methods["matrix_game"]["default"]["double_dqn,algo.learning_rate=0.01"].size(), 2u);  // run_1, run_2
+}
 
 TEST(Sweep, AFinishedRunWhosePresetChangedIsKeptAsideAndRetrained) {
   TempDir dir;

@@ -329,6 +329,32 @@ TEST(SweepMpi, RankZeroReportsARunThatFailedOnAnyRank) {
   EXPECT_THAT(match[0].str(), HasSubstr("logs/climbing__seed=1.log"));
 }
 
+// `mpirun -np 2 marl sweep FILE --out DIR`: every rank trains into DIR, the sweep folder, and
+// rank 0 writes the results there; the file's out_dir stays unused.
+TEST(SweepMpi, OutChoosesTheSweepFolderOfEveryRank) {
+  const auto mpirun = find_mpirun();
+  if (!mpirun) GTEST_SKIP() << "mpirun is not installed (scripts/install_deps.sh installs openmpi-bin)";
+  if (!sweep_mpi_available()) GTEST_SKIP() << "marl is built without MPI support (the first test checks its refusal)";
+  TempDir dir;
+  const auto file = dir.write("s.toml", tiny_sweep(dir.path() / "default", 20, {"configs/matrix_game/climbing.toml"}));
+  const fs::path chosen = dir.path() / "chosen";
+  std::vector<std::string> command = mpirun_command(*mpirun, file, 2);
+  command.insert(command.end(), {"--out", chosen.string()});
+  const Finished sweep = run(command, dir.path() / "out.txt");
+  ASSERT_EQ(sweep.exit_code, 0) << sweep.output;
+  EXPECT_THAT(sweep.output, HasSubstr("2 run(s) trained, 0 already finished, 0 failed; 2 result row(s) in " +
+                                      (chosen / "results.csv").string()));
+  const std::vector<int> counts = runs_per_rank(sweep.output);
+  ASSERT_EQ(counts.size(), 2u) << sweep.output;
+  EXPECT_EQ(counts[0] + counts[1], 2) << sweep.output;
+  for (const char* run : {"climbing__seed=1", "climbing__seed=2"})
+    EXPECT_EQ(run_status(chosen / "runs" / run), RunStatus::Finished) << run << "\n" << sweep.output;
+  EXPECT_TRUE(fs::exists(chosen / "results.sqlite"));
+  EXPECT_TRUE(fs::exists(chosen / "marl_eval.json"));
+  EXPECT_FALSE(fs::exists(chosen / ".mpi_ranks_check")) << "rank 0 removes its check file";
+  EXPECT_FALSE(fs::exists(dir.path() / "default")) << "the file's out_dir is not used";
+}
+
 // The processes whose parent is `parent` (from /proc/<pid>/stat: "pid (name) state ppid ...").
 std::vector<pid_t> children_of(pid_t parent) {
   std::vector<pid_t> children;
