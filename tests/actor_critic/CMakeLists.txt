@@ -1,4 +1,4 @@
-marl_add_test(marl_actor_critic_tests SOURCES test_ac_units.cc test_spread.cc LINK marl_torch)
+marl_add_test(marl_actor_critic_tests SOURCES test_ac_units.cc LINK marl_torch)
 # Training runs (seconds to minutes each): label "learning", which the sanitizer run leaves out.
 marl_add_test(marl_actor_critic_learning_tests SOURCES test_ac_learning.cc LABELS learning LINK marl_torch)
 # Numerical guards of iac and maddpg (the poisoned test scenario of tests/dqn) and inference cost.

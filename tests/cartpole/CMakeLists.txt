@@ -1,0 +1,1 @@
+marl_add_test(marl_cartpole_tests SOURCES test_cartpole.cc)

@@ -1,0 +1,1 @@
+marl_add_test(marl_planner_tests SOURCES test_planner.cc test_planner_learner.cc)

@@ -1,0 +1,1 @@
+marl_add_test(marl_task_allocation_tests SOURCES test_task_allocation.cc)
