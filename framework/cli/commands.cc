@@ -195,6 +195,40 @@ int stopped_by_signal(const TrainOutcome& outcome, const std::string& config, co
   return 128 + outcome.stop_signal;
 }
 
+// --resume of a run trained with plugins: they are loaded from its plugins.json (or each seed
+// folder's) before the config, which names their components, is resolved. The run folder is
+// --out or <run.out_dir>/<run.name> read from the config itself; a config that cannot be read
+// is left for load_experiment to report.
+void load_plugins_of_resumed_runs(const std::string& config_path, const std::vector<std::string>& sets,
+                                  const std::string& out, const std::string& seed_list) {
+  fs::path root = out;
+  if (root.empty()) {
+    config::Table tree;
+    try {
+      tree = config::load_config_file(config_path);
+      config::apply_overrides(tree, sets);
+    } catch (const Error&) {
+      return;
+    }
+    RunSettings run;
+    run.name = fs::path(config_path).stem().string();
+    if (const auto table = tree.find("run"); table != tree.end() && table->second.is_table()) {
+      const config::Table& values = table->second.as_table();
+      if (const auto name = values.find("name"); name != values.end() && name->second.is_string())
+        run.name = name->second.as_string();
+      if (const auto dir = values.find("out_dir"); dir != values.end() && dir->second.is_string())
+        run.out_dir = dir->second.as_string();
+    }
+    root = fs::path(run.out_dir) / run.name;
+  }
+  std::vector<fs::path> folders;
+  if (seed_list.empty()) folders.push_back(root);
+  else
+    for (const std::uint64_t seed : parse_seed_list(seed_list)) folders.push_back(root / fmt::format("seed_{}", seed));
+  for (const fs::path& folder : folders)
+    if (fs::exists(folder / "config.toml")) load_recorded_plugins(folder);
+}
+
 const CommandRegistrar train_command({"train", "train a learner on a scenario from a TOML config",
   [](CLI::App& command) -> std::function<int()> {
     struct Options {
@@ -215,6 +249,7 @@ const CommandRegistrar train_command({"train", "train a learner on a scenario fr
     return [o] {
       warn_if_reference_blas();
       install_stop_handlers();
+      if (o->resume) load_plugins_of_resumed_runs(o->config, o->sets, o->out, o->seeds);
       if (!o->seeds.empty()) return train_population_command(o->config, o->sets, o->seeds, o->out, o->resume, o->stop_after);
       Experiment experiment = load_experiment(o->config, o->sets);
       TrainOptions options;
@@ -440,7 +475,11 @@ std::string method_of_run(const fs::path& run_dir) {
     for (const char* key : kTrainerKeysWithoutEffectOnResults) trainer->second.as_table().erase(key);
     trainer->second.as_table().erase("tensorboard");  // event files beside the results, not a method
   }
-  return config::format_toml_document(table);
+  // A plugin's contents are part of the method (a rebuilt scenario is another scenario); where
+  // its file lies is not. Nothing is loaded: compare reads results only.
+  std::string plugins;
+  for (const LoadedPlugin& plugin : read_plugin_record(run_dir)) plugins += "# plugin sha256 " + plugin.digest.sha256 + "\n";
+  return plugins + config::format_toml_document(table);
 }
 
 const CommandRegistrar compare_command({"compare", "compare the final greedy evaluations of runs side by side",

@@ -6,8 +6,15 @@
 //   MARL_PLUGIN(registries) { registries.scenarios.add(make_my_scenario_info()); }
 //
 //   marl --plugin build/plugins/libmy_plugin.so list
+//
+// A plugin is known by its file's contents (SHA-256): loading the same file, or a copy of it at
+// another path, into the same registries a second time changes nothing. Run folders record the
+// plugins a run was trained with (framework/train/run_folder.h, <run>/plugins.json).
 
+#include <cstdint>
+#include <filesystem>
 #include <string>
+#include <vector>
 
 #include "framework/core/registry.h"
 
@@ -19,9 +26,33 @@ namespace marl {
 // export_acting_network(), and the scenarios moved to libmarl_core.so).
 inline constexpr int kPluginApiVersion = 4;
 
+// A plugin file's identity: its contents' SHA-256 (64 lowercase hex digits) and size.
+struct PluginFileDigest {
+  std::string sha256;
+  std::uintmax_t bytes = 0;
+};
+// Throws marl::Error naming the file when it cannot be read.
+PluginFileDigest plugin_file_digest(const std::filesystem::path& path);
+// SHA-256 of bytes, as 64 lowercase hex digits.
+std::string sha256_hex(const void* data, std::size_t size);
+
+// A plugin loaded into the process-wide registries(): what a run folder records.
+struct LoadedPlugin {
+  std::string path;        // absolute, as loaded
+  PluginFileDigest digest;
+  int api_version = 0;
+  // What it registered, by name (adapters as "<algorithm>@<scenario>").
+  std::vector<std::string> scenarios, algorithms, adapters;
+};
+
 // Loads a plugin (kept loaded for the rest of the process) and runs its entry point; components
-// it registers carry the path as their origin. Errors name the path and what went wrong.
-void load_plugin(const std::string& path, Registries& target = registries());
+// it registers carry its absolute path as their origin. Errors name the path and what went wrong.
+// A plugin whose contents are already loaded into `target` is not registered again: the call
+// returns that earlier load's record.
+LoadedPlugin load_plugin(const std::string& path, Registries& target = registries());
+
+// The plugins loaded into registries(), in the order they were loaded.
+std::vector<LoadedPlugin> loaded_plugins();
 
 }  // namespace marl
 

@@ -25,6 +25,7 @@
 #include "framework/core/error.h"
 #include "framework/core/folder_lock.h"
 #include "framework/core/io.h"
+#include "framework/core/plugin.h"
 #include "framework/core/stop_signal.h"
 #include "framework/experiments/report.h"
 #include "framework/train/experiment.h"
@@ -213,7 +214,14 @@ namespace {
 fs::path log_path(const Sweep& sweep, const SweepRun& run) { return sweep.folder / "logs" / (run.name + ".log"); }
 
 pid_t start_child(const SweepRun& run, const fs::path& log_file, const SweepOptions& options, int threads, bool resume) {
-  std::vector<std::string> arguments = {options.marl_binary, "train", run.config, "--out", run.run_dir.string()};
+  // The sweep's plugins (`marl --plugin P sweep`) go to every run, which records them.
+  std::vector<std::string> arguments = {options.marl_binary};
+  for (const LoadedPlugin& plugin : loaded_plugins()) {
+    arguments.push_back("--plugin");
+    arguments.push_back(plugin.path);
+  }
+  for (const std::string& argument : {std::string("train"), run.config, std::string("--out"), run.run_dir.string()})
+    arguments.push_back(argument);
   for (const auto& set : run.overrides) {
     arguments.push_back("--set");
     arguments.push_back(set);

@@ -58,6 +58,13 @@ std::vector<std::uint64_t> parse_seed_list(const std::string& text) {
 std::vector<PopulationRun> train_population(const std::string& config, const std::vector<std::string>& overrides,
                                             const std::vector<std::uint64_t>& seeds, const PopulationOptions& options) {
   if (seeds.empty()) throw Error("--seeds: no seed given");
+  // Resumed runs' plugins (their plugins.json) before their experiments are resolved, and here
+  // rather than in the runs' threads: loading plugins changes the registries.
+  if (options.resume && !options.root.empty())
+    for (const std::uint64_t seed : seeds) {
+      const fs::path run_dir = options.root / fmt::format("seed_{}", seed);
+      if (fs::exists(run_dir / "config.toml")) load_recorded_plugins(run_dir);
+    }
   // Every run's experiment first, so that an invalid config starts nothing.
   std::vector<Experiment> experiments;
   for (const std::uint64_t seed : seeds) {
@@ -67,6 +74,11 @@ std::vector<PopulationRun> train_population(const std::string& config, const std
   }
   const fs::path root = options.root.empty() ? fs::path(experiments.front().out_root) / experiments.front().run_name
                                              : options.root;
+  if (options.resume && options.root.empty())
+    for (const std::uint64_t seed : seeds) {
+      const fs::path run_dir = root / fmt::format("seed_{}", seed);
+      if (fs::exists(run_dir / "config.toml")) load_recorded_plugins(run_dir);
+    }
   const int cores = options.cores > 0 ? options.cores : usable_cores();
   const int run_threads = std::max(1, cores / static_cast<int>(seeds.size()));
 

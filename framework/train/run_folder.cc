@@ -111,14 +111,22 @@ bool holds_only_an_interrupted_start(const fs::path& run_dir) {
     if (name == FolderLock::kFileName) continue;
     if (name == "checkpoints" && entry.is_directory() && fs::is_empty(entry.path())) continue;
     if (name.rfind("config.toml.tmp.", 0) == 0 && entry.is_regular_file()) continue;
+    // The plugin record is written just before config.toml.
+    if ((name == kPluginRecordFile || name.rfind(std::string(kPluginRecordFile) + ".tmp.", 0) == 0) &&
+        entry.is_regular_file())
+      continue;
     return false;
   }
   return true;
 }
 
 void remove_interrupted_start(const fs::path& run_dir) {
-  for (const auto& entry : fs::directory_iterator(run_dir))
-    if (entry.path().filename().string().rfind("config.toml.tmp.", 0) == 0) fs::remove(entry.path());
+  for (const auto& entry : fs::directory_iterator(run_dir)) {
+    const std::string name = entry.path().filename().string();
+    if (name.rfind("config.toml.tmp.", 0) == 0 || name == kPluginRecordFile ||
+        name.rfind(std::string(kPluginRecordFile) + ".tmp.", 0) == 0)
+      fs::remove(entry.path());
+  }
 }
 
 std::optional<std::string> experiment_difference(const config::Table& stored, const config::Table& current,
@@ -156,7 +164,130 @@ std::int64_t load_latest_checkpoint(const fs::path& run_dir, Learner& learner) {
 Experiment load_run_experiment(const fs::path& run_dir) {
   const fs::path config_path = run_dir / "config.toml";
   if (!fs::exists(config_path)) throw Error(run_dir.string() + " is not a run folder (no config.toml)");
+  load_recorded_plugins(run_dir);
   return load_experiment(config_path.string(), {});
+}
+
+void write_plugin_record(const fs::path& run_dir, const std::vector<LoadedPlugin>& plugins) {
+  if (plugins.empty()) return;
+  nlohmann::json list = nlohmann::json::array();
+  for (const LoadedPlugin& plugin : plugins)
+    list.push_back({{"path", plugin.path},
+                    {"sha256", plugin.digest.sha256},
+                    {"bytes", plugin.digest.bytes},
+                    {"api_version", plugin.api_version},
+                    {"scenarios", plugin.scenarios},
+                    {"algorithms", plugin.algorithms},
+                    {"adapters", plugin.adapters}});
+  write_file_atomically(run_dir / kPluginRecordFile, nlohmann::json{{"plugins", list}}.dump(2) + "\n");
+}
+
+std::vector<LoadedPlugin> read_plugin_record(const fs::path& run_dir) {
+  const fs::path path = run_dir / kPluginRecordFile;
+  std::vector<LoadedPlugin> plugins;
+  if (!fs::exists(path)) return plugins;
+  const auto record = nlohmann::json::parse(read_text_file(path), nullptr, /*allow_exceptions=*/false);
+  const std::string expected =
+      "; expected {\"plugins\": [{\"path\": \"/absolute/libx.so\", \"sha256\": \"<64 hex digits>\", \"bytes\": N, "
+      "\"api_version\": N, \"scenarios\": [...], \"algorithms\": [...], \"adapters\": [...]}, ...]}";
+  if (record.is_discarded()) throw Error(path.string() + ": not valid JSON" + expected);
+  if (!record.is_object() || !record.contains("plugins") || !record["plugins"].is_array())
+    throw Error(path.string() + ": no \"plugins\" list" + expected);
+  static const std::regex hex64("[0-9a-f]{64}");
+  for (std::size_t i = 0; i < record["plugins"].size(); ++i) {
+    const auto& entry = record["plugins"][i];
+    const auto fail = [&](const std::string& what) {
+      throw Error(fmt::format("{}: plugin {} (of {}): {}{}", path.string(), i + 1, record["plugins"].size(), what, expected));
+    };
+    if (!entry.is_object()) fail("not an object");
+    LoadedPlugin plugin;
+    if (!entry.contains("path") || !entry["path"].is_string() || !fs::path(entry["path"].get<std::string>()).is_absolute())
+      fail("\"path\" must be an absolute path (a string)");
+    plugin.path = entry["path"].get<std::string>();
+    if (!entry.contains("sha256") || !entry["sha256"].is_string() ||
+        !std::regex_match(entry["sha256"].get<std::string>(), hex64))
+      fail("\"sha256\" must be 64 lowercase hex digits");
+    plugin.digest.sha256 = entry["sha256"].get<std::string>();
+    if (!entry.contains("bytes") || !entry["bytes"].is_number_unsigned()) fail("\"bytes\" must be a whole number");
+    plugin.digest.bytes = entry["bytes"].get<std::uintmax_t>();
+    if (!entry.contains("api_version") || !entry["api_version"].is_number_integer())
+      fail("\"api_version\" must be a whole number");
+    plugin.api_version = entry["api_version"].get<int>();
+    for (const auto& [key, names] : {std::pair{"scenarios", &plugin.scenarios}, std::pair{"algorithms", &plugin.algorithms},
+                                     std::pair{"adapters", &plugin.adapters}}) {
+      if (!entry.contains(key)) continue;
+      if (!entry[key].is_array()) fail(std::string("\"") + key + "\" must be a list of names");
+      for (const auto& name : entry[key]) {
+        if (!name.is_string()) fail(std::string("\"") + key + "\" must be a list of names");
+        names->push_back(name.get<std::string>());
+      }
+    }
+    plugins.push_back(std::move(plugin));
+  }
+  return plugins;
+}
+
+namespace {
+
+std::string short_digest(const PluginFileDigest& digest) {
+  return fmt::format("SHA-256 {}, {} bytes", digest.sha256, digest.bytes);
+}
+
+// "scenario 'corridor'" for the first component of `recorded` that registries() holds from
+// elsewhere, with where it is from; empty when none.
+std::string component_taken(const LoadedPlugin& recorded, std::string* origin) {
+  const Registries& r = registries();
+  const auto taken = [&](const auto& registry, const std::vector<std::string>& names) -> std::string {
+    for (const auto& name : names)
+      if (registry.contains(name)) {
+        *origin = registry.get(name).origin;
+        return registry.kind() + " '" + name + "'";
+      }
+    return "";
+  };
+  std::string found = taken(r.scenarios, recorded.scenarios);
+  if (found.empty()) found = taken(r.algorithms, recorded.algorithms);
+  if (found.empty()) found = taken(r.adapters, recorded.adapters);
+  return found;
+}
+
+}  // namespace
+
+void load_recorded_plugins(const fs::path& run_dir) {
+  const std::vector<LoadedPlugin> recorded = read_plugin_record(run_dir);
+  if (recorded.empty()) return;
+  const std::string record = (run_dir / kPluginRecordFile).string();
+  const std::vector<LoadedPlugin> loaded = loaded_plugins();
+  for (const LoadedPlugin& plugin : recorded) {
+    const bool already = std::any_of(loaded.begin(), loaded.end(), [&](const LoadedPlugin& other) {
+      return other.digest.sha256 == plugin.digest.sha256;
+    });
+    if (already) continue;  // from its recorded path or from a --plugin elsewhere with the same contents
+    const std::string trained_with = run_dir.string() + ": the run was trained with the plugin " + plugin.path + " (" +
+                                     short_digest(plugin.digest) + ", recorded in " + record + ")";
+    const std::string original = "--plugin PATH with the file the run was trained with (" + short_digest(plugin.digest) + ")";
+    std::string origin;
+    if (const std::string component = component_taken(plugin, &origin); !component.empty()) {
+      std::string from = origin == "built-in" ? std::string("marl itself (built in)") : origin;
+      for (const LoadedPlugin& other : loaded)
+        if (other.path == origin) from += " (" + short_digest(other.digest) + ": other contents)";
+      throw Error(trained_with + ", but " + component + " is already registered here from " + from + ": give " +
+                  original + " instead");
+    }
+    if (!fs::exists(plugin.path))
+      throw Error(trained_with + ", which is missing (moved or deleted): if it moved, pass " + original +
+                  " where it is now; otherwise restore or rebuild it at " + plugin.path);
+    const PluginFileDigest now = plugin_file_digest(plugin.path);
+    if (now.sha256 != plugin.digest.sha256)
+      throw Error(trained_with + ", which has changed since (now " + short_digest(now) +
+                  "): a changed plugin may not be the scenario or algorithm the run was trained with, so it is not "
+                  "loaded; pass " + original + ", or train the run again with the new plugin");
+    try {
+      load_plugin(plugin.path);
+    } catch (const Error& error) {
+      throw Error(trained_with + ": " + error.what());
+    }
+  }
 }
 
 NumericalError write_failure_record(const fs::path& run_dir, const NumericalFault& fault, bool evaluation,

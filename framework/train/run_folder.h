@@ -1,5 +1,5 @@
 #pragma once
-// The run folder: what a run writes (config.toml, train.csv, eval.csv, eval_series.csv,
+// The run folder: what a run writes (config.toml, plugins.json, train.csv, eval.csv, eval_series.csv,
 // eval_history.json, summary.json, failure.json, checkpoints/, tensorboard/) and how it is read
 // back: checkpoints with the trainer's progress, the check that a resumed config is the same
 // experiment, and what a start killed before its config.toml leaves behind.
@@ -15,6 +15,7 @@
 #include "framework/config/value.h"
 #include "framework/core/error.h"
 #include "framework/core/learner.h"
+#include "framework/core/plugin.h"
 #include "framework/core/rng.h"
 #include "framework/train/experiment.h"
 
@@ -81,7 +82,27 @@ inline constexpr std::array<const char*, 3> kTrainerKeysWithoutEffectOnResults =
 std::optional<std::string> experiment_difference(const config::Table& stored, const config::Table& current,
                                                  bool ignore_episodes);
 
-// The resolved config of a run folder.
+// The resolved config of a run folder, after loading the plugins it records
+// (load_recorded_plugins).
 Experiment load_run_experiment(const std::filesystem::path& run_dir);
+
+// <run>/plugins.json: the plugins loaded when the run was trained (`marl --plugin`), in load
+// order, each with its absolute path, SHA-256, size, plugin API version and what it registered:
+//   {"plugins": [{"path": "/abs/libx.so", "sha256": "<64 hex>", "bytes": 123, "api_version": 4,
+//                 "scenarios": ["corridor"], "algorithms": [], "adapters": []}]}
+// A run trained without plugins has no such file.
+inline constexpr const char* kPluginRecordFile = "plugins.json";
+// Writes <run>/plugins.json (atomically) for `plugins`; writes nothing when there are none.
+void write_plugin_record(const std::filesystem::path& run_dir, const std::vector<LoadedPlugin>& plugins);
+// The plugins <run>/plugins.json records (none without the file); throws marl::Error naming the
+// file and the entry when it is malformed.
+std::vector<LoadedPlugin> read_plugin_record(const std::filesystem::path& run_dir);
+// Makes the plugins a run records loaded, for the commands that rebuild a run (eval, export,
+// --resume): a recorded plugin whose contents (SHA-256) are loaded already, from its path or from
+// another given with --plugin, is taken as it is; otherwise it is loaded from its recorded path.
+// Refused, naming the run folder, the recorded path and what differs: a recorded file that is
+// missing (moved or deleted), one whose contents changed, and a component of the run's plugin
+// that something else loaded here provides.
+void load_recorded_plugins(const std::filesystem::path& run_dir);
 
 }  // namespace marl

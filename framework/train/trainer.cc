@@ -169,6 +169,10 @@ Trainer::Trainer(Experiment experiment, TrainOptions options) : state_(std::make
     if (!fs::exists(config_path))
       throw Error("--resume: " + s.run_dir.string() + " is not a run folder (no config.toml)");
     check_same_experiment(config::load_config_file(config_path.string()), e.resolved, config_path);
+    // The plugins it was trained with (loaded already by `marl train --resume`; refused if they
+    // moved or changed); a run begun before runs recorded their plugins records them now.
+    load_recorded_plugins(s.run_dir);
+    if (!fs::exists(s.run_dir / kPluginRecordFile)) write_plugin_record(s.run_dir, loaded_plugins());
     remove_abandoned_temporaries(s.run_dir, /*recursive=*/true);  // what the killed invocation was writing
     const auto checkpoints = list_checkpoints(s.run_dir);
     bool loaded = false;
@@ -197,6 +201,9 @@ Trainer::Trainer(Experiment experiment, TrainOptions options) : state_(std::make
                   "folder with --out DIR or --set run.name=NAME");
   }
   fs::create_directories(s.run_dir / "checkpoints");
+  // A new run records its plugins before its config.toml: a folder with a config.toml always has
+  // the record of the plugins it needs (a start killed in between leaves an interrupted start).
+  if (!fs::exists(config_path)) write_plugin_record(s.run_dir, loaded_plugins());
   write_file_atomically(config_path, config::format_toml_document(e.resolved));
   if (e.trainer.tensorboard) {
     s.tensorboard = std::make_unique<TensorBoardWriter>(s.run_dir / "tensorboard");

@@ -55,8 +55,25 @@ TEST(Plugin, ExamplePluginLoadsRegistersAndRuns) {
   EXPECT_GT(result.steps, 0);
   EXPECT_LE(result.steps, env->spec().horizon);
   EXPECT_TRUE(env->metrics().scalars.count("arrived_fraction"));
-  // Loading it twice into the same registries would register corridor twice.
-  EXPECT_THAT(error_of([&] { load_plugin(MARL_EXAMPLE_PLUGIN_PATH, local); }), HasSubstr("already registered"));
+  // Loading it again into the same registries, from its path or from a copy elsewhere, registers
+  // nothing twice: a plugin is known by its contents.
+  const LoadedPlugin again = load_plugin(MARL_EXAMPLE_PLUGIN_PATH, local);
+  EXPECT_EQ(again.path, MARL_EXAMPLE_PLUGIN_PATH);
+  EXPECT_EQ(again.scenarios, std::vector<std::string>{"corridor"});
+  testing::TempDir dir;
+  const auto copy = dir.path() / "libcopy.so";
+  std::filesystem::copy_file(MARL_EXAMPLE_PLUGIN_PATH, copy);
+  EXPECT_EQ(load_plugin(copy.string(), local).path, MARL_EXAMPLE_PLUGIN_PATH);
+  EXPECT_EQ(local.scenarios.get("corridor").origin, MARL_EXAMPLE_PLUGIN_PATH);
+  // Other contents that register the same names are refused.
+  std::filesystem::copy_file(MARL_EXAMPLE_PLUGIN_PATH, dir.path() / "libother.so");
+  std::ofstream(dir.path() / "libother.so", std::ios::binary | std::ios::app) << "another build";
+  EXPECT_THAT(error_of([&] { load_plugin((dir.path() / "libother.so").string(), local); }),
+              HasSubstr("scenario 'corridor' is already registered (from " MARL_EXAMPLE_PLUGIN_PATH ")"));
+  // A fresh Registries (even at the same address) gets it again.
+  Registries fresh;
+  load_plugin(MARL_EXAMPLE_PLUGIN_PATH, fresh);
+  EXPECT_TRUE(fresh.scenarios.contains("corridor"));
 }
 
 TEST(Plugin, BadPluginsAreRefusedClearly) {
