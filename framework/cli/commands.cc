@@ -79,6 +79,10 @@ void print_schema(const config::Schema& schema, const std::string& indent, const
     return;
   }
   for (const auto& spec : schema) {
+    if (!spec.retired_for.empty()) {
+      std::printf("%s%-34s retired: %s\n", indent.c_str(), (prefix + spec.key).c_str(), spec.retired_for.c_str());
+      continue;
+    }
     std::printf("%s%-34s %-10s = %s\n", indent.c_str(), (prefix + spec.key).c_str(), config::to_string(spec.type).c_str(),
                 spec.default_value.to_toml().c_str());
     std::printf("%s    %s; %s\n", indent.c_str(), spec.help.c_str(), spec.describe_allowed().c_str());
@@ -492,7 +496,7 @@ std::string method_of_run(const fs::path& run_dir) {
   // A plugin's contents are part of the method (a rebuilt scenario is another scenario); where
   // its file lies is not. Nothing is loaded: compare reads results only.
   std::string plugins;
-  for (const LoadedPlugin& plugin : read_plugin_record(run_dir)) plugins += "# plugin sha256 " + plugin.digest.sha256 + "\n";
+  for (const LoadedPlugin& plugin : read_plugin_record(run_dir)) plugins += "# plugin crc32 " + plugin.digest.crc32 + "\n";
   return plugins + config::format_toml_document(table);
 }
 

@@ -193,7 +193,7 @@ class Validator {
     Table output;
     walk(input, "", output, ignored_keys);
     for (const auto& spec : schema_)
-      if (!provided_.count(spec.key)) set_path(output, spec.key, spec.default_value);
+      if (!provided_.count(spec.key) && spec.retired_for.empty()) set_path(output, spec.key, spec.default_value);
     if (!problems_.empty()) {
       // Report the first problem in file order; the user fixes one at a time.
       std::stable_sort(problems_.begin(), problems_.end(), [](const Problem& a, const Problem& b) {
@@ -216,6 +216,10 @@ class Validator {
       if (prefix.empty() && std::find(ignored.begin(), ignored.end(), name) != ignored.end()) continue;
       if (auto found = by_key_.find(key); found != by_key_.end()) {
         provided_.insert(key);
+        if (!found->second->retired_for.empty()) {
+          check_retired(*found->second, value);
+          continue;
+        }
         if (auto checked = check(*found->second, value)) set_path(output, key, *checked);
       } else if (tables_.count(key)) {
         if (!value.is_table()) {
@@ -230,9 +234,18 @@ class Validator {
     }
   }
 
+  // A retired key: its old default (what files of its time wrote) is dropped, anything else refused.
+  void check_retired(const ParamSpec& spec, const Value& value) {
+    if (value.to_toml() == spec.default_value.to_toml()) return;
+    report(value.origin, fmt::format("{} is retired and read by nothing (only its old default {} is accepted, as older "
+                                     "files wrote it): {}",
+                                     full(spec.key), spec.default_value.to_toml(), spec.retired_for));
+  }
+
   void report_unknown(const std::string& key, const Value& value) {
     std::vector<std::string> candidates;
-    for (const auto& spec : schema_) candidates.push_back(spec.key);
+    for (const auto& spec : schema_)
+      if (spec.retired_for.empty()) candidates.push_back(spec.key);
     for (const auto& table : tables_) candidates.push_back(table);
     std::string message = fmt::format("unknown key '{}'", full(key));
     if (auto suggestion = closest_match(key, candidates)) message += fmt::format(" (did you mean '{}'?)", full(*suggestion));
@@ -241,6 +254,7 @@ class Validator {
     const std::string parent = dot == std::string::npos ? "" : key.substr(0, dot);
     std::vector<std::string> siblings;
     for (const auto& spec : schema_) {
+      if (!spec.retired_for.empty()) continue;
       const auto spec_dot = spec.key.rfind('.');
       const std::string spec_parent = spec_dot == std::string::npos ? "" : spec.key.substr(0, spec_dot);
       if (spec_parent == parent) siblings.push_back(spec.key.substr(spec_dot == std::string::npos ? 0 : spec_dot + 1));

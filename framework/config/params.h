@@ -37,6 +37,10 @@ struct ParamSpec {
   std::optional<std::size_t> length;  // exact element count of a list (or of each row of RealMatrix)
   std::string help;
   std::vector<ParamSpec> fields;      // TableList entries
+  // Non-empty: a retired key, read by nothing, declared so that files written while it was a
+  // parameter (a run folder's config.toml) still load. Only its old default is accepted, and
+  // dropped; any other value is refused with this text, which says what to write instead.
+  std::string retired_for;
 
   // Fluent builders used by declarations.
   ParamSpec& range(double low, double high) { min = low; max = high; return *this; }
@@ -46,6 +50,7 @@ struct ParamSpec {
   ParamSpec& one_of(std::vector<std::string> allowed) { choices = std::move(allowed); return *this; }
   ParamSpec& with_length(std::size_t n) { length = n; return *this; }
   ParamSpec& with_fields(std::vector<ParamSpec> entry_fields) { fields = std::move(entry_fields); return *this; }
+  ParamSpec& retired(std::string instead) { retired_for = std::move(instead); return *this; }
 
   // "a real number in [0, 1]", "one of \"joint\", \"per_link\"", ... for messages and `marl list`.
   std::string describe_allowed() const;

@@ -7,7 +7,7 @@
 //
 //   marl --plugin build/plugins/libmy_plugin.so list
 //
-// A plugin is known by its file's contents (SHA-256): loading the same file, or a copy of it at
+// A plugin is known by its file's contents (zlib's CRC-32 and its size): loading the same file, or a copy of it at
 // another path, into the same registries a second time changes nothing. Run folders record the
 // plugins a run was trained with (framework/train/run_folder.h, <run>/plugins.json).
 
@@ -26,15 +26,16 @@ namespace marl {
 // export_acting_network(), and the scenarios moved to libmarl_core.so).
 inline constexpr int kPluginApiVersion = 4;
 
-// A plugin file's identity: its contents' SHA-256 (64 lowercase hex digits) and size.
+// A plugin file's identity: its contents' CRC-32 (zlib's, 8 lowercase hex digits) and size: a
+// check that the file is the one recorded, not a defence against a forged one.
 struct PluginFileDigest {
-  std::string sha256;
+  std::string crc32;
   std::uintmax_t bytes = 0;
 };
 // Throws marl::Error naming the file when it cannot be read.
 PluginFileDigest plugin_file_digest(const std::filesystem::path& path);
-// SHA-256 of bytes, as 64 lowercase hex digits.
-std::string sha256_hex(const void* data, std::size_t size);
+// zlib's CRC-32 of bytes, as 8 lowercase hex digits.
+std::string crc32_hex(const void* data, std::size_t size);
 
 // A plugin loaded into the process-wide registries(): what a run folder records.
 struct LoadedPlugin {

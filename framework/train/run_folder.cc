@@ -173,7 +173,7 @@ void write_plugin_record(const fs::path& run_dir, const std::vector<LoadedPlugin
   nlohmann::json list = nlohmann::json::array();
   for (const LoadedPlugin& plugin : plugins)
     list.push_back({{"path", plugin.path},
-                    {"sha256", plugin.digest.sha256},
+                    {"crc32", plugin.digest.crc32},
                     {"bytes", plugin.digest.bytes},
                     {"api_version", plugin.api_version},
                     {"scenarios", plugin.scenarios},
@@ -188,12 +188,12 @@ std::vector<LoadedPlugin> read_plugin_record(const fs::path& run_dir) {
   if (!fs::exists(path)) return plugins;
   const auto record = nlohmann::json::parse(read_text_file(path), nullptr, /*allow_exceptions=*/false);
   const std::string expected =
-      "; expected {\"plugins\": [{\"path\": \"/absolute/libx.so\", \"sha256\": \"<64 hex digits>\", \"bytes\": N, "
+      "; expected {\"plugins\": [{\"path\": \"/absolute/libx.so\", \"crc32\": \"<8 hex digits>\", \"bytes\": N, "
       "\"api_version\": N, \"scenarios\": [...], \"algorithms\": [...], \"adapters\": [...]}, ...]}";
   if (record.is_discarded()) throw Error(path.string() + ": not valid JSON" + expected);
   if (!record.is_object() || !record.contains("plugins") || !record["plugins"].is_array())
     throw Error(path.string() + ": no \"plugins\" list" + expected);
-  static const std::regex hex64("[0-9a-f]{64}");
+  static const std::regex hex8("[0-9a-f]{8}");
   for (std::size_t i = 0; i < record["plugins"].size(); ++i) {
     const auto& entry = record["plugins"][i];
     const auto fail = [&](const std::string& what) {
@@ -204,10 +204,10 @@ std::vector<LoadedPlugin> read_plugin_record(const fs::path& run_dir) {
     if (!entry.contains("path") || !entry["path"].is_string() || !fs::path(entry["path"].get<std::string>()).is_absolute())
       fail("\"path\" must be an absolute path (a string)");
     plugin.path = entry["path"].get<std::string>();
-    if (!entry.contains("sha256") || !entry["sha256"].is_string() ||
-        !std::regex_match(entry["sha256"].get<std::string>(), hex64))
-      fail("\"sha256\" must be 64 lowercase hex digits");
-    plugin.digest.sha256 = entry["sha256"].get<std::string>();
+    if (!entry.contains("crc32") || !entry["crc32"].is_string() ||
+        !std::regex_match(entry["crc32"].get<std::string>(), hex8))
+      fail("\"crc32\" must be 8 lowercase hex digits");
+    plugin.digest.crc32 = entry["crc32"].get<std::string>();
     if (!entry.contains("bytes") || !entry["bytes"].is_number_unsigned()) fail("\"bytes\" must be a whole number");
     plugin.digest.bytes = entry["bytes"].get<std::uintmax_t>();
     if (!entry.contains("api_version") || !entry["api_version"].is_number_integer())
@@ -230,7 +230,7 @@ std::vector<LoadedPlugin> read_plugin_record(const fs::path& run_dir) {
 namespace {
 
 std::string short_digest(const PluginFileDigest& digest) {
-  return fmt::format("SHA-256 {}, {} bytes", digest.sha256, digest.bytes);
+  return fmt::format("CRC-32 {}, {} bytes", digest.crc32, digest.bytes);
 }
 
 // "scenario 'corridor'" for the first component of `recorded` that registries() holds from
@@ -260,7 +260,7 @@ void load_recorded_plugins(const fs::path& run_dir) {
   const std::vector<LoadedPlugin> loaded = loaded_plugins();
   for (const LoadedPlugin& plugin : recorded) {
     const bool already = std::any_of(loaded.begin(), loaded.end(), [&](const LoadedPlugin& other) {
-      return other.digest.sha256 == plugin.digest.sha256;
+      return other.digest.crc32 == plugin.digest.crc32;
     });
     if (already) continue;  // from its recorded path or from a --plugin elsewhere with the same contents
     const std::string trained_with = run_dir.string() + ": the run was trained with the plugin " + plugin.path + " (" +
@@ -278,7 +278,7 @@ void load_recorded_plugins(const fs::path& run_dir) {
       throw Error(trained_with + ", which is missing (moved or deleted): if it moved, pass " + original +
                   " where it is now; otherwise restore or rebuild it at " + plugin.path);
     const PluginFileDigest now = plugin_file_digest(plugin.path);
-    if (now.sha256 != plugin.digest.sha256)
+    if (now.crc32 != plugin.digest.crc32)
       throw Error(trained_with + ", which has changed since (now " + short_digest(now) +
                   "): a changed plugin may not be the scenario or algorithm the run was trained with, so it is not "
                   "loaded; pass " + original + ", or train the run again with the new plugin");

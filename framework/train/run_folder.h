@@ -87,8 +87,8 @@ std::optional<std::string> experiment_difference(const config::Table& stored, co
 Experiment load_run_experiment(const std::filesystem::path& run_dir);
 
 // <run>/plugins.json: the plugins loaded when the run was trained (`marl --plugin`), in load
-// order, each with its absolute path, SHA-256, size, plugin API version and what it registered:
-//   {"plugins": [{"path": "/abs/libx.so", "sha256": "<64 hex>", "bytes": 123, "api_version": 4,
+// order, each with its absolute path, CRC-32, size, plugin API version and what it registered:
+//   {"plugins": [{"path": "/abs/libx.so", "crc32": "<8 hex>", "bytes": 123, "api_version": 4,
 //                 "scenarios": ["corridor"], "algorithms": [], "adapters": []}]}
 // A run trained without plugins has no such file.
 inline constexpr const char* kPluginRecordFile = "plugins.json";
@@ -98,7 +98,7 @@ void write_plugin_record(const std::filesystem::path& run_dir, const std::vector
 // file and the entry when it is malformed.
 std::vector<LoadedPlugin> read_plugin_record(const std::filesystem::path& run_dir);
 // Makes the plugins a run records loaded, for the commands that rebuild a run (eval, export,
-// --resume): a recorded plugin whose contents (SHA-256) are loaded already, from its path or from
+// --resume): a recorded plugin whose contents (CRC-32) are loaded already, from its path or from
 // another given with --plugin, is taken as it is; otherwise it is loaded from its recorded path.
 // Refused, naming the run folder, the recorded path and what differs: a recorded file that is
 // missing (moved or deleted), one whose contents changed, and a component of the run's plugin

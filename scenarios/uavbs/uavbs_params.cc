@@ -40,14 +40,19 @@ namespace marl::uavbs {
 
 namespace {
 
-// channel.sinr_threshold_db's help, naming mcs.h's thresholds: "...; the named thresholds of
-// Table III: -4.4 (qpsk, MCS 1), 4.2 (16qam, MCS 5), 10.0 (64qam, MCS 11)".
-std::string sinr_threshold_help() {
+// mcs.h's named thresholds: "the named thresholds of Table III: -4.4 (qpsk, MCS 1), 4.2 (16qam,
+// MCS 5), 10.0 (64qam, MCS 11)".
+std::string named_sinr_thresholds_text() {
   std::string named;
   for (const NamedSinrThreshold& threshold : named_sinr_thresholds())
     named += fmt::format("{}{:.1f} ({}, MCS {})", named.empty() ? "" : ", ", threshold.sinr_db(), threshold.name,
                          threshold.mcs_index);
-  return "association threshold Gamma (dB), constraint C3; the named thresholds of Table III: " + named;
+  return "the named thresholds of Table III: " + named;
+}
+
+// channel.sinr_threshold_db's help.
+std::string sinr_threshold_help() {
+  return "association threshold Gamma (dB), constraint C3; " + named_sinr_thresholds_text();
 }
 
 template <typename Body>
@@ -151,6 +156,9 @@ const config::BoundSchema<UavbsConfig>& uavbs_parameters() {
     s.bind("channel.noise_dbm", channel(&ChannelParams::noise_dbm), "noise power sigma^2 (dBm)").range(-300, 100);
     s.bind("channel.bandwidth_mhz", channel(&ChannelParams::bandwidth_mhz), "bandwidth (MHz)").above(0);
     s.bind("channel.sinr_threshold_db", &C::sinr_threshold_db, sinr_threshold_help()).range(-100, 100);
+    // The named threshold key of earlier versions: run folders of theirs wrote it empty.
+    s.declare(config::param_string("channel.sinr_threshold", "", "")
+                  .retired("set channel.sinr_threshold_db instead; " + named_sinr_thresholds_text()));
     s.bind("channel.sensing_snr_db", &C::sensing_snr_db, "a UAV observes an unserved user whose SNR is at least this (dB)")
         .range(-100, 100);
     s.bind_choice("channel.floor_loss", channel(&ChannelParams::floor_loss),

@@ -16,6 +16,7 @@ namespace marl::config {
 namespace {
 
 using ::testing::HasSubstr;
+using ::testing::Not;
 using marl::testing::error_of;
 using marl::testing::TempDir;
 
@@ -64,6 +65,24 @@ TEST(Config, UnknownKeyNamesLineAndSuggests) {
   EXPECT_THAT(message, HasSubstr("unknown key 'scenario.channel.g11'"));
   EXPECT_THAT(message, HasSubstr("did you mean 'scenario.channel.g1'"));
   EXPECT_THAT(message, HasSubstr("allowed in [scenario.channel]: g1"));
+}
+
+// A retired key loads only at its old default (as files of its time wrote it) and is then dropped
+// from the resolved values; another value is refused with the file, the line and what to write
+// instead; it is never suggested for a typo.
+TEST(Config, RetiredKeyAcceptsOnlyItsOldDefaultAndIsDropped) {
+  Schema schema = example_schema();
+  schema.push_back(param_string("channel.g1_name", "", "").retired("set channel.g1 instead"));
+  const Params params = validate_text("[channel]\ng1_name = \"\"\ng1 = 20\n", schema);
+  EXPECT_DOUBLE_EQ(params.get_real("channel.g1"), 20.0);
+  EXPECT_FALSE(params.values().at("channel").as_table().count("g1_name"));
+  EXPECT_FALSE(validate_text("", schema).values().at("channel").as_table().count("g1_name"));
+  const std::string message = error_of([&] { validate_text("[channel]\ng1_name = \"wall\"\n", schema); });
+  EXPECT_THAT(message, HasSubstr("test.toml:2"));
+  EXPECT_THAT(message, HasSubstr("scenario.channel.g1_name is retired"));
+  EXPECT_THAT(message, HasSubstr("set channel.g1 instead"));
+  const std::string typo = error_of([&] { validate_text("[channel]\ng1_nam = 3\n", schema); });
+  EXPECT_THAT(typo, Not(HasSubstr("g1_name")));
 }
 
 TEST(Config, UnknownTableIsAnError) {

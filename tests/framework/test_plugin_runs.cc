@@ -68,17 +68,17 @@ fs::path copy_of_plugin(const fs::path& folder) {
   return copy;
 }
 
-TEST(PluginDigest, Sha256MatchesTheStandardsVectorsAndSha256sum) {
-  EXPECT_EQ(sha256_hex("", 0), "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
-  EXPECT_EQ(sha256_hex("abc", 3), "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
-  const std::string two_blocks = "abcdbcdecdefdefgefghfghighijhijkijkljklmklmnlmnomnopnopq";  // 56 bytes
-  EXPECT_EQ(sha256_hex(two_blocks.data(), two_blocks.size()),
-            "248d6a61d20638b8e5c026930c3e6039a33ce45964ff2167f6ecedd419db06c1");
+// The digest is zlib's CRC-32: the check value of the CRC-32 catalogue, and Python's zlib over
+// the whole plugin file.
+TEST(PluginDigest, Crc32MatchesTheCheckValueAndPythonsZlib) {
+  EXPECT_EQ(crc32_hex("123456789", 9), "cbf43926");
+  EXPECT_EQ(crc32_hex("", 0), "00000000");
   const PluginFileDigest digest = plugin_file_digest(kPlugin);
   EXPECT_EQ(digest.bytes, fs::file_size(kPlugin));
-  const Result sum = run_shell("sha256sum " + kPlugin);
+  const Result sum = run_shell("python3 -c \"import sys, zlib; print('%08x' % zlib.crc32(open(sys.argv[1], 'rb').read()))\" " +
+                               kPlugin);
   ASSERT_EQ(sum.exit_code, 0) << sum.output;
-  EXPECT_EQ(sum.output.substr(0, 64), digest.sha256);
+  EXPECT_EQ(sum.output.substr(0, 8), digest.crc32);
   EXPECT_THAT(error_of([] { plugin_file_digest("/nonexistent/libx.so"); }), HasSubstr("/nonexistent/libx.so"));
 }
 
@@ -91,7 +91,7 @@ TEST(PluginRuns, TrainRecordsItsPluginsAndEvalAndExportLoadThem) {
   ASSERT_EQ(record["plugins"].size(), 1u) << record.dump();
   const nlohmann::json& plugin = record["plugins"][0];
   EXPECT_EQ(plugin["path"], fs::absolute(kPlugin).lexically_normal().string());
-  EXPECT_EQ(plugin["sha256"], plugin_file_digest(kPlugin).sha256);
+  EXPECT_EQ(plugin["crc32"], plugin_file_digest(kPlugin).crc32);
   EXPECT_EQ(plugin["bytes"], fs::file_size(kPlugin));
   EXPECT_EQ(plugin["api_version"], kPluginApiVersion);
   EXPECT_EQ(plugin["scenarios"], nlohmann::json::array({"corridor"}));
@@ -158,7 +158,7 @@ TEST(PluginRuns, PopulationsRecordThemInEachRunAndResumeAndCompareWithoutTheFlag
                                 root + " --stop-after 5");
   ASSERT_EQ(first.exit_code, 0) << first.output;
   for (const char* seed : {"seed_1", "seed_2"})
-    EXPECT_EQ(read_json(fs::path(root) / seed / "plugins.json")["plugins"][0]["sha256"], plugin_file_digest(kPlugin).sha256)
+    EXPECT_EQ(read_json(fs::path(root) / seed / "plugins.json")["plugins"][0]["crc32"], plugin_file_digest(kPlugin).crc32)
         << seed;
   const Result resumed = run_marl("train " + kConfig + small_dqn(12) + " --seeds 1-2 --out " + root + " --resume");
   ASSERT_EQ(resumed.exit_code, 0) << resumed.output;
@@ -171,7 +171,7 @@ TEST(PluginRuns, PopulationsRecordThemInEachRunAndResumeAndCompareWithoutTheFlag
   EXPECT_THAT(compare.output, HasSubstr("dqn x2"));
   // ...unless their plugins' contents differ: another build of the scenario is another method.
   nlohmann::json record = read_json(fs::path(b) / "plugins.json");
-  record["plugins"][0]["sha256"] = std::string(64, '0');
+  record["plugins"][0]["crc32"] = std::string(8, '0');
   write_file_atomically(fs::path(b) / "plugins.json", record.dump(2));
   const Result apart = run_marl("compare " + a + " " + b);
   ASSERT_EQ(apart.exit_code, 0) << apart.output;
@@ -214,7 +214,7 @@ TEST(PluginRuns, AMovedPluginIsRefusedNamingTheRunThePathAndTheWayOn) {
     EXPECT_THAT(refused.output, HasSubstr("which is missing (moved or deleted)")) << command;
     EXPECT_THAT(refused.output, HasSubstr(run + "/plugins.json")) << command;
     EXPECT_THAT(refused.output, HasSubstr("pass --plugin PATH")) << command;
-    EXPECT_THAT(refused.output, HasSubstr(plugin_file_digest(moved).sha256)) << command;
+    EXPECT_THAT(refused.output, HasSubstr(plugin_file_digest(moved).crc32)) << command;
   }
   // Where it is now, given with --plugin: the same contents, accepted.
   const Result eval = run_marl("--plugin " + moved.string() + " eval " + run + " --episodes 2");
@@ -227,19 +227,19 @@ TEST(PluginRuns, AMovedPluginIsRefusedNamingTheRunThePathAndTheWayOn) {
 TEST(PluginRuns, AChangedPluginIsRefusedSayingWhatDiffers) {
   TempDir dir;
   const fs::path plugin = copy_of_plugin(dir.path() / "lib");
-  const std::string recorded = plugin_file_digest(plugin).sha256;
+  const std::string recorded = plugin_file_digest(plugin).crc32;
   const std::string run = (dir.path() / "corridor").string();
   ASSERT_EQ(train_with_plugin(plugin.string(), run, 10).exit_code, 0);
   // Another build: the same library with bytes appended (it still loads).
   std::ofstream(plugin, std::ios::binary | std::ios::app) << "rebuilt";
   const PluginFileDigest now = plugin_file_digest(plugin);
-  ASSERT_NE(now.sha256, recorded);
+  ASSERT_NE(now.crc32, recorded);
 
   const Result refused = run_marl("eval " + run);
   EXPECT_EQ(refused.exit_code, 1) << refused.output;
   EXPECT_THAT(refused.output, HasSubstr(run + ": the run was trained with the plugin " + plugin.string()));
-  EXPECT_THAT(refused.output, HasSubstr("SHA-256 " + recorded));
-  EXPECT_THAT(refused.output, HasSubstr("which has changed since (now SHA-256 " + now.sha256 + ", " +
+  EXPECT_THAT(refused.output, HasSubstr("CRC-32 " + recorded));
+  EXPECT_THAT(refused.output, HasSubstr("which has changed since (now CRC-32 " + now.crc32 + ", " +
                                         std::to_string(now.bytes) + " bytes)"));
   EXPECT_THAT(refused.output, Not(HasSubstr("already registered")));
   const Result exported = run_marl("export " + run);
@@ -249,7 +249,7 @@ TEST(PluginRuns, AChangedPluginIsRefusedSayingWhatDiffers) {
   const Result explicit_changed = run_marl("--plugin " + plugin.string() + " eval " + run);
   EXPECT_EQ(explicit_changed.exit_code, 1) << explicit_changed.output;
   EXPECT_THAT(explicit_changed.output, HasSubstr("scenario 'corridor' is already registered here from " + plugin.string() +
-                                                 " (SHA-256 " + now.sha256));
+                                                 " (CRC-32 " + now.crc32));
   EXPECT_FALSE(fs::exists(fs::path(run) / "evaluation.json"));
   // The original contents, from wherever they are now: accepted.
   const Result original = run_marl("--plugin " + kPlugin + " eval " + run + " --episodes 2");

@@ -24,6 +24,7 @@ long heap_allocations();
 namespace marl::uavbs {
 namespace {
 
+using ::testing::AllOf;
 using ::testing::HasSubstr;
 using marl::testing::error_of;
 using marl::testing::TempDir;
@@ -80,12 +81,16 @@ TEST(UavbsEnv, SpecFollowsTheDefaults) {
   EXPECT_EQ(env->user_count(), 40);
 }
 
-// One key sets Gamma: the former named key is refused and pointed to it; Gamma may not be below
-// the sensing threshold.
+// One key sets Gamma: the former named key is retired (accepted only empty, as older run folders
+// wrote it, and then changing nothing; a name is refused and pointed to the key); Gamma may not
+// be below the sensing threshold.
 TEST(UavbsEnv, OneKeySetsTheSinrThreshold) {
   EXPECT_NEAR(make_env({"channel.sinr_threshold_db=4.2"})->sinr_threshold_db(), 4.2, 1e-12);
+  EXPECT_NEAR(make_env({"channel.sinr_threshold=\"\"", "channel.sinr_threshold_db=4.2"})->sinr_threshold_db(), 4.2,
+              1e-12);
   EXPECT_THAT(error_of([] { make_env({"channel.sinr_threshold=\"16qam\""}); }),
-              HasSubstr("did you mean 'scenario.channel.sinr_threshold_db'"));
+              AllOf(HasSubstr("scenario.channel.sinr_threshold is retired"),
+                    HasSubstr("set channel.sinr_threshold_db instead"), HasSubstr("4.2 (16qam, MCS 5)")));
   EXPECT_THAT(error_of([] { make_env({"channel.sinr_threshold_db=-10"}); }), HasSubstr("sensing_snr_db"));
 }
 
