@@ -142,7 +142,8 @@ void BatchedEnv::reset(std::span<const std::uint64_t> seeds) {
   });
 }
 
-void BatchedEnv::step(std::span<const int> actions) {
+template <typename Action>
+void BatchedEnv::check_actions(std::span<const Action> actions) const {
   const auto agents = static_cast<std::size_t>(spec_.num_agents);
   if (actions.size() != static_cast<std::size_t>(copies_) * agents)
     throw Error("step: " + std::to_string(actions.size()) + " actions for " + std::to_string(copies_) + " copies of " +
@@ -157,6 +158,21 @@ void BatchedEnv::step(std::span<const int> actions) {
       throw IllegalActionError("copy " + std::to_string(k) + ": " + error.what());
     }
   }
+}
+
+void BatchedEnv::step(std::span<const int> actions) {
+  check_actions(actions);
+  advance(actions);
+}
+
+void BatchedEnv::step(std::span<const std::int64_t> actions) {
+  check_actions(actions);
+  narrowed_.assign(actions.begin(), actions.end());  // each is in [0, num_actions) now
+  advance(narrowed_);
+}
+
+void BatchedEnv::advance(std::span<const int> actions) {
+  const auto agents = static_cast<std::size_t>(spec_.num_agents);
   for_each_copy([&](int k) {
     const auto index = static_cast<std::size_t>(k);
     MultiAgentEnv& env = *envs_[index];

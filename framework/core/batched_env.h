@@ -22,6 +22,12 @@
 
 namespace marl {
 
+// check_joint_action (env.h) for actions that arrive wider than int, as the Python bindings'
+// int64 arrays do: the same rule, under which a value beyond int's range is outside
+// [0, num_actions) like any other (never narrowed into a legal index first).
+void check_joint_action(const EnvSpec& spec, std::span<const std::uint8_t> masks,
+                        std::span<const std::int64_t> actions, int step);
+
 // The seeds of one environment's successive episodes: reset(seed) starts the episode with that
 // seed and makes it the stream's base; every later episode without a seed of its own gets
 // derive_seed(base, 1), derive_seed(base, 2), ... (framework/core/rng.h). The Python ParallelEnv
@@ -73,6 +79,9 @@ class BatchedEnv {
   // its final observation, mask, state and metrics are kept (final_*, ended_metrics()).
   // Call reset() before the first step and after any exception.
   void step(std::span<const int> actions);
+  // The same for actions wider than int (the Python bindings' int64 arrays): checked under the
+  // same rule before they are narrowed, so that a value beyond int's range is refused.
+  void step(std::span<const std::int64_t> actions);
 
   // The buffers after the latest reset() or step(), valid until the next call.
   std::span<const float> observations() const { return observations_; }     // [copies, agents, obs_dim]
@@ -98,6 +107,11 @@ class BatchedEnv {
   void for_each_copy(const std::function<void(int)>& work);
   void worker_loop(int worker);
   void write_view(int k, const StepView& view);
+  // step()'s checks: the count, every copy started, each copy's actions under its mask.
+  template <typename Action>
+  void check_actions(std::span<const Action> actions) const;
+  // Steps every copy with checked actions (auto-resetting those whose episode ends).
+  void advance(std::span<const int> actions);
 
   EnvSpec spec_;
   int copies_ = 0, threads_ = 1, state_size_ = 0;
@@ -109,6 +123,7 @@ class BatchedEnv {
   std::vector<std::uint64_t> episode_seeds_;
   std::vector<EpisodeMetrics> ended_metrics_;
   std::vector<char> started_;
+  std::vector<int> narrowed_;  // step(int64)'s actions as int, once checked
 
   // The pool: workers 1..threads-1 wait for a new generation, spinning briefly before they sleep
   // (a step follows the last within microseconds while a learner collects); the caller's thread

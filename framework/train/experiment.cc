@@ -5,6 +5,7 @@
 
 #include "framework/config/loader.h"
 #include "framework/core/error.h"
+#include "framework/train/config_tables.h"
 
 namespace marl {
 
@@ -115,17 +116,25 @@ Params validate_scenario_table(const ScenarioInfo& info, const Table& table) {
   return validate_section("scenario", info.params, table, {"name"});
 }
 
-Table scenario_table_from_config(const std::string& path, const std::string& scenario) {
-  const Table tree = config::load_config_file(path);
-  const auto found = tree.find("scenario");
-  if (found == tree.end()) return {};
+const Table& config_table(const Table& tree, const std::string& key) {
+  static const Table empty;
+  auto found = tree.find(key);
+  if (found == tree.end()) return empty;
   if (!found->second.is_table())
-    throw Error(found->second.origin.describe() + ": scenario must be a table, got " + found->second.type_name());
-  const Table& table = found->second.as_table();
+    throw Error(found->second.origin.describe() + ": " + key + " must be a table, got " + found->second.type_name());
+  return found->second.as_table();
+}
+
+Table scenario_table_of(const Table& tree, const std::string& source, const std::string& scenario) {
+  const Table& table = config_table(tree, "scenario");
   if (auto name = table.find("name"); !scenario.empty() && name != table.end() && name->second.is_string() &&
                                       name->second.as_string() != scenario)
-    throw Error(path + ": its [scenario] is '" + name->second.as_string() + "', not '" + scenario + "'");
+    throw Error(source + ": its [scenario] is '" + name->second.as_string() + "', not '" + scenario + "'");
   return table;
+}
+
+Table scenario_table_from_config(const std::string& path, const std::string& scenario) {
+  return scenario_table_of(config::load_config_file(path), path, scenario);
 }
 
 Experiment experiment_from_tree(const Table& tree, const std::string& source, const Registries& registry) {
@@ -137,19 +146,10 @@ Experiment experiment_from_tree(const Table& tree, const std::string& source, co
     message += "; a config holds extends = \"...\" and the tables [run], [trainer], [scenario], [algo]";
     throw Error(message);
   }
-  static const Table empty;
-  auto optional_table = [&](const std::string& key) -> const Table& {
-    auto found = tree.find(key);
-    if (found == tree.end()) return empty;
-    if (!found->second.is_table())
-      throw Error(found->second.origin.describe() + ": " + key + " must be a table, got " + found->second.type_name());
-    return found->second.as_table();
-  };
-
   Experiment experiment;
   experiment.source = source;
-  const Params run = validate_section("run", run_schema(), optional_table("run"));
-  const Params trainer = validate_section("trainer", trainer_schema(), optional_table("trainer"));
+  const Params run = validate_section("run", run_schema(), config_table(tree, "run"));
+  const Params trainer = validate_section("trainer", trainer_schema(), config_table(tree, "trainer"));
   const Table& scenario_table = require_table(tree, "scenario", source);
   const Table& algo_table = require_table(tree, "algo", source);
   experiment.scenario = &lookup(registry.scenarios, scenario_table, "scenario", source);

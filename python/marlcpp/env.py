@@ -20,7 +20,9 @@ import numpy as np
 from pettingzoo.utils.env import ParallelEnv as PettingZooParallelEnv
 
 from . import _core
-from ._params import flatten_params
+
+
+_INT64 = np.iinfo(np.int64)
 
 
 def scenarios() -> list[dict]:
@@ -62,8 +64,8 @@ class ParallelEnv(PettingZooParallelEnv):
 
     def __init__(self, name: str | None = None, *, config: str | os.PathLike | None = None,
                  run_seed: int | None = None, params: Mapping[str, Any] | None = None, **kwargs: Any):
-        self._env = _core.Environment(name or "", os.fspath(config) if config else "",
-                                      flatten_params(params, kwargs), run_seed)
+        self._env = _core.Environment(name or "", os.fspath(config) if config else "", dict(params or {}), kwargs,
+                                      run_seed)
         spec = self._env.spec
         self.scenario_spec = spec
         self.metadata = dict(self.metadata, name=spec["name"])
@@ -110,16 +112,16 @@ class ParallelEnv(PettingZooParallelEnv):
         unknown = [agent for agent in actions if agent not in self._agent_index]
         if missing or unknown:
             raise ValueError(f"step: every agent acts at once; missing {missing}, unknown {unknown}")
-        joint = np.empty(len(self.possible_agents), np.int32)
+        # Types only: the C++ side checks every action under the scenarios' rule (framework/core's
+        # check_joint_action), an int64 beyond int32 included.
+        joint = np.empty(len(self.possible_agents), np.int64)
         for agent, action in actions.items():
             try:
                 value = operator.index(action)
             except TypeError:
                 raise TypeError(f"step: {agent}'s action must be an integer, got {action!r}") from None
-            if not 0 <= value < self.scenario_spec["num_actions"]:  # before an int32 could wrap it
-                raise _core.IllegalActionError(f"{self.scenario_spec['name']}: step {self._env.step_count}, agent "
-                                               f"{self._agent_index[agent]}: action {value} is outside "
-                                               f"[0, {self.scenario_spec['num_actions']})")
+            if not _INT64.min <= value <= _INT64.max:
+                raise OverflowError(f"step: {agent}'s action {value} does not fit a 64-bit integer")
             joint[self._agent_index[agent]] = value
         self._env.step(joint)
         rewards = self._env.rewards
@@ -195,9 +197,12 @@ def make_env(name: str | None = None, *, config: str | os.PathLike | None = None
     """A registered scenario as a PettingZoo ParallelEnv.
 
     Parameters are the keys of the TOML's [scenario] table, as nested keywords
-    (``users={"count": 40}``) or dotted keys (``params={"users.count": 40}``); ``config`` takes the
-    [scenario] table (and the run seed) of a run config such as a preset, which the keywords
-    override. ``run_seed`` is the [run] seed: scenarios with a fixed layout draw it from this seed.
-    A bad key or value raises :class:`marlcpp.Error` (a ValueError) with marl's message.
+    (``users={"count": 40}``) or dotted keys (``params={"users.count": 40}``, as TOML reads a
+    dotted key); they reach C++ as they are and become the config tree the TOML would. ``config``
+    takes the [scenario] table and the [run] seed of a run config such as a preset (parsed once,
+    ``extends`` resolved, as ``marl train`` reads it), which the keywords override. ``run_seed`` is
+    the [run] seed, validated as ``marl train`` validates it: scenarios with a fixed layout draw it
+    from this seed. A bad key or value raises :class:`marlcpp.Error` (a ValueError) with marl's
+    message, naming the file and line, or the keyword.
     """
     return ParallelEnv(name, config=config, run_seed=run_seed, params=params, **kwargs)

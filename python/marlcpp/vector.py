@@ -26,20 +26,18 @@ import gymnasium
 import numpy as np
 
 from . import _core
-from ._params import flatten_params
 
 
-def _as_int32(actions) -> np.ndarray:
-    """Integer actions as int32, refusing what a cast would silently wrap or truncate."""
+def _as_int64(actions) -> np.ndarray:
+    """Integer actions as the int64 array the C++ side takes; it checks them (framework/core's
+    check_joint_action: in [0, num_actions) and legal under the mask, a value beyond int32
+    included). Types only here: a non-integer array is a TypeError."""
     array = np.asarray(actions)
     if array.dtype.kind not in "iu":
         raise TypeError(f"step: actions must be integers, got an array of {array.dtype}")
-    if array.dtype != np.int32 and array.size:
-        bounds = np.iinfo(np.int32)
-        if array.min() < bounds.min or array.max() > bounds.max:
-            raise _core.IllegalActionError(f"step: action {array.max() if array.max() > bounds.max else array.min()} "
-                                           "is outside every action space")
-    return array.astype(np.int32, copy=False)
+    if array.dtype == np.uint64 and array.size and array.max() > np.iinfo(np.int64).max:
+        raise OverflowError(f"step: action {array.max()} does not fit a 64-bit integer")
+    return np.ascontiguousarray(array, dtype=np.int64)
 
 
 def _usable_cores() -> int:
@@ -56,8 +54,8 @@ class VectorEnv:
         """``num_threads`` defaults to the usable cores (at most one per copy); the other arguments
         are make_env's."""
         threads = _usable_cores() if num_threads is None else num_threads
-        self._batch = _core.VectorEnvironment(name or "", os.fspath(config) if config else "",
-                                              flatten_params(params, kwargs), run_seed, num_envs, threads)
+        self._batch = _core.VectorEnvironment(name or "", os.fspath(config) if config else "", dict(params or {}),
+                                              kwargs, run_seed, num_envs, threads)
         self.scenario_spec = self._batch.spec
         self.num_envs = self._batch.num_envs
         self.num_threads = self._batch.num_threads
@@ -99,7 +97,7 @@ class VectorEnv:
     def step(self, actions):
         """``actions``: integers shaped (num_envs, agents), legal under each copy's mask (an
         illegal one raises IllegalActionError naming the copy, the agent and the action)."""
-        self._batch.step(_as_int32(actions))
+        self._batch.step(_as_int64(actions))
         terminated, truncated = self._out(self._terminated), self._out(self._truncated)
         infos: dict[str, Any] = {}
         ended = self._terminated | self._truncated

@@ -3,8 +3,11 @@
 // classes, which the Python layer dresses as PettingZoo and Gymnasium-style environments:
 //   Environment        one scenario instance, its buffers as NumPy views (marlcpp.ParallelEnv)
 //   VectorEnvironment  K copies stepped in C++ on threads, GIL released (framework/core/batched_env.h)
-// Parameters arrive as {dotted key: value}, are validated by the scenario's declared schema like
-// the TOML's [scenario] table, and errors raise marlcpp.Error (a ValueError) with marl's message.
+// Parameters arrive as Python gives them (nested dicts, dotted keys) and become the config tree
+// the TOML's [scenario] table would, validated by the scenario's declared schema; the run seed is
+// validated by the run schema, as `marl train` validates [run] seed; actions are checked by
+// check_joint_action (framework/core), the scenarios' own rule. Errors raise marlcpp.Error (a
+// ValueError) or IllegalActionError with marl's message.
 
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
@@ -29,6 +32,7 @@
 #include "framework/core/plugin.h"
 #include "framework/core/registry.h"
 #include "framework/core/rng.h"
+#include "framework/train/config_tables.h"
 #include "framework/train/experiment.h"
 
 namespace py = pybind11;
@@ -38,55 +42,98 @@ namespace {
 
 // ---- Parameters --------------------------------------------------------------------------------
 
-// Where a value given from Python came from, for validation messages ("make_env: scenario.x: ...").
-config::Origin python_origin() { return config::Origin{"make_env", 0, 0}; }
+// Values given from Python carry their caller as origin ("make_env: scenario.x: ..."): a config
+// file's values carry its path and line instead.
+config::Origin python_origin(const std::string& caller) { return config::Origin{caller, 0, 0}; }
+bool from_python(const config::Value& value, const std::string& caller) {
+  return value.origin.line == 0 && value.origin.source == caller;
+}
 
-config::Value to_config_value(py::handle object, const std::string& key) {
+// One Python value as the value the TOML would hold: bool, int (64 bits), float, str, a list or
+// tuple as an array, a dict as a table, NumPy scalars and arrays as their Python values.
+// `key` ("scenario.users.count") names it in messages.
+config::Value to_config_value(py::handle object, const std::string& key, const config::Origin& origin) {
+  static const py::handle numpy_generic = py::object(py::module_::import("numpy").attr("generic")).release();
+  if (py::isinstance<py::array>(object)) return to_config_value(object.attr("tolist")(), key, origin);
+  if (py::isinstance(object, numpy_generic)) return to_config_value(object.attr("item")(), key, origin);
   config::Value value;
-  value.origin = python_origin();
+  value.origin = origin;
   if (py::isinstance<py::bool_>(object)) {
     value.data = object.cast<bool>();
   } else if (py::isinstance<py::int_>(object)) {
-    value.data = object.cast<std::int64_t>();
+    int overflow = 0;
+    const long long number = PyLong_AsLongLongAndOverflow(object.ptr(), &overflow);
+    if (overflow != 0)
+      throw Error(origin.describe() + ": " + key + ": " + py::repr(object).cast<std::string>() +
+                  " is outside TOML's integers (signed 64-bit)");
+    value.data = static_cast<std::int64_t>(number);
   } else if (py::isinstance<py::float_>(object)) {
     value.data = object.cast<double>();
   } else if (py::isinstance<py::str>(object)) {
     value.data = object.cast<std::string>();
   } else if (py::isinstance<py::dict>(object)) {
     config::Table table;
-    for (const auto& [name, item] : object.cast<py::dict>())
-      table[py::str(name).cast<std::string>()] = to_config_value(item, key + "." + py::str(name).cast<std::string>());
+    for (const auto& [name, item] : object.cast<py::dict>()) {
+      const std::string part = py::str(name).cast<std::string>();
+      table[part] = to_config_value(item, key + "." + part, origin);
+    }
     value.data = std::move(table);
   } else if (py::isinstance<py::list>(object) || py::isinstance<py::tuple>(object)) {
     config::Array array;
-    for (const auto& item : object) array.push_back(to_config_value(item, key));
+    for (const auto& item : object) array.push_back(to_config_value(item, key, origin));
     value.data = std::move(array);
   } else {
-    throw Error("make_env: scenario." + key + ": a Python " + py::str(py::type::handle_of(object).attr("__name__")).cast<std::string>() +
+    throw Error(origin.describe() + ": " + key + ": a Python " +
+                py::str(py::type::handle_of(object).attr("__name__")).cast<std::string>() +
                 " is not a parameter value (bool, int, float, str, list or dict)");
   }
   return value;
 }
 
-// Sets table[a][b][c] = value for the dotted key "a.b.c", creating the tables on the way.
-void set_dotted(config::Table& table, const std::string& key, config::Value value) {
-  config::Table* node = &table;
-  std::size_t start = 0;
-  for (std::size_t dot = key.find('.'); dot != std::string::npos; dot = key.find('.', start)) {
-    const std::string part = key.substr(start, dot - start);
-    auto found = node->find(part);
-    if (found == node->end()) {
-      config::Value child;
-      child.data = config::Table{};
-      child.origin = python_origin();
-      found = node->emplace(part, std::move(child)).first;
-    } else if (!found->second.is_table()) {
-      throw Error("make_env: scenario." + key + ": scenario." + key.substr(0, dot) + " is not a table");
+// Sets Python's scenario parameters into `table` (empty, or a config's [scenario]) as they are:
+// a dict is a table and a key "a.b" the path a -> b, as TOML reads a dotted key. A value from
+// Python replaces the config's; one Python sets twice (users={"count": 3} beside
+// params={"users.count": 4}) is an error.
+void set_from_python(config::Table& table, const py::dict& dict, const std::string& prefix, const std::string& caller) {
+  const config::Origin origin = python_origin(caller);
+  for (const auto& [name, item] : dict) {
+    const std::string key = py::str(name).cast<std::string>();
+    config::Table* node = &table;
+    std::string path = prefix;
+    std::size_t start = 0;
+    for (std::size_t dot = key.find('.'); dot != std::string::npos; dot = key.find('.', start)) {
+      path += "." + key.substr(start, dot - start);
+      const std::string part = key.substr(start, dot - start);
+      auto child = node->find(part);
+      if (child == node->end()) {
+        config::Value table_value;
+        table_value.data = config::Table{};
+        table_value.origin = origin;
+        child = node->emplace(part, std::move(table_value)).first;
+      } else if (!child->second.is_table()) {
+        throw Error(caller + ": " + prefix + "." + key + ": " + path + " is not a table");
+      }
+      node = &child->second.as_table();
+      start = dot + 1;
     }
-    node = &found->second.as_table();
-    start = dot + 1;
+    const std::string last = key.substr(start);
+    path += "." + last;
+    auto found = node->find(last);
+    const bool set_before = found != node->end() && from_python(found->second, caller);
+    if (py::isinstance<py::dict>(item)) {
+      if (set_before && !found->second.is_table()) throw Error(caller + ": " + path + " is given twice");
+      if (found == node->end() || !found->second.is_table()) {
+        config::Value child;
+        child.data = config::Table{};
+        child.origin = origin;
+        found = node->insert_or_assign(last, std::move(child)).first;
+      }
+      set_from_python(found->second.as_table(), item.cast<py::dict>(), path, caller);
+    } else {
+      if (set_before) throw Error(caller + ": " + path + " is given twice");
+      (*node)[last] = to_config_value(item, path, origin);
+    }
   }
-  (*node)[key.substr(start)] = std::move(value);
 }
 
 py::object to_python(const config::Value& value) {
@@ -113,32 +160,31 @@ struct ScenarioChoice {
   std::unique_ptr<MultiAgentEnv> make() const { return info->make(params, run_seed); }
 };
 
-ScenarioChoice choose_scenario(std::string name, const std::string& config_path, const py::dict& params,
-                               std::optional<std::uint64_t> run_seed) {
-  config::Table table;
-  std::uint64_t config_seed = RunSettings{}.seed;
-  if (!config_path.empty()) {
-    table = scenario_table_from_config(config_path, name);
-    const config::Table tree = config::load_config_file(config_path);
-    if (auto run = tree.find("run"); run != tree.end() && run->second.is_table())
-      if (auto seed = run->second.as_table().find("seed"); seed != run->second.as_table().end() && seed->second.is_int())
-        config_seed = static_cast<std::uint64_t>(seed->second.as_int());
-    if (name.empty()) {
-      auto found = table.find("name");
-      if (found == table.end() || !found->second.is_string())
-        throw Error(config_path + ": [scenario] has no name; pass the scenario's name to make_env");
-      name = found->second.as_string();
-    }
+// `caller` (make_env, VectorEnv) names Python's values in messages. The config file is parsed
+// once (`extends` resolved, as `marl train` reads it); its [scenario] table takes Python's
+// parameters over it and is validated by the scenario's schema, and its [run] table, with
+// `run_seed` over its seed, by the run schema `marl train` validates it with.
+ScenarioChoice choose_scenario(const std::string& caller, std::string name, const std::string& config_path,
+                               const py::dict& params, const py::dict& keywords, const py::object& run_seed) {
+  config::Table tree;
+  if (!config_path.empty()) tree = config::load_config_file(config_path);
+  config::Table table = config_path.empty() ? config::Table{} : scenario_table_of(tree, config_path, name);
+  if (name.empty() && !config_path.empty()) {
+    auto found = table.find("name");
+    if (found == table.end() || !found->second.is_string())
+      throw Error(config_path + ": [scenario] has no name; pass the scenario's name to " + caller);
+    name = found->second.as_string();
   }
-  if (name.empty()) throw Error("make_env: name a scenario (or pass config=PATH of a run config)");
+  if (name.empty()) throw Error(caller + ": name a scenario (or pass config=PATH of a run config)");
   ScenarioChoice choice;
   choice.info = &registries().scenarios.get(name);
-  for (const auto& [key, value] : params) {
-    const std::string dotted = py::str(key).cast<std::string>();
-    set_dotted(table, dotted, to_config_value(value, dotted));
-  }
+  set_from_python(table, params, "scenario", caller);
+  set_from_python(table, keywords, "scenario", caller);
   choice.params = validate_scenario_table(*choice.info, table);
-  choice.run_seed = run_seed.value_or(config_seed);
+
+  config::Table run = config_table(tree, "run");
+  if (!run_seed.is_none()) run["seed"] = to_config_value(run_seed, "run.seed", python_origin(caller + " run_seed"));
+  choice.run_seed = run_parameters().make(config::validate_section("run", run_schema(), run)).seed;
   return choice;
 }
 
@@ -214,8 +260,11 @@ py::dict spec_to_python(const EnvSpec& spec, const ScenarioInfo& info, int state
 
 class Environment {
  public:
-  Environment(const std::string& name, const std::string& config, const py::dict& params, std::optional<std::uint64_t> run_seed)
-      : choice_(choose_scenario(name, config, params, run_seed)), env_(choice_.make()), spec_(env_->spec()) {
+  Environment(const std::string& name, const std::string& config, const py::dict& params, const py::dict& keywords,
+              const py::object& run_seed)
+      : choice_(choose_scenario("make_env", name, config, params, keywords, run_seed)),
+        env_(choice_.make()),
+        spec_(env_->spec()) {
     buffers_.resize(spec_);
     state_size_ = global_state_size(spec_);
     state_.assign(static_cast<std::size_t>(state_size_), 0.0f);
@@ -233,13 +282,18 @@ class Environment {
     return episode_seed_;
   }
 
-  void step(const py::array_t<int, py::array::c_style | py::array::forcecast>& actions) {
+  // `actions`: int64 (Python converts the types); checked under the scenarios' rule before they
+  // are narrowed to int, so a value beyond int's range is refused, not wrapped.
+  void step(const py::array_t<std::int64_t, py::array::c_style | py::array::forcecast>& actions) {
     if (!started_) throw Error(spec_.name + ": call reset() before step()");
     if (terminated_ || truncated_) throw Error(spec_.name + ": the episode has ended; call reset() to start the next one");
     if (actions.ndim() != 1 || actions.shape(0) != spec_.num_agents)
       throw Error(spec_.name + ": step takes one action per agent (" + std::to_string(spec_.num_agents) + "), got " +
                   std::to_string(actions.size()) + " in " + std::to_string(actions.ndim()) + " dimension(s)");
-    keep(env_->step(std::span<const int>(actions.data(), static_cast<std::size_t>(spec_.num_agents))));
+    const std::span<const std::int64_t> wide(actions.data(), static_cast<std::size_t>(spec_.num_agents));
+    check_joint_action(spec_, buffers_.masks, wide, step_);
+    narrowed_.assign(wide.begin(), wide.end());
+    keep(env_->step(narrowed_));
   }
 
   static py::array observations(py::object self) {
@@ -283,6 +337,7 @@ class Environment {
   EnvSpec spec_;
   StepBuffers buffers_;
   std::vector<float> state_;
+  std::vector<int> narrowed_;  // step()'s actions as int, once checked
   int state_size_ = 0;
   EpisodeSeedStream seeds_;
   std::uint64_t episode_seed_ = 0;
@@ -294,9 +349,9 @@ class Environment {
 
 class VectorEnvironment {
  public:
-  VectorEnvironment(const std::string& name, const std::string& config, const py::dict& params,
-                    std::optional<std::uint64_t> run_seed, int num_envs, int num_threads)
-      : choice_(choose_scenario(name, config, params, run_seed)),
+  VectorEnvironment(const std::string& name, const std::string& config, const py::dict& params, const py::dict& keywords,
+                    const py::object& run_seed, int num_envs, int num_threads)
+      : choice_(choose_scenario("VectorEnv", name, config, params, keywords, run_seed)),
         batch_([this] { return choice_.make(); }, num_envs, num_threads) {}
 
   py::dict spec() const { return spec_to_python(batch_.spec(), *choice_.info, batch_.state_size()); }
@@ -310,12 +365,13 @@ class VectorEnvironment {
     const std::lock_guard lock(calls_);
     batch_.reset(seeds);
   }
-  void step(const py::array_t<int, py::array::c_style | py::array::forcecast>& actions) {
+  // `actions`: int64 (Python converts the types), checked by BatchedEnv under the scenarios' rule.
+  void step(const py::array_t<std::int64_t, py::array::c_style | py::array::forcecast>& actions) {
     const EnvSpec& spec = batch_.spec();
     if (actions.ndim() != 2 || actions.shape(0) != batch_.copies() || actions.shape(1) != spec.num_agents)
       throw Error(spec.name + ": step takes actions shaped (num_envs, agents) = (" + std::to_string(batch_.copies()) + ", " +
                   std::to_string(spec.num_agents) + ")");
-    const std::span<const int> flat(actions.data(), static_cast<std::size_t>(actions.size()));
+    const std::span<const std::int64_t> flat(actions.data(), static_cast<std::size_t>(actions.size()));
     py::gil_scoped_release release;
     const std::lock_guard lock(calls_);
     batch_.step(flat);
@@ -439,8 +495,8 @@ PYBIND11_MODULE(_core, m) {
         "loads a marl plugin (a shared library linked to libmarl_core.so); returns the scenarios it added");
 
   py::class_<Environment>(m, "Environment")
-      .def(py::init<const std::string&, const std::string&, const py::dict&, std::optional<std::uint64_t>>(),
-           py::arg("name"), py::arg("config"), py::arg("params"), py::arg("run_seed"))
+      .def(py::init<const std::string&, const std::string&, const py::dict&, const py::dict&, const py::object&>(),
+           py::arg("name"), py::arg("config"), py::arg("params"), py::arg("keywords"), py::arg("run_seed"))
       .def_property_readonly("spec", &Environment::spec)
       .def_property_readonly("params", &Environment::params)
       .def_property_readonly("run_seed", &Environment::run_seed)
@@ -458,8 +514,9 @@ PYBIND11_MODULE(_core, m) {
       .def("trace_record", &Environment::trace_record);
 
   py::class_<VectorEnvironment>(m, "VectorEnvironment")
-      .def(py::init<const std::string&, const std::string&, const py::dict&, std::optional<std::uint64_t>, int, int>(),
-           py::arg("name"), py::arg("config"), py::arg("params"), py::arg("run_seed"), py::arg("num_envs"), py::arg("num_threads"))
+      .def(py::init<const std::string&, const std::string&, const py::dict&, const py::dict&, const py::object&, int, int>(),
+           py::arg("name"), py::arg("config"), py::arg("params"), py::arg("keywords"), py::arg("run_seed"), py::arg("num_envs"),
+           py::arg("num_threads"))
       .def_property_readonly("spec", &VectorEnvironment::spec)
       .def_property_readonly("num_envs", &VectorEnvironment::num_envs)
       .def_property_readonly("num_threads", &VectorEnvironment::num_threads)

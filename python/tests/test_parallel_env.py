@@ -3,6 +3,7 @@ validated as the TOML's, masks, errors and metrics."""
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 import warnings
@@ -107,6 +108,74 @@ def test_a_preset_gives_its_scenario_table_and_run_seed_and_keywords_override_it
         marlcpp.make_env("spread", config=preset)
 
 
+def test_nested_parameters_reach_cpp_as_they_are():
+    # NumPy values are the values the TOML would hold; a dotted key inside a nested dict is a
+    # path, as TOML reads it; a value beyond TOML's 64-bit integers is refused naming the key.
+    env = marlcpp.make_env("uavbs", users={"count": np.int64(12), "margin_m": np.float32(1.5)},
+                           params={"channel": {"g1": 12.5}, "uav.count": 3})
+    assert env.scenario_params["users"]["count"] == 12 and type(env.scenario_params["users"]["count"]) is int
+    assert env.scenario_params["users"]["margin_m"] == 1.5
+    assert env.scenario_params["channel"]["g1"] == 12.5
+    assert env.scenario_spec["num_agents"] == 3
+    with pytest.raises(marlcpp.Error, match=r"^make_env: scenario\.channel\.g1 is given twice$"):
+        marlcpp.make_env("uavbs", params={"channel.g1": 12.0}, channel={"g1": 13.0})
+    with pytest.raises(marlcpp.Error, match=r"^make_env: scenario\.users\.count: 9223372036854775808 is outside TOML's integers \(signed 64-bit\)"):
+        marlcpp.make_env("uavbs", users={"count": 2**63})
+    with pytest.raises(marlcpp.Error, match=r"^make_env: scenario\.users\.count: expected an integer in \[1, 100000\], got -3"):
+        marlcpp.make_env("uavbs", users={"count": np.int8(-3)})
+
+
+def test_a_config_file_is_read_once_as_marl_train_reads_it(tmp_path):
+    # `extends` resolved, the file's [scenario] tables under the keywords (which replace single
+    # keys, not whole tables) and its [run] seed, which run_seed= overrides.
+    (tmp_path / "base.toml").write_text('[run]\nseed = 9\n[scenario]\nname = "uavbs"\n[scenario.users]\n'
+                                        'count = 12\nmargin_m = 1.5\n')
+    config = tmp_path / "run.toml"
+    config.write_text('extends = "base.toml"\n[scenario.users]\ncount = 14\n')
+    env = marlcpp.make_env(config=config)
+    assert env.scenario_params["users"]["count"] == 14 and env.scenario_params["users"]["margin_m"] == 1.5
+    assert env.run_seed == 9
+    env = marlcpp.make_env(config=config, users={"margin_m": 2.0}, run_seed=4)
+    assert env.scenario_params["users"]["count"] == 14 and env.scenario_params["users"]["margin_m"] == 2.0
+    assert env.run_seed == 4
+    vec = marlcpp.VectorEnv(config=config, num_envs=2)
+    vec.reset()
+    assert vec.episode_seeds.tolist() == [9, 10], "copy k starts from run seed + k"
+    (tmp_path / "bad.toml").write_text('extends = "base.toml"\n[scenario.users]\ncount = 0\n')
+    with pytest.raises(marlcpp.Error, match=rf"^{re.escape(str(tmp_path / 'bad.toml'))}:3:\d+: scenario\.users\.count: "
+                                             r"expected an integer in \[1, 100000\], got 0"):
+        marlcpp.make_env(config=tmp_path / "bad.toml")
+
+
+@pytest.mark.parametrize("seed, got", [("1.5", "a real number 1.5"), ("-3", "-3"), ('"7"', 'a string "7"')])
+def test_a_config_files_run_seed_is_refused_as_marl_train_refuses_it(tmp_path, marl_binary, seed, got):
+    # Before, [run] seed = 1.5 played seed 1 and -3 played 18446744073709551613.
+    config = tmp_path / "run.toml"
+    config.write_text(f'[run]\nseed = {seed}\n[trainer]\nepisodes = 1\n[scenario]\nname = "matrix_game"\n'
+                      '[algo]\nname = "random"\n')
+    message = rf"{re.escape(str(config))}:2:\d+: run\.seed: expected an integer >= 0, got {re.escape(got)}"
+    for make in (lambda: marlcpp.make_env(config=config), lambda: marlcpp.VectorEnv(config=config, num_envs=2)):
+        with pytest.raises(marlcpp.Error, match=rf"^{message}$"):
+            make()
+    train = subprocess.run([str(marl_binary), "train", str(config), "--out", str(tmp_path / "run")],
+                           capture_output=True, text=True)
+    assert train.returncode != 0 and re.search(message, train.stderr), train.stderr
+
+
+@pytest.mark.parametrize("seed, got", [(-1, "-1"), (1.5, "a real number 1.5"), (True, "a boolean true"),
+                                       ("7", 'a string "7"')])
+def test_a_run_seed_keyword_is_refused_naming_it(seed, got):
+    # Before, run_seed=-1 raised pybind's "incompatible constructor arguments".
+    with pytest.raises(marlcpp.Error, match=rf"^make_env run_seed: run\.seed: expected an integer >= 0, "
+                                            rf"got {re.escape(got)}$"):
+        marlcpp.make_env("matrix_game", run_seed=seed)
+    with pytest.raises(marlcpp.Error, match=r"^VectorEnv run_seed: run\.seed: expected an integer >= 0"):
+        marlcpp.VectorEnv("matrix_game", 2, run_seed=seed)
+    with pytest.raises(marlcpp.Error, match=r"^make_env run_seed: run\.seed: 18446744073709551616 is outside TOML's integers \(signed 64-bit\)"):
+        marlcpp.make_env("matrix_game", run_seed=2**64)
+    assert marlcpp.make_env("matrix_game", run_seed=np.uint32(5)).run_seed == 5
+
+
 def test_an_illegal_action_raises_with_marls_message():
     env = marlcpp.make_env("uavbs")
     obs, _ = env.reset(seed=1)
@@ -123,6 +192,11 @@ def test_an_illegal_action_raises_with_marls_message():
         env.step({agent: a for agent, a in actions.items() if agent != "agent_2"})
     with pytest.raises(TypeError, match=r"agent_0's action must be an integer"):
         env.step({**actions, "agent_0": 1.5})
+    with pytest.raises(OverflowError, match=r"agent_1's action 18446744073709551616 does not fit a 64-bit integer"):
+        env.step({**actions, "agent_1": 2**64})
+    legal = {agent: np.uint8(np.flatnonzero(obs[agent]["action_mask"])[0]) for agent in env.agents}
+    _, rewards, *_ = env.step(legal)  # any integer type
+    assert set(rewards) == set(env.possible_agents)
 
 
 def test_action_space_sample_draws_legal_actions_now():

@@ -111,10 +111,19 @@ def test_an_illegal_action_names_its_copy_and_bad_shapes_are_refused():
         vec.step(actions)
     with pytest.raises(ValueError, match=r"actions shaped \(num_envs, agents\) = \(3, 4\)"):
         vec.step(actions[:2])
-    with pytest.raises(marlcpp.IllegalActionError, match=r"outside every action space"):
-        vec.step(np.full((3, 4), 2**40, dtype=np.int64))  # would wrap to a small index as int32
+    # Checked in C++ under the scenarios' one rule, before an int32 could wrap 2^40 to 0.
+    with pytest.raises(marlcpp.IllegalActionError, match=r"^copy 0: uavbs: step 0, agent 0: action 1099511627776 is outside \[0, 47\)$"):
+        vec.step(np.full((3, 4), 2**40, dtype=np.int64))
+    with pytest.raises(marlcpp.IllegalActionError, match=r"^copy 0: uavbs: step 0, agent 0: action -1 is outside \[0, 47\)$"):
+        vec.step(np.full((3, 4), -1, dtype=np.int8))
+    with pytest.raises(OverflowError, match=r"action 18446744073709551615 does not fit a 64-bit integer"):
+        vec.step(np.full((3, 4), 2**64 - 1, dtype=np.uint64))
     with pytest.raises(TypeError, match=r"actions must be integers"):
         vec.step(actions.astype(np.float64))
+    assert vec.episode_steps.tolist() == [0, 0, 0], "no copy was stepped"
+    actions[2, 1] = int(np.flatnonzero(obs["action_mask"][2, 1])[0])
+    vec.step(actions.astype(np.uint8))  # any integer type
+    assert vec.episode_steps.tolist() == [1, 1, 1]
     with pytest.raises(ValueError, match=r"2 seeds for 3 copies"):
         vec.reset(seed=[1, 2])
     with pytest.raises(ValueError, match=r"at least 1 copy"):

@@ -158,5 +158,43 @@ TEST(BatchedEnv, AnIllegalActionNamesItsCopyAndStepsNoCopy) {
   EXPECT_THROW(BatchedEnv([&] { return info.make(params, 1); }, 2, 0), Error);
 }
 
+// The Python bindings hand over int64 arrays: they are checked under the same rule before they
+// are narrowed, so 2^32 (0 as an int32, a legal index) is refused as itself, and legal wide
+// actions step the copies as their int twins do.
+TEST(BatchedEnv, WideActionsAreCheckedBeforeTheyAreNarrowed) {
+  const ScenarioInfo& info = registries().scenarios.get("uavbs");
+  const config::Params params = validate_scenario_table(info, {});
+  BatchedEnv wide([&] { return info.make(params, 1); }, 2, 1), narrow([&] { return info.make(params, 1); }, 2, 1);
+  wide.reset(std::vector<std::uint64_t>{4, 5});
+  narrow.reset(std::vector<std::uint64_t>{4, 5});
+  const EnvSpec& spec = wide.spec();
+  Rng rng(2);
+  for (int t = 0; t < 3; ++t) {
+    const std::vector<int> actions = random_legal_actions(spec, narrow.masks(), 2, rng);
+    std::vector<std::int64_t> wide_actions(actions.begin(), actions.end());
+    if (t == 0) {
+      std::vector<std::int64_t> beyond = wide_actions;
+      beyond[static_cast<std::size_t>(spec.num_agents)] = std::int64_t{1} << 32;  // copy 1, agent 0
+      try {
+        wide.step(std::span<const std::int64_t>(beyond));
+        FAIL() << "2^32 was accepted";
+      } catch (const IllegalActionError& error) {
+        EXPECT_EQ(std::string(error.what()), "copy 1: uavbs: step 0, agent 0: action 4294967296 is outside [0, " +
+                                                 std::to_string(spec.num_actions) + ")");
+      }
+      EXPECT_EQ(wide.episode_steps()[0], 0) << "no copy was stepped";
+    }
+    wide.step(std::span<const std::int64_t>(wide_actions));
+    narrow.step(actions);
+    EXPECT_EQ(std::vector<float>(wide.observations().begin(), wide.observations().end()),
+              std::vector<float>(narrow.observations().begin(), narrow.observations().end()));
+    EXPECT_EQ(std::vector<float>(wide.rewards().begin(), wide.rewards().end()),
+              std::vector<float>(narrow.rewards().begin(), narrow.rewards().end()));
+  }
+  const std::vector<std::uint8_t> masks(wide.masks().begin(), wide.masks().begin() + spec.mask_size());
+  const std::vector<std::int64_t> below(static_cast<std::size_t>(spec.num_agents), -(std::int64_t{1} << 40));
+  EXPECT_THROW(check_joint_action(spec, masks, below, 0), IllegalActionError);
+}
+
 }  // namespace
 }  // namespace marl
