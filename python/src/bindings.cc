@@ -193,6 +193,7 @@ py::list describe_scenarios() {
   for (const auto& [name, info] : registries().scenarios.entries()) {
     py::list params;
     for (const config::ParamSpec& spec : info.params) {
+      if (!spec.retired_for.empty()) continue;  // read by nothing: not a parameter
       py::dict param;
       param["key"] = spec.key;
       param["type"] = config::to_string(spec.type);

@@ -18,21 +18,10 @@ using ::testing::HasSubstr;
 using ::testing::Not;
 using marl::testing::TempDir;
 
-struct Result {
-  int exit_code = -1;
-  std::string output;  // stdout and stderr
-};
+using Result = marl::testing::CommandResult;
 
 Result run_marl(const std::string& arguments) {
-  const std::string command = std::string(MARL_BINARY_PATH) + " " + arguments + " 2>&1";
-  Result result;
-  FILE* pipe = ::popen(command.c_str(), "r");
-  if (!pipe) return result;
-  std::array<char, 4096> buffer;
-  while (std::fgets(buffer.data(), buffer.size(), pipe)) result.output += buffer.data();
-  const int status = ::pclose(pipe);
-  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return result;
+  return marl::testing::run_command(std::string(MARL_BINARY_PATH) + " " + arguments);
 }
 
 TEST(Cli, ListShowsBuiltinsAndPluginScenarios) {

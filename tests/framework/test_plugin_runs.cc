@@ -25,21 +25,8 @@ using ::testing::Not;
 using marl::testing::error_of;
 using marl::testing::TempDir;
 
-struct Result {
-  int exit_code = -1;
-  std::string output;  // stdout and stderr
-};
-
-Result run_shell(const std::string& command_line) {
-  Result result;
-  FILE* pipe = ::popen((command_line + " 2>&1").c_str(), "r");
-  if (!pipe) return result;
-  std::array<char, 4096> buffer;
-  while (std::fgets(buffer.data(), buffer.size(), pipe)) result.output += buffer.data();
-  const int status = ::pclose(pipe);
-  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return result;
-}
+using Result = marl::testing::CommandResult;
+Result run_shell(const std::string& command_line) { return marl::testing::run_command(command_line); }
 
 Result run_marl(const std::string& arguments) { return run_shell(std::string(MARL_BINARY_PATH) + " " + arguments); }
 
