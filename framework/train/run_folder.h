@@ -88,7 +88,7 @@ Experiment load_run_experiment(const std::filesystem::path& run_dir);
 
 // <run>/plugins.json: the plugins loaded when the run was trained (`marl --plugin`), in load
 // order, each with its absolute path, CRC-32, size, plugin API version and what it registered:
-//   {"plugins": [{"path": "/abs/libx.so", "crc32": "<8 hex>", "bytes": 123, "api_version": 4,
+//   {"plugins": [{"path": "/abs/libx.so", "crc32": "<8 hex>", "bytes": 123, "api_version": 5,
 //                 "scenarios": ["corridor"], "algorithms": [], "adapters": []}]}
 // A run trained without plugins has no such file.
 inline constexpr const char* kPluginRecordFile = "plugins.json";
