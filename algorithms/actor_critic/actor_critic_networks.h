@@ -1,7 +1,8 @@
 #pragma once
 // The actor-critic kit's networks: one masked-softmax actor and one critic per agent (or one of
-// each shared by the agents), as BatchedMlp members, each with its own Adam optimiser, and
-// optionally their target copies (maddpg). iac, ppo and maddpg build theirs here, so that the
+// each shared by the agents), each with its own Adam optimiser, and optionally their target
+// copies (maddpg). The critic is a BatchedMlp; the actor an AgentNetwork, the MLP or, with
+// network.kind = "entity", the entity network over the scenario's entities. iac, ppo and maddpg build theirs here, so that the
 // seeds, shapes and optimisers of every actor-critic learner are made one way.
 //
 // A torch header: include it only from torch translation units.
@@ -12,6 +13,9 @@
 #include <memory>
 #include <vector>
 
+#include "framework/core/env.h"
+#include "framework/nn/agent_network.h"
+#include "framework/nn/network_kind.h"
 #include "framework/nn/torch_modules.h"
 
 namespace marl::algorithms::ac {
@@ -25,24 +29,30 @@ struct ActorCriticShapes {
   int critic_input_dim = 0;
   std::vector<int> actor_hidden, critic_hidden;
   nn::Activation activation = nn::Activation::kRelu;
+  bool shared = false;  // one member for all agents, the one-hot agent id after the inputs
+  nn::EntityNetworkSettings actor_network;  // network.kind of the actor
 };
 
-// The BatchedMlp options of the actor (seeded derive_seed(learner_seed, 1)) and the critic
+// The options of the actor (seeded derive_seed(learner_seed, 1)) and the critic
 // (derive_seed(learner_seed, 3)).
 struct ActorCriticOptions {
-  nn::BatchedMlpOptions actor, critic;
+  nn::AgentNetworkOptions actor;
+  nn::BatchedMlpOptions critic;
 };
 ActorCriticOptions actor_critic_options(const ActorCriticShapes& shapes, std::uint64_t learner_seed);
 
 struct ActorCritic {
-  nn::BatchedMlp actor{nullptr}, critic{nullptr};
+  nn::AgentNetwork actor;
+  nn::BatchedMlp critic{nullptr};
   std::unique_ptr<torch::optim::Adam> actor_optimizer, critic_optimizer;
   // With targets: copies of actor and critic that no optimiser steps (requires_grad off).
-  nn::BatchedMlp target_actor{nullptr}, target_critic{nullptr};
+  nn::AgentNetwork target_actor;
+  nn::BatchedMlp target_critic{nullptr};
 };
 
-// The networks of `options` on `device`, each optimiser plain Adam on its network's parameters.
-ActorCritic make_actor_critic(const ActorCriticOptions& options, double actor_learning_rate,
+// The networks of `options` for the scenario `spec` on `device`, each optimiser plain Adam on
+// its network's parameters.
+ActorCritic make_actor_critic(const EnvSpec& spec, const ActorCriticOptions& options, double actor_learning_rate,
                               double critic_learning_rate, const torch::Device& device, bool with_targets);
 
 // The networks' inputs and outputs; their widths, activation and learning rates are the config's.
@@ -51,21 +61,25 @@ struct ActorCriticDims {
   int actor_input_dim = 0;
   int num_actions = 0;
   int critic_input_dim = 0;
+  bool shared = false;  // the one member reads the one-hot agent id (its width is in the input dims)
 };
 
 // A learner's networks from its config: any config with actor_hidden, critic_hidden, activation,
-// actor_learning_rate and critic_learning_rate (ActorCriticNetworkConfig's members; ppo's too).
+// actor_network, actor_learning_rate and critic_learning_rate (ActorCriticNetworkConfig's
+// members; ppo's too).
 template <typename Config>
-ActorCritic make_actor_critic(const Config& config, const ActorCriticDims& dims, std::uint64_t learner_seed,
-                              const torch::Device& device, bool with_targets = false) {
+ActorCritic make_actor_critic(const Config& config, const EnvSpec& spec, const ActorCriticDims& dims,
+                              std::uint64_t learner_seed, const torch::Device& device, bool with_targets = false) {
   const ActorCriticShapes shapes{.members = dims.members,
                                  .actor_input_dim = dims.actor_input_dim,
                                  .num_actions = dims.num_actions,
                                  .critic_input_dim = dims.critic_input_dim,
                                  .actor_hidden = config.actor_hidden,
                                  .critic_hidden = config.critic_hidden,
-                                 .activation = config.activation};
-  return make_actor_critic(actor_critic_options(shapes, learner_seed), config.actor_learning_rate,
+                                 .activation = config.activation,
+                                 .shared = dims.shared,
+                                 .actor_network = config.actor_network};
+  return make_actor_critic(spec, actor_critic_options(shapes, learner_seed), config.actor_learning_rate,
                            config.critic_learning_rate, device, with_targets);
 }
 

@@ -10,6 +10,7 @@
 
 #include "framework/config/bound_schema.h"
 #include "framework/nn/mlp_shape.h"
+#include "framework/nn/network_kind.h"
 
 namespace marl::algorithms {
 
@@ -18,13 +19,15 @@ struct ActorCriticNetworkConfig {
   std::vector<int> actor_hidden{64, 64};
   std::vector<int> critic_hidden{64, 64};
   nn::Activation activation = nn::Activation::kRelu;
+  nn::EntityNetworkSettings actor_network;  // network.kind and network.entity.* (the actor's; critics stay MLPs)
   double actor_learning_rate = 1e-4;   // Section V-A
   double critic_learning_rate = 1e-3;  // Section V-A
   double gamma = 0.99;
 };
 
-// actor.hidden, critic.hidden, network.activation, actor.learning_rate, critic.learning_rate,
-// gamma, bound to ActorCriticNetworkConfig's members.
+// actor.hidden, critic.hidden, network.activation, network.kind (the actor's network; critics
+// of the global state stay MLPs), actor.learning_rate, critic.learning_rate, gamma, bound to
+// ActorCriticNetworkConfig's members.
 template <typename Config>
 void bind_actor_critic_network_params(config::BoundSchema<Config>& s) {
   s.bind("actor.hidden", &Config::actor_hidden,
@@ -35,6 +38,7 @@ void bind_actor_critic_network_params(config::BoundSchema<Config>& s) {
          "presets')")
       .at_least(1);
   s.bind_choice("network.activation", &Config::activation, nn::activation_choices(), "hidden activation");
+  nn::bind_network_kind_params(s, &Config::actor_network);
   s.bind("actor.learning_rate", &Config::actor_learning_rate, "actor Adam learning rate (Section V-A: 1e-4)")
       .above(0)
       .at_most(1);

@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstdint>
 #include <initializer_list>
+#include <optional>
 #include <span>
 #include <string>
 #include <utility>
@@ -17,43 +18,53 @@
 #include "framework/core/error.h"
 #include "framework/core/learner.h"
 #include "framework/core/rng.h"
+#include "framework/nn/agent_network.h"
 #include "framework/nn/torch_modules.h"
 
 namespace marl::algorithms::ac {
 
 // Table VIII: what acts at execution time is the actor (one member per agent); the critic is
 // training-only and not counted.
-inline InferenceCost actor_inference_cost(const nn::BatchedMlp& actor, int num_agents) {
-  const nn::MlpShape& shape = actor->options().shape;
-  InferenceCost cost;
-  cost.flops_per_step = static_cast<std::int64_t>(num_agents) * nn::mlp_inference_flops(shape);
-  cost.parameters = nn::parameter_count(*actor);
-  cost.networks = "actor " + std::to_string(actor->members()) + " x " + nn::mlp_shape_text(shape);
-  return cost;
+inline InferenceCost actor_inference_cost(const nn::AgentNetwork& actor, int num_agents) {
+  return nn::agent_network_cost(actor, num_agents, "actor");
+}
+
+// The actor `marl export` writes (the MLP; none for an entity network).
+inline std::optional<ExportedNetwork> export_actor(const nn::AgentNetwork& actor, bool shared) {
+  return nn::export_agent_network(actor, "actor", shared);
 }
 
 // A host buffer as a tensor on `device` (copied).
 using nn::to_tensor;
 
-// [members]: the L2 norm of each member's gradient over all of the network's parameters.
-inline torch::Tensor member_gradient_norms(const nn::BatchedMlp& net) {
+// [members]: the L2 norm of each member's gradient over all of the network's parameters (every
+// parameter is [members, in, out], as in BatchedMlp and the entity network's layers).
+inline torch::Tensor member_gradient_norms(const torch::nn::Module& net, int members) {
   torch::NoGradGuard no_grad;
   torch::Tensor squared;
-  for (const auto& parameter : net->parameters()) {
+  for (const auto& parameter : net.parameters()) {
     if (!parameter.grad().defined()) continue;
-    const torch::Tensor s = parameter.grad().pow(2).sum({1, 2});
+    const torch::Tensor s = parameter.grad().pow(2).sum({1, 2});  // [members, in, out]
     squared = squared.defined() ? squared + s : s;
   }
-  if (!squared.defined()) return torch::zeros({net->members()});
+  if (!squared.defined()) return torch::zeros({members});
   return squared.sqrt();
 }
+inline torch::Tensor member_gradient_norms(const nn::BatchedMlp& net) { return member_gradient_norms(*net, net->members()); }
+inline torch::Tensor member_gradient_norms(const nn::AgentNetwork& net) { return member_gradient_norms(*net, net.members()); }
 
 // Scales member m's gradient by min(1, max_norm / norm_m).
-inline void clip_member_gradients(nn::BatchedMlp& net, const torch::Tensor& norms, double max_norm) {
+inline void clip_member_gradients(torch::nn::Module& net, int members, const torch::Tensor& norms, double max_norm) {
   torch::NoGradGuard no_grad;
-  const torch::Tensor scale = (max_norm / (norms + 1e-6)).clamp_max(1.0).view({net->members(), 1, 1});
-  for (auto& parameter : net->parameters())
+  const torch::Tensor scale = (max_norm / (norms + 1e-6)).clamp_max(1.0).view({members, 1, 1});
+  for (auto& parameter : net.parameters())
     if (parameter.grad().defined()) parameter.mutable_grad().mul_(scale);
+}
+inline void clip_member_gradients(nn::BatchedMlp& net, const torch::Tensor& norms, double max_norm) {
+  clip_member_gradients(*net, net->members(), norms, max_norm);
+}
+inline void clip_member_gradients(nn::AgentNetwork& net, const torch::Tensor& norms, double max_norm) {
+  clip_member_gradients(*net, net.members(), norms, max_norm);
 }
 
 // Numerical guard of act(): throws NumericalError naming the agent when a policy logit on the
@@ -114,7 +125,7 @@ struct ActorCriticStepScalars {
 // `attribute(fault, actor_norms, critic_norms)` names (it returns false when it finds none:
 // "loss"). `attribute` runs only then, so it may compute what the healthy path never needs.
 template <typename Attribute>
-ActorCriticStepScalars step_actor_and_critic(nn::BatchedMlp& actor, nn::BatchedMlp& critic,
+ActorCriticStepScalars step_actor_and_critic(nn::AgentNetwork& actor, nn::BatchedMlp& critic,
                                              torch::optim::Optimizer& actor_optimizer,
                                              torch::optim::Optimizer& critic_optimizer, const torch::Tensor& actor_loss,
                                              const torch::Tensor& critic_loss, int agents, double grad_clip_norm,

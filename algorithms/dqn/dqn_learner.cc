@@ -21,18 +21,17 @@ DqnLearner<TargetRule, Sampler>::DqnLearner(const EnvSpec& spec, DqnConfig confi
       buffer_(ReplayStorage(static_cast<std::size_t>(config_.capacity), spec, GlobalState::kDropped),
               make_replay_sampler<Sampler>(config_, spec.num_agents)),
       sample_rng_(derive_seed(context.seed, 2)) {
-  const nn::BatchedMlpOptions options = agent_q_network_options(spec_, config_.hidden, config_.activation,
-                                                                config_.share_parameters, context.seed);
-  nn::make_online_and_target(options, device_, online_, target_);
+  const nn::AgentNetworkOptions options = agent_q_network_options(spec_, config_, context.seed);
+  nn::make_online_and_target(spec_, options, device_, online_, target_);
   optimizer_ = std::make_unique<torch::optim::Adam>(online_->parameters(),
                                                     torch::optim::AdamOptions(config_.learning_rate));
   if (config_.backend == NetworkBackend::Native)
-    native_.emplace(spec_, options, config_.share_parameters, nn::AdamHyperparameters(config_.learning_rate));
+    native_.emplace(spec_, options.mlp, config_.share_parameters, nn::AdamHyperparameters(config_.learning_rate));
 }
 
 template <typename TargetRule, typename Sampler>
 torch::Tensor DqnLearner<TargetRule, Sampler>::q_values(const torch::Tensor& observations, bool target) {
-  return nn::agent_network_forward(*(target ? target_ : online_), observations, config_.share_parameters);
+  return (target ? target_ : online_).forward(observations);
 }
 
 template <typename TargetRule, typename Sampler>
@@ -47,8 +46,8 @@ double DqnLearner<TargetRule, Sampler>::beta() const {
 
 template <typename TargetRule, typename Sampler>
 void DqnLearner<TargetRule, Sampler>::act(const StepView& view, ActMode mode, Rng& rng, std::span<int> actions) {
-  act_epsilon_greedy(spec_, view, mode, epsilon(), *online_, native_ ? &*native_ : nullptr, config_.share_parameters,
-                     device_, steps_, rng, actions, acting_);
+  act_epsilon_greedy(spec_, view, mode, epsilon(), online_, native_ ? &*native_ : nullptr, device_, steps_, rng, actions,
+                     acting_);
 }
 
 template <typename TargetRule, typename Sampler>
@@ -162,7 +161,7 @@ Stats DqnLearner<TargetRule, Sampler>::native_update() {
   const int agents = spec_.num_agents, batch = config_.batch_size, num_actions = spec_.num_actions;
   buffer_.sample(static_cast<std::size_t>(batch), sample_rng_, BatchLayout::kAgentMajor, indices_, batch_, beta());
   const std::size_t transitions = static_cast<std::size_t>(agents) * batch;
-  native_->forward(*online_, *target_, batch_.observations.data(), batch_.next_observations.data(), batch,
+  native_->forward(*online_.mlp(), *target_.mlp(), batch_.observations.data(), batch_.next_observations.data(), batch,
                    TargetRule::kUsesOnlineNext);
 
   const std::span<float> grad_output = native_->zeroed_grad_output();
@@ -201,7 +200,7 @@ Stats DqnLearner<TargetRule, Sampler>::native_update() {
   }
 
   // Each member's gradient norm over all its layers (what clipping and the guard use).
-  const std::span<const double> member_norms = native_->backward(*online_);
+  const std::span<const double> member_norms = native_->backward(*online_.mlp());
   std::vector<float>& norms = clip_scales_;  // the norms first, then (clipping) the scales in place
   norms.assign(member_norms.begin(), member_norms.end());
   double norm_sum = 0.0;
@@ -216,7 +215,7 @@ Stats DqnLearner<TargetRule, Sampler>::native_update() {
     for (float& norm : norms) norm = std::min(1.0f, static_cast<float>(config_.grad_clip_norm) / (norm + 1e-6f));
     scales = norms;
   }
-  native_->finish(scales, *optimizer_, *online_, config_.soft_target_update ? target_.get() : nullptr,
+  native_->finish(scales, *optimizer_, *online_.mlp(), config_.soft_target_update ? target_.mlp() : nullptr,
                   static_cast<float>(config_.tau));
   ++updates_;
   if (!config_.soft_target_update && updates_ % config_.hard_update_every == 0) nn::hard_copy(*target_, *online_);
@@ -274,14 +273,24 @@ void DqnLearner<TargetRule, Sampler>::report_update_fault(const torch::Tensor& q
 
 template <typename TargetRule, typename Sampler>
 InferenceCost DqnLearner<TargetRule, Sampler>::inference_cost() const {
-  // Every agent runs one sample through its Q-network (or through the shared one, with the
-  // one-hot agent id appended: the same count of samples, each with the wider input).
-  const nn::MlpShape& shape = online_->options().shape;
-  InferenceCost cost;
-  cost.flops_per_step = static_cast<std::int64_t>(spec_.num_agents) * nn::mlp_inference_flops(shape);
-  cost.parameters = nn::parameter_count(*online_);
-  cost.networks = fmt::format("q_network {} x {}", members_, nn::mlp_shape_text(shape));
-  return cost;
+  // Every agent runs one sample through the online network; the target network never acts.
+  return nn::agent_network_cost(online_, spec_.num_agents, "q_network");
+}
+
+template <typename TargetRule, typename Sampler>
+std::optional<ExportedNetwork> DqnLearner<TargetRule, Sampler>::export_acting_network() const {
+  return nn::export_agent_network(online_, "q_network", config_.share_parameters);
+}
+
+template <typename TargetRule, typename Sampler>
+std::unique_ptr<Learner> DqnLearner<TargetRule, Sampler>::acting_copy(const EnvSpec& spec) const {
+  nn::check_network_takes(online_, spec_, spec);
+  auto copy = std::make_unique<DqnLearner>(spec, acting_only(config_), context_);
+  copy_acting_state(online_, copy->online_, copy->target_);
+  copy->steps_ = steps_;
+  copy->episodes_ = episodes_;
+  copy->updates_ = updates_;
+  return copy;
 }
 
 template <typename TargetRule, typename Sampler>

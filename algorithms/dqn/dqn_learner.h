@@ -4,7 +4,8 @@
 //   DqnLearner<DqnTarget, UniformSampler>           MADQN (the paper's baseline)
 //   DqnLearner<DoubleDqnTarget, PrioritizedSampler> the paper's method (with the dual action space)
 // Each agent m has its own Q-network theta_m (or all share one with a one-hot agent id); the M
-// networks are one BatchedMlp, so acting and updating cost one batched matmul per layer.
+// networks are one BatchedMlp, so acting and updating cost one batched matmul per layer, or one
+// entity network (network.kind = "entity", framework/nn/entity_network.h) made of such layers.
 //
 // A torch header: include it only from torch translation units (the learner and its tests).
 
@@ -39,7 +40,9 @@ class DqnLearner final : public Learner {
   // The online Q-networks (one forward per agent, batch 1); the target network never acts.
   InferenceCost inference_cost() const override;
   // The network greedy acting runs (marl export).
-  std::optional<ExportedNetwork> export_acting_network() const override { return nn::export_network(*online_, "q_network", config_.share_parameters); }
+  std::optional<ExportedNetwork> export_acting_network() const override;
+  // The online network's weights in a learner for `spec` (network.kind = "entity": any N_max).
+  std::unique_ptr<Learner> acting_copy(const EnvSpec& spec) const override;
 
   // Q-values [M, B, A] of observations [M, B, obs_dim] under the online or the target network.
   torch::Tensor q_values(const torch::Tensor& observations, bool target = false);
@@ -48,8 +51,8 @@ class DqnLearner final : public Learner {
   const ReplayBuffer<Sampler>& buffer() const { return buffer_; }
   // The slots and importance weights of the latest update's minibatch.
   const SampledIndices& last_sample() const { return indices_; }
-  nn::BatchedMlp& online() { return online_; }
-  nn::BatchedMlp& target() { return target_; }
+  nn::AgentNetwork& online() { return online_; }
+  nn::AgentNetwork& target() { return target_; }
 
  private:
   // network.backend = "native": the same update through NativeQNetworks (native_q_networks.h)
@@ -69,7 +72,7 @@ class DqnLearner final : public Learner {
   LearnerContext context_;
   torch::Device device_;
   int members_;
-  nn::BatchedMlp online_{nullptr}, target_{nullptr};
+  nn::AgentNetwork online_, target_;
   std::unique_ptr<torch::optim::Adam> optimizer_;
   ReplayBuffer<Sampler> buffer_;
   Rng sample_rng_;

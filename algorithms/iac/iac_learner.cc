@@ -37,7 +37,7 @@ IacLearner::IacLearner(const EnvSpec& spec, IacConfig config, const LearnerConte
     : spec_(spec),
       config_(std::move(config)),
       device_(nn::resolve_device(config_.device)),
-      networks_(ac::make_actor_critic(config_,
+      networks_(ac::make_actor_critic(config_, spec_,
                                       {.members = spec_.num_agents,
                                        .actor_input_dim = spec_.obs_dim,
                                        .num_actions = spec_.num_actions,
@@ -45,7 +45,7 @@ IacLearner::IacLearner(const EnvSpec& spec, IacConfig config, const LearnerConte
                                       context.seed, device_)) {}
 
 torch::Tensor IacLearner::policy(const torch::Tensor& observations, const torch::Tensor& masks) {
-  return nn::masked_softmax(networks_.actor->forward(observations), masks);
+  return nn::masked_softmax(networks_.actor.forward(observations), masks);
 }
 
 void IacLearner::act(const StepView& view, ActMode mode, Rng& rng, std::span<int> actions) {
@@ -56,7 +56,7 @@ void IacLearner::act(const StepView& view, ActMode mode, Rng& rng, std::span<int
   const auto masks =
       torch::from_blob(const_cast<std::uint8_t*>(view.action_masks.data()), {agents, 1, num_actions}, torch::kUInt8)
           .to(device_);
-  const torch::Tensor logits = networks_.actor->forward(observations);
+  const torch::Tensor logits = networks_.actor.forward(observations);
   ac::act_from_logits(logits, masks, view, mode, steps_, rng, actions);
 }
 
@@ -111,7 +111,7 @@ Stats IacLearner::update_segment() {
   const torch::Tensor returns = ac::to_tensor(returns_host, {agents, length}, torch::kFloat, device_);
 
   const torch::Tensor values = networks_.critic->forward(observations).squeeze(-1);  // [N, T]
-  const torch::Tensor logits = networks_.actor->forward(observations);              // [N, T, A]
+  const torch::Tensor logits = networks_.actor.forward(observations);              // [N, T, A]
   torch::Tensor advantages = (returns - values).detach();
   if (config_.normalize_advantage && length > 1)
     advantages = (advantages - advantages.mean(1, true)) / (advantages.std(1, true, true) + 1e-8);

@@ -19,6 +19,7 @@
 
 #include "algorithms/iac/iac_config.h"
 #include "algorithms/actor_critic/actor_critic_networks.h"
+#include "algorithms/actor_critic/actor_critic_step.h"
 #include "framework/core/learner.h"
 #include "framework/nn/torch_modules.h"
 
@@ -45,11 +46,11 @@ class IacLearner final : public Learner {
   // The actors (one forward per agent, batch 1); the critics are training-only.
   InferenceCost inference_cost() const override;
   // The network greedy acting runs (marl export).
-  std::optional<ExportedNetwork> export_acting_network() const override { return nn::export_network(*networks_.actor, "actor", false); }
+  std::optional<ExportedNetwork> export_acting_network() const override { return ac::export_actor(networks_.actor, false); }
 
   // Action probabilities [M, B, A] of observations [M, B, obs] under masks [M, B, A].
   torch::Tensor policy(const torch::Tensor& observations, const torch::Tensor& masks);
-  nn::BatchedMlp& actor() { return networks_.actor; }
+  nn::AgentNetwork& actor() { return networks_.actor; }
   nn::BatchedMlp& critic() { return networks_.critic; }
   std::size_t segment_length() const { return terminated_.size(); }
 

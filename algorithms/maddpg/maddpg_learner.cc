@@ -1,5 +1,7 @@
 #include "algorithms/maddpg/maddpg_learner.h"
 
+#include <array>
+
 #include <fmt/format.h>
 
 #include <cmath>
@@ -72,7 +74,7 @@ MaddpgLearner::MaddpgLearner(const EnvSpec& spec, MaddpgConfig config, const Lea
       config_(std::move(config)),
       device_(nn::resolve_device(config_.device)),
       // The critic values the global state and every agent's action (one-hot, side by side).
-      networks_(ac::make_actor_critic(config_,
+      networks_(ac::make_actor_critic(config_, spec_,
                                       {.members = spec_.num_agents,
                                        .actor_input_dim = spec_.obs_dim,
                                        .num_actions = spec_.num_actions,
@@ -92,7 +94,7 @@ void MaddpgLearner::act(const StepView& view, ActMode mode, Rng& rng, std::span<
   torch::NoGradGuard no_grad;
   const auto observations =
       torch::from_blob(const_cast<float*>(view.observations.data()), {agents, 1, spec_.obs_dim}).to(device_);
-  const torch::Tensor logits = networks_.actor->forward(observations).to(torch::kCPU).contiguous();
+  const torch::Tensor logits = networks_.actor.forward(observations).to(torch::kCPU).contiguous();
   const float* values = logits.data_ptr<float>();
   ac::check_finite_logits(values, agents, num_actions, view, mode, steps_);
   const double eps = mode == ActMode::Explore ? epsilon() : 0.0;
@@ -160,7 +162,7 @@ Stats MaddpgLearner::update() {
   torch::Tensor targets;
   {
     torch::NoGradGuard no_grad;
-    const torch::Tensor next_logits = networks_.target_actor->forward(next_observations);
+    const torch::Tensor next_logits = networks_.target_actor.forward(next_observations);
     const torch::Tensor mask = usable_mask(next_masks);
     const torch::Tensor next_actions =
         config_.target_sample
@@ -196,7 +198,7 @@ Stats MaddpgLearner::update() {
   // Actors: each through its own critic, the other agents' actions from the replay. The
   // critics' weights need no gradient here (the backward pass then skips their weight grads).
   for (auto& parameter : networks_.critic->parameters()) parameter.set_requires_grad(false);
-  const torch::Tensor logits = networks_.actor->forward(observations);
+  const torch::Tensor logits = networks_.actor.forward(observations);
   const torch::Tensor own = gumbel_softmax_st(logits, masks, gumbel_noise(sample_rng_, logits.sizes(), device_),
                                               config_.temperature);
   const torch::Tensor q_policy =
@@ -257,10 +259,15 @@ void MaddpgLearner::save(BinaryWriter& out) const {
   out.write<std::int64_t>(episodes_);
   out.write<std::int64_t>(updates_);
   write_rng_state(out, sample_rng_.state());
-  for (const auto* net : {&networks_.actor, &networks_.target_actor, &networks_.critic, &networks_.target_critic}) out.write_vector(nn::save_module_bytes(**net));
+  for (const torch::nn::Module* net : networks())
+    out.write_vector(nn::save_module_bytes(*net));
   out.write_vector(nn::save_optimizer_bytes(*networks_.actor_optimizer));
   out.write_vector(nn::save_optimizer_bytes(*networks_.critic_optimizer));
   buffer_.save(out);
+}
+
+std::array<torch::nn::Module*, 4> MaddpgLearner::networks() const {
+  return {&*networks_.actor, &*networks_.target_actor, networks_.critic.ptr().get(), networks_.target_critic.ptr().get()};
 }
 
 void MaddpgLearner::load(BinaryReader& in) {
@@ -278,8 +285,7 @@ void MaddpgLearner::load(BinaryReader& in) {
   episodes_ = in.read<std::int64_t>();
   updates_ = in.read<std::int64_t>();
   sample_rng_.set_state(read_rng_state(in));
-  for (auto* net : {&networks_.actor, &networks_.target_actor, &networks_.critic, &networks_.target_critic})
-    nn::load_module_bytes(**net, in.read_vector<std::uint8_t>());
+  for (torch::nn::Module* net : networks()) nn::load_module_bytes(*net, in.read_vector<std::uint8_t>());
   nn::load_optimizer_bytes(*networks_.actor_optimizer, in.read_vector<std::uint8_t>());
   nn::load_optimizer_bytes(*networks_.critic_optimizer, in.read_vector<std::uint8_t>());
   buffer_.load(in);

@@ -19,10 +19,12 @@
 
 #include <torch/torch.h>
 
+#include <array>
 #include <memory>
 
 #include "algorithms/maddpg/maddpg_config.h"
 #include "algorithms/actor_critic/actor_critic_networks.h"
+#include "algorithms/actor_critic/actor_critic_step.h"
 #include "framework/core/learner.h"
 #include "framework/nn/torch_modules.h"
 #include "framework/replay/replay_buffer.h"
@@ -68,17 +70,20 @@ class MaddpgLearner final : public Learner {
   // the target networks are training-only.
   InferenceCost inference_cost() const override;
   // The network greedy acting runs (marl export).
-  std::optional<ExportedNetwork> export_acting_network() const override { return nn::export_network(*networks_.actor, "actor", false); }
+  std::optional<ExportedNetwork> export_acting_network() const override { return ac::export_actor(networks_.actor, false); }
 
   double epsilon() const;
   int global_dim() const;
-  nn::BatchedMlp& actor() { return networks_.actor; }
+  nn::AgentNetwork& actor() { return networks_.actor; }
   nn::BatchedMlp& critic() { return networks_.critic; }
-  nn::BatchedMlp& target_actor() { return networks_.target_actor; }
+  nn::AgentNetwork& target_actor() { return networks_.target_actor; }
   nn::BatchedMlp& target_critic() { return networks_.target_critic; }
   const UniformReplayBuffer& buffer() const { return buffer_; }
 
  private:
+  // The actor, its target, the critic and its target, in checkpoint order.
+  std::array<torch::nn::Module*, 4> networks() const;
+
   EnvSpec spec_;
   MaddpgConfig config_;
   torch::Device device_;

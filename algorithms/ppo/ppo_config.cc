@@ -11,6 +11,7 @@ const config::BoundSchema<PpoConfig>& ppo_parameters() {
     s.bind_choice("network.activation", &C::activation, nn::activation_choices(), "hidden activation");
     s.bind("network.share_parameters", &C::share_parameters,
            "one actor and one critic for all agents, each input with a one-hot agent id (default: one of each per agent)");
+    nn::bind_network_kind_params(s, &C::actor_network);
     s.bind("actor.learning_rate", &C::actor_learning_rate, "actor Adam learning rate").above(0).at_most(1);
     s.bind("critic.learning_rate", &C::critic_learning_rate, "critic Adam learning rate").above(0).at_most(1);
     s.bind("gamma", &C::gamma, "discount factor").range(0, 1);

@@ -11,6 +11,7 @@
 #include "framework/config/bound_schema.h"
 #include "framework/config/params.h"
 #include "framework/nn/mlp_shape.h"
+#include "framework/nn/network_kind.h"
 
 namespace marl::algorithms {
 
@@ -28,6 +29,7 @@ struct PpoConfig {
   std::vector<int> critic_hidden{64, 64};
   nn::Activation activation = nn::Activation::kRelu;
   bool share_parameters = false;  // one actor and one critic for all agents, with a one-hot agent id
+  nn::EntityNetworkSettings actor_network;  // network.kind and network.entity.* (the actor's; the critic stays an MLP)
   double actor_learning_rate = 5e-4;
   double critic_learning_rate = 5e-4;
   double gamma = 0.99;

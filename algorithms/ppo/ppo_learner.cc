@@ -45,12 +45,13 @@ PpoLearner::PpoLearner(const EnvSpec& spec, PpoConfig config, const LearnerConte
       config_(std::move(config)),
       device_(nn::resolve_device(config_.device)),
       // A shared actor and critic read the one-hot agent id after their input.
-      networks_(ac::make_actor_critic(config_,
+      networks_(ac::make_actor_critic(config_, spec_,
                                       {.members = config_.share_parameters ? 1 : spec_.num_agents,
                                        .actor_input_dim = spec_.obs_dim + (config_.share_parameters ? spec_.num_agents : 0),
                                        .num_actions = spec_.num_actions,
                                        .critic_input_dim =
-                                           critic_input_dim() + (config_.share_parameters ? spec_.num_agents : 0)},
+                                           critic_input_dim() + (config_.share_parameters ? spec_.num_agents : 0),
+                                       .shared = config_.share_parameters},
                                       context.seed, device_)),
       minibatch_rng_(derive_seed(context.seed, 5)),
       streams_(static_cast<std::size_t>(config_.num_envs)) {}
@@ -61,7 +62,7 @@ int PpoLearner::critic_input_dim() const {
 }
 
 torch::Tensor PpoLearner::policy(const torch::Tensor& observations, const torch::Tensor& masks) {
-  return nn::masked_softmax(nn::agent_network_forward(*networks_.actor, observations, config_.share_parameters), masks);
+  return nn::masked_softmax(networks_.actor.forward(observations), masks);
 }
 
 torch::Tensor PpoLearner::values(const torch::Tensor& observations, const torch::Tensor& states) {
@@ -79,7 +80,7 @@ void PpoLearner::act(const StepView& view, ActMode mode, Rng& rng, std::span<int
   const auto masks =
       torch::from_blob(const_cast<std::uint8_t*>(view.action_masks.data()), {agents, 1, num_actions}, torch::kUInt8)
           .to(device_);
-  const torch::Tensor logits = nn::agent_network_forward(*networks_.actor, observations, config_.share_parameters);
+  const torch::Tensor logits = networks_.actor.forward(observations);
   ac::act_from_logits(logits, masks, view, mode, steps_, rng, actions);
 }
 
@@ -158,7 +159,7 @@ Stats PpoLearner::update_rollout() {
     torch::NoGradGuard no_grad;
     old_values = values(obs, state);  // [M, N], normalised units
     next_values = values(next_obs, next_state);
-    old_log_probabilities = nn::masked_log_softmax(nn::agent_network_forward(*networks_.actor, obs, config_.share_parameters), mask)
+    old_log_probabilities = nn::masked_log_softmax(networks_.actor.forward(obs), mask)
                                 .gather(2, action.unsqueeze(-1))
                                 .squeeze(-1);
   }
@@ -208,7 +209,7 @@ Stats PpoLearner::update_rollout() {
           torch::from_blob(order.data() + begin, {end - begin}, torch::kLong).clone().to(device_);
       const torch::Tensor obs_mb = obs.index_select(1, index);
       const torch::Tensor mask_mb = mask.index_select(1, index);
-      const torch::Tensor logits = nn::agent_network_forward(*networks_.actor, obs_mb, config_.share_parameters);
+      const torch::Tensor logits = networks_.actor.forward(obs_mb);
       const torch::Tensor log_probabilities =
           nn::masked_log_softmax(logits, mask_mb).gather(2, action.index_select(1, index).unsqueeze(-1)).squeeze(-1);
       const torch::Tensor entropy = nn::masked_entropy(logits, mask_mb);

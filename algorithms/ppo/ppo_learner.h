@@ -27,6 +27,7 @@
 
 #include "algorithms/ppo/ppo_config.h"
 #include "algorithms/actor_critic/actor_critic_networks.h"
+#include "algorithms/actor_critic/actor_critic_step.h"
 #include "framework/core/learner.h"
 #include "framework/core/rng.h"
 #include "framework/nn/torch_modules.h"
@@ -63,14 +64,16 @@ class PpoLearner final : public Learner {
   // The actors (one forward per agent, batch 1); the critics are training-only.
   InferenceCost inference_cost() const override;
   // The network greedy acting runs (marl export).
-  std::optional<ExportedNetwork> export_acting_network() const override { return nn::export_network(*networks_.actor, "actor", config_.share_parameters); }
+  std::optional<ExportedNetwork> export_acting_network() const override {
+    return ac::export_actor(networks_.actor, config_.share_parameters);
+  }
 
   // Action probabilities [M, B, A] of observations [M, B, obs] under masks [M, B, A].
   torch::Tensor policy(const torch::Tensor& observations, const torch::Tensor& masks);
   // Values [M, B] (in the critic's normalised units) of observations [M, B, obs] and states [B, S].
   torch::Tensor values(const torch::Tensor& observations, const torch::Tensor& states);
   int critic_input_dim() const;  // before the agent id of a shared critic
-  nn::BatchedMlp& actor() { return networks_.actor; }
+  nn::AgentNetwork& actor() { return networks_.actor; }
   nn::BatchedMlp& critic() { return networks_.critic; }
   std::size_t rollout_length() const;  // transitions held, over every stream
   const RunningMoments& value_moments() const { return moments_; }

@@ -19,6 +19,7 @@
 #include "framework/config/params.h"
 #include "framework/core/schedule.h"
 #include "framework/nn/mlp_shape.h"
+#include "framework/nn/network_kind.h"
 #include "framework/replay/samplers.h"
 
 namespace marl::algorithms {
@@ -38,6 +39,7 @@ struct QLearningConfig {
   std::vector<int> hidden{64, 64};
   nn::Activation activation = nn::Activation::kRelu;
   bool share_parameters = false;  // one network for all agents, with a one-hot agent id input
+  nn::EntityNetworkSettings entity_network;  // network.kind and network.entity.*
   double learning_rate = 1e-4;
   double gamma = 0.99;
   int batch_size = 32;
@@ -115,6 +117,7 @@ void bind_q_learning_params(config::BoundSchema<Config>& s, const QLearningParam
   s.bind("network.hidden", &C::hidden, "hidden layer widths (Section V-A: 4 x 1024, the uavbs presets')").at_least(1);
   s.bind_choice("network.activation", &C::activation, nn::activation_choices(), "hidden activation");
   s.bind("network.share_parameters", &C::share_parameters, options.share_help);
+  nn::bind_network_kind_params(s, &C::entity_network);
   s.bind("learning_rate", &C::learning_rate, "Adam learning rate (Table V: 0.0001)").above(0).at_most(1);
   s.bind("gamma", &C::gamma, "discount factor (Table V: 0.99)").range(0, 1);
   s.bind("batch_size", &C::batch_size, options.batch_help).range(1, 1 << 20);
@@ -161,6 +164,8 @@ template <typename Config>
 void check_network_backend(const Config& c, const config::Params& p) {
   if (c.backend == NetworkBackend::Native && c.device != "cpu")
     p.fail("network.backend", "\"native\" computes on the CPU; it needs device = \"cpu\" (got \"" + c.device + "\")");
+  if (c.backend == NetworkBackend::Native && c.entity_network.kind != nn::NetworkKind::kMlp)
+    p.fail("network.backend", "\"native\" computes MLPs; network.kind = \"entity\" needs network.backend = \"torch\"");
 }
 
 // The replay sampler of `config` for `agents` agents: PER with its capacity and priorities, or

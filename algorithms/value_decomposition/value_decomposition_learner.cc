@@ -29,9 +29,8 @@ ValueDecompositionLearner<Sampler>::ValueDecompositionLearner(const EnvSpec& spe
                             config_.mixer == MixerKind::Qmix ? GlobalState::kKept : GlobalState::kDropped),
               make_replay_sampler<Sampler>(config_, spec.num_agents)),
       sample_rng_(derive_seed(context.seed, 2)) {
-  const nn::BatchedMlpOptions options = agent_q_network_options(spec_, config_.hidden, config_.activation,
-                                                                config_.share_parameters, context.seed);
-  nn::make_online_and_target(options, device_, online_, target_);
+  const nn::AgentNetworkOptions options = agent_q_network_options(spec_, config_, context.seed);
+  nn::make_online_and_target(spec_, options, device_, online_, target_);
   parameters_ = online_->parameters();
   if (config_.mixer == MixerKind::Qmix) {
     QmixMixerOptions mixing;
@@ -50,7 +49,7 @@ ValueDecompositionLearner<Sampler>::ValueDecompositionLearner(const EnvSpec& spe
   }
   optimizer_ = std::make_unique<torch::optim::Adam>(parameters_, torch::optim::AdamOptions(config_.learning_rate));
   if (config_.backend == NetworkBackend::Native)
-    native_.emplace(spec_, options, config_.share_parameters, nn::AdamHyperparameters(config_.learning_rate));
+    native_.emplace(spec_, options.mlp, config_.share_parameters, nn::AdamHyperparameters(config_.learning_rate));
 }
 
 template <typename Sampler>
@@ -60,7 +59,7 @@ int ValueDecompositionLearner<Sampler>::mixer_input_dim() const {
 
 template <typename Sampler>
 torch::Tensor ValueDecompositionLearner<Sampler>::agent_q_values(const torch::Tensor& observations, bool target) {
-  return nn::agent_network_forward(*(target ? target_ : online_), observations, config_.share_parameters);
+  return (target ? target_ : online_).forward(observations);
 }
 
 template <typename Sampler>
@@ -82,8 +81,8 @@ double ValueDecompositionLearner<Sampler>::beta() const {
 
 template <typename Sampler>
 void ValueDecompositionLearner<Sampler>::act(const StepView& view, ActMode mode, Rng& rng, std::span<int> actions) {
-  act_epsilon_greedy(spec_, view, mode, epsilon(), *online_, native_ ? &*native_ : nullptr, config_.share_parameters,
-                     device_, steps_, rng, actions, acting_);
+  act_epsilon_greedy(spec_, view, mode, epsilon(), online_, native_ ? &*native_ : nullptr, device_, steps_, rng, actions,
+                     acting_);
 }
 
 template <typename Sampler>
@@ -194,7 +193,7 @@ Stats ValueDecompositionLearner<Sampler>::native_update() {
   const int agents = spec_.num_agents, batch = config_.batch_size, num_actions = spec_.num_actions;
   buffer_.sample(static_cast<std::size_t>(batch), sample_rng_, BatchLayout::kAgentMajor, indices_, batch_, beta());
   const bool double_target = config_.target == TargetRuleKind::Double;
-  native_->forward(*online_, *target_, batch_.observations.data(), batch_.next_observations.data(), batch,
+  native_->forward(*online_.mlp(), *target_.mlp(), batch_.observations.data(), batch_.next_observations.data(), batch,
                    double_target);
 
   const std::span<float> grad_output = native_->zeroed_grad_output();
@@ -236,7 +235,7 @@ Stats ValueDecompositionLearner<Sampler>::native_update() {
 
   // One norm over every network together (VDN clips them as one), from each member's.
   double squared = 0.0;
-  for (const double norm : native_->backward(*online_)) squared += norm * norm;
+  for (const double norm : native_->backward(*online_.mlp())) squared += norm * norm;
   const double grad_norm = std::sqrt(squared);
   if (!std::isfinite(loss_value) || !std::isfinite(grad_norm)) {
     report_update_fault(tensor_copy(q_taken_, {agents, batch}), tensor_copy(q_total_, {batch}),
@@ -246,7 +245,7 @@ Stats ValueDecompositionLearner<Sampler>::native_update() {
   if (config_.grad_clip_norm > 0 && grad_norm > config_.grad_clip_norm)
     clip_scales_.assign(static_cast<std::size_t>(native_->members()),
                         static_cast<float>(config_.grad_clip_norm / (grad_norm + 1e-6)));
-  native_->finish(clip_scales_, *optimizer_, *online_, config_.soft_target_update ? target_.get() : nullptr,
+  native_->finish(clip_scales_, *optimizer_, *online_.mlp(), config_.soft_target_update ? target_.mlp() : nullptr,
                   static_cast<float>(config_.tau));
   ++updates_;
   if (!config_.soft_target_update && updates_ % config_.hard_update_every == 0) nn::hard_copy(*target_, *online_);
@@ -297,13 +296,27 @@ void ValueDecompositionLearner<Sampler>::report_update_fault(const torch::Tensor
 }
 
 template <typename Sampler>
+std::unique_ptr<Learner> ValueDecompositionLearner<Sampler>::acting_copy(const EnvSpec& spec) const {
+  nn::check_network_takes(online_, spec_, spec);
+  if (config_.mixer == MixerKind::Qmix && global_state_size(spec) != global_state_size(spec_))
+    throw Error(fmt::format("qmix's mixer reads the global state ({} entries when trained, {} in this setting); only "
+                            "vdn's agents act on other sizes",
+                            global_state_size(spec_), global_state_size(spec)));
+  auto copy = std::make_unique<ValueDecompositionLearner>(spec, acting_only(config_), context_);
+  copy_acting_state(online_, copy->online_, copy->target_);
+  if (config_.mixer == MixerKind::Qmix) {
+    nn::load_module_bytes(*copy->mixer_, nn::save_module_bytes(*mixer_));
+    nn::hard_copy(*copy->target_mixer_, *copy->mixer_);
+  }
+  copy->steps_ = steps_;
+  copy->episodes_ = episodes_;
+  copy->updates_ = updates_;
+  return copy;
+}
+
+template <typename Sampler>
 InferenceCost ValueDecompositionLearner<Sampler>::inference_cost() const {
-  const nn::MlpShape& shape = online_->options().shape;
-  InferenceCost cost;
-  cost.flops_per_step = static_cast<std::int64_t>(spec_.num_agents) * nn::mlp_inference_flops(shape);
-  cost.parameters = nn::parameter_count(*online_);
-  cost.networks = fmt::format("q_network {} x {}", members_, nn::mlp_shape_text(shape));
-  return cost;
+  return nn::agent_network_cost(online_, spec_.num_agents, "q_network");  // the agents' networks act, the mixer does not
 }
 
 template <typename Sampler>

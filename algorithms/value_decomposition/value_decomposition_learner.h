@@ -50,7 +50,12 @@ class ValueDecompositionLearner final : public Learner {
   // The agents' online Q-networks (the mixer is training-only).
   InferenceCost inference_cost() const override;
   // The network greedy acting runs (marl export).
-  std::optional<ExportedNetwork> export_acting_network() const override { return nn::export_network(*online_, "q_network", config_.share_parameters); }
+  // The agents' online networks in a learner for `spec` (network.kind = "entity": any N_max);
+  // QMIX's mixer reads the global state, whose size follows N_max, so only VDN has one.
+  std::unique_ptr<Learner> acting_copy(const EnvSpec& spec) const override;
+  std::optional<ExportedNetwork> export_acting_network() const override {
+    return nn::export_agent_network(online_, "q_network", config_.share_parameters);
+  }
 
   // Per-agent Q-values [M, B, A] of observations [M, B, obs_dim].
   torch::Tensor agent_q_values(const torch::Tensor& observations, bool target = false);
@@ -63,7 +68,7 @@ class ValueDecompositionLearner final : public Learner {
   const ReplayBuffer<Sampler>& buffer() const { return buffer_; }
   // The slots and importance weights of the latest update's minibatch.
   const SampledIndices& last_sample() const { return indices_; }
-  nn::BatchedMlp& online() { return online_; }
+  nn::AgentNetwork& online() { return online_; }
   QmixMixer& mixer() { return mixer_; }  // empty for VDN
 
  private:
@@ -81,7 +86,7 @@ class ValueDecompositionLearner final : public Learner {
   LearnerContext context_;
   torch::Device device_;
   int members_;
-  nn::BatchedMlp online_{nullptr}, target_{nullptr};
+  nn::AgentNetwork online_, target_;
   QmixMixer mixer_{nullptr}, target_mixer_{nullptr};  // null for VDN
   std::vector<torch::Tensor> parameters_;             // the agents' and the mixer's, as the optimiser steps them
   std::unique_ptr<torch::optim::Adam> optimizer_;

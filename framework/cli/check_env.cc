@@ -191,6 +191,44 @@ std::vector<EnvCheck> check_environment(const std::function<std::unique_ptr<Mult
     if (!masked_found) detail += "; no action is masked at reset, so only out-of-range actions were tried";
     return detail;
   });
+  run("entity declaration", [&]() -> std::string {
+    if (!spec.entities) return "skipped: the scenario declares no entities (EnvSpec::entities)";
+    const EntitySet& set = *spec.entities;
+    const std::vector<std::string> problems = entity_set_problems(spec);
+    require(problems.empty(), problems.empty() ? std::string() : problems.front());
+    // A slot without an entity (padding) must never offer its action: a network's value for it
+    // is not about anything. Checked at every step of the random episodes.
+    int empty_slots_seen = 0;
+    if (set.addresses_actions()) {
+      for (std::size_t e = 0; e < traces.size(); ++e) {
+        const Trace& trace = traces[e];
+        for (int step = 0; step < trace.steps; ++step)
+          for (int agent = 0; agent < spec.num_agents; ++agent) {
+            const std::size_t row = static_cast<std::size_t>(step) * spec.num_agents + agent;
+            const std::span<const float> observation(trace.observations.data() + row * spec.obs_dim,
+                                                     static_cast<std::size_t>(spec.obs_dim));
+            const std::uint8_t* mask = trace.masks.data() + row * spec.num_actions;
+            for (int slot = 0; slot < set.max_count; ++slot) {
+              if (entity_present(set, observation, slot)) continue;
+              ++empty_slots_seen;
+              if (set.presence_feature >= 0 && mask[set.first_action + slot])
+                throw Problem{fmt::format("episode {}, step {}: agent {} may take action {} ({} slot {}), but the slot holds no "
+                                  "entity (its presence feature '{}' is 0)",
+                                  e, step, agent, set.first_action + slot, set.name, slot,
+                                  set.features[static_cast<std::size_t>(set.presence_feature)].name)};
+            }
+          }
+      }
+    }
+    return fmt::format("{} x {} features ({} own), actions {}; {} empty slots seen{}", set.max_count, set.feature_count(),
+                       own_feature_indices(spec).size(),
+                       set.addresses_actions() ? fmt::format("{}..{} address them", set.first_action,
+                                                             set.first_action + set.max_count - 1)
+                                               : std::string("address none"),
+                       empty_slots_seen,
+                       set.presence_feature < 0 ? " (no presence feature: empty means all features 0, masks not checked)"
+                                                : ", none with a legal action");
+  });
   run("episode metrics", [&] {
     play(*env, seed, seed);
     const EpisodeMetrics metrics = env->metrics();

@@ -11,6 +11,7 @@
 #include <filesystem>
 #include <optional>
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <nlohmann/json.hpp>
 
 #include "framework/config/loader.h"
@@ -24,6 +25,7 @@
 #include "framework/core/compute_threads.h"
 #include "framework/train/experiment.h"
 #include "framework/experiments/marl_eval_export.h"
+#include "framework/train/evaluation_log.h"
 #include "framework/experiments/report.h"
 #include "framework/experiments/results_store.h"
 #include "framework/train/statistics.h"
@@ -298,17 +300,35 @@ struct TrainedRun {
   }
 };
 
+// The scenario of `run_dir` with `overrides` (each "scenario.KEY=VALUE") applied, for marl eval
+// --set: marl::Error naming an override of another section.
+Experiment run_experiment_with_scenario_overrides(const std::string& run_dir, const std::vector<std::string>& overrides) {
+  for (const std::string& set : overrides)
+    if (set.rfind("scenario.", 0) != 0)
+      throw Error("marl eval --set " + set + ": only scenario.* keys may change for an evaluation (the run's algo, "
+                  "trainer and run settings are what it was trained with)");
+  return load_experiment((fs::path(run_dir) / "config.toml").string(), overrides);
+}
+
 const CommandRegistrar eval_command({"eval", "evaluate a trained run greedily on its evaluation seeds",
   [](CLI::App& command) -> std::function<int()> {
     struct Options {
       std::string run_dir;
       int episodes = -1;
       std::int64_t seed = -1;
+      std::vector<std::string> sets;
+      std::string out = "evaluation.json";
+      std::string trace;
     };
     auto o = std::make_shared<Options>();
     command.add_option("run_dir", o->run_dir, "run folder written by marl train")->required();
     command.add_option("--episodes", o->episodes, "evaluation episodes (default: trainer.eval_episodes)")->check(CLI::PositiveNumber);
     command.add_option("--seed", o->seed, "first evaluation seed (default: trainer.eval_seed)")->check(CLI::NonNegativeNumber);
+    command.add_option("--set", o->sets,
+                       "evaluate on another scenario setting, scenario.KEY=VALUE (repeatable): other users.count, "
+                       "users.max_count or building; a network that cannot take the new sizes (an MLP) is refused");
+    command.add_option("--out", o->out, "results file, relative to the run folder unless absolute (default: evaluation.json)");
+    command.add_option("--trace", o->trace, "also write the first episode's trace records (as eval_trace.json) to this file");
     return [o] {
       // It writes evaluation.json into the run folder: not while another process writes there.
       const TrainedRun run(o->run_dir, "an evaluation (marl eval)");
@@ -316,18 +336,63 @@ const CommandRegistrar eval_command({"eval", "evaluate a trained run greedily on
       const std::int64_t episodes_trained = run.episodes_trained;
       const int episodes = o->episodes > 0 ? o->episodes : static_cast<int>(e.trainer.eval_episodes);
       const std::uint64_t seed = o->seed >= 0 ? static_cast<std::uint64_t>(o->seed) : e.trainer.eval_seed;
-      const auto results = evaluate(*run.env, *run.learner, seed, episodes);
+      MultiAgentEnv* env = run.env.get();
+      Learner* learner = run.learner.get();
+      std::unique_ptr<MultiAgentEnv> other_env;
+      std::unique_ptr<Learner> other_learner;
+      if (!o->sets.empty()) {
+        const Experiment other = run_experiment_with_scenario_overrides(o->run_dir, o->sets);
+        other_env = other.scenario->make(other.scenario_params, e.seed);
+        env = other_env.get();
+        const EnvSpec &trained = run.env->spec(), &now = env->spec();
+        if (trained.num_agents != now.num_agents || trained.obs_dim != now.obs_dim ||
+            trained.num_actions != now.num_actions || trained.state_dim != now.state_dim) {
+          // A learner whose networks take other sizes hands over a copy (acting_copy); any other is
+          // built for the new sizes and given the checkpoint, which a learner without trained
+          // weights (random, CBBA, the planners) loads whatever the sizes and a learner with them
+          // refuses, naming the sizes.
+          try {
+            other_learner = learner->acting_copy(now);
+            if (!other_learner) {
+              other_learner = make_learner(*e.algorithm, now, e.algo_params, run_learner_context(e, e.trainer.threads));
+              load_latest_checkpoint(o->run_dir, *other_learner);
+            }
+          } catch (const Error& error) {
+            throw Error(fmt::format("marl eval --set: {} ({}) was trained on {} agents, {} observation entries and {} "
+                                    "actions and cannot act in this setting ({}, {} and {}): {}",
+                                    o->run_dir, e.algorithm->name, trained.num_agents, trained.obs_dim,
+                                    trained.num_actions, now.num_agents, now.obs_dim, now.num_actions, error.what()));
+          }
+          learner = other_learner.get();
+        }
+      }
+      std::vector<std::string> trace;
+      const auto results = evaluate(*env, *learner, seed, episodes, o->trace.empty() ? nullptr : &trace);
+      if (!o->trace.empty())
+        EvaluationLog::write_trace(o->trace, e.scenario->name, e.run_name, episodes_trained, results.front(), trace);
       const auto summary = summarize(results);
-      std::printf("%s: %s on %s after %lld training episodes; %d greedy episodes from seed %llu\n",
+      std::printf("%s: %s on %s after %lld training episodes; %d greedy episodes from seed %llu%s\n",
                   o->run_dir.c_str(), e.algorithm->name.c_str(), e.scenario->name.c_str(),
-                  static_cast<long long>(episodes_trained), episodes, static_cast<unsigned long long>(seed));
+                  static_cast<long long>(episodes_trained), episodes, static_cast<unsigned long long>(seed),
+                  o->sets.empty() ? "" : fmt::format(" with {}", fmt::join(o->sets, " ")).c_str());
       print_summary_table(summary);
       nlohmann::json out;
       out["episodes_trained"] = episodes_trained;
       out["eval_episodes"] = episodes;
       out["first_seed"] = seed;
+      out["scenario_overrides"] = o->sets;
       out["metrics"] = summary_json(summary);
-      write_file_atomically(fs::path(o->run_dir) / "evaluation.json", out.dump(2) + "\n");
+      // Every episode's scalars, for statistics over episodes and runs (scripts/generalisation.py).
+      nlohmann::json per_episode = nlohmann::json::array();
+      for (const EpisodeResult& result : results) {
+        nlohmann::json episode{{"seed", result.seed}, {"return", result.return_mean}, {"steps", result.steps}};
+        for (const auto& [name, value] : result.metrics.scalars)
+          episode[name] = std::isnan(value) ? nlohmann::json(nullptr) : nlohmann::json(value);
+        per_episode.push_back(std::move(episode));
+      }
+      out["episodes"] = std::move(per_episode);
+      const fs::path out_path = fs::path(o->out).is_absolute() ? fs::path(o->out) : fs::path(o->run_dir) / o->out;
+      write_file_atomically(out_path, out.dump(2) + "\n");
       return 0;
     };
   }});

@@ -6,6 +6,7 @@
 
 #include <cstdint>
 #include <map>
+#include <optional>
 #include <span>
 #include <stdexcept>
 #include <string>
@@ -19,6 +20,40 @@ struct ObservationField {
   int offset = 0;
   int length = 1;
   std::string description;
+};
+
+// One feature of every entity of an EntitySet: entity slot i's value is observation entry
+// offset + i * stride.
+struct EntityFeature {
+  std::string name;
+  int offset = 0;
+  int stride = 1;
+};
+
+// A set of like entities inside each agent's observation (the users of uavbs, the tasks of
+// task_allocation), so that a network can encode every entity with the same weights and give each
+// entity-addressed action the value of the entity it addresses (framework/nn/entity_network.h).
+// The declaration is data only: the observation's layout does not change. Observation entries
+// that no feature of any slot claims are the agent's own features.
+struct EntitySet {
+  std::string name;   // what the entities are, plural ("users")
+  int max_count = 0;  // slots per agent, padding included
+  std::vector<EntityFeature> features;
+  // Index into `features` of a presence bit: slot i holds an entity when that feature is nonzero,
+  // and a slot without one (padding) changes no output but its own action's. -1: no presence
+  // bit; a slot whose features are all zero is treated as empty.
+  int presence_feature = -1;
+  // Action first_action + i addresses entity slot i (the others are fixed actions); -1: no
+  // action addresses an entity.
+  int first_action = -1;
+
+  int feature_count() const { return static_cast<int>(features.size()); }
+  // The observation entry of feature f of slot i.
+  int observation_index(int slot, int feature) const {
+    const EntityFeature& f = features[static_cast<std::size_t>(feature)];
+    return f.offset + slot * f.stride;
+  }
+  bool addresses_actions() const { return first_action >= 0; }
 };
 
 struct EnvSpec {
@@ -36,6 +71,8 @@ struct EnvSpec {
   std::string evaluation_protocol;
   std::vector<ObservationField> observation_fields;
   std::vector<std::string> action_names;  // optional, num_actions entries
+  // The entities in each agent's observation, when the scenario declares them (EntitySet).
+  std::optional<EntitySet> entities;
 
   std::size_t observation_size() const { return static_cast<std::size_t>(num_agents) * obs_dim; }
   std::size_t mask_size() const { return static_cast<std::size_t>(num_agents) * num_actions; }
@@ -171,6 +208,17 @@ inline std::span<const float> global_state(const EnvSpec& spec, const Transition
 inline std::span<const float> next_global_state(const EnvSpec& spec, const TransitionView& transition) {
   return spec.state_dim > 0 ? transition.next_state : transition.next_observations;
 }
+
+// What is wrong with `spec.entities` (empty when it is consistent or absent): a feature entry
+// outside the observation, two slots' features on one entry, entity actions outside the
+// action range, a presence feature that is not one of the features. Each text names the set,
+// the feature and the slot.
+std::vector<std::string> entity_set_problems(const EnvSpec& spec);
+// The observation entries no entity feature claims, ascending: every entry when the spec
+// declares no entities.
+std::vector<int> own_feature_indices(const EnvSpec& spec);
+// Whether entity slot `slot` of one agent's observation holds an entity (EntitySet::presence_feature).
+bool entity_present(const EntitySet& set, std::span<const float> observation, int slot);
 
 // Checks a joint action against the mask of the current step; throws IllegalActionError naming
 // the step and agent. Scenarios call this at the start of step().

@@ -95,6 +95,13 @@ class Learner {
   // `marl export` and the Python package's load_policy. The default (none) fits the baselines,
   // which act without a network.
   virtual std::optional<ExportedNetwork> export_acting_network() const { return std::nullopt; }
+
+  // A learner that acts in a scenario of other sizes (`spec`: more entity slots, other N_max)
+  // with this learner's trained networks, for evaluating a run on settings it was not trained
+  // on (marl eval --set). Only acting is carried over: no replay, no optimiser state. nullptr
+  // (the default) when the learner cannot act on other sizes; marl::Error saying what differs
+  // when its networks cannot read `spec` (an MLP reads a fixed observation length).
+  virtual std::unique_ptr<Learner> acting_copy(const EnvSpec& spec) const { (void)spec; return nullptr; }
 };
 
 // Numerical guard for observe(): throws NumericalError (quantity "reward", "observation",

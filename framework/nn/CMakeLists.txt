@@ -1,8 +1,10 @@
-# Batched networks and torch helpers. nn.cc is the component's only torch translation unit
-# (torch headers dominate compile time); the public headers threads.h and mlp_shape.h do not
-# include torch, torch_modules.h does and is meant for torch-using code only.
+# Batched networks and torch helpers. nn.cc and entity_network.cc (the entity network and
+# AgentNetwork) are the component's torch translation units (torch headers dominate compile
+# time); the public headers threads.h, mlp_shape.h and network_kind.h do not include torch,
+# torch_modules.h, entity_network.h and agent_network.h do and are for torch-using code only.
 marl_add_component(marl_nn TORCH SOURCES
-  nn.cc)
+  nn.cc
+  entity_network.cc)
 
 # The torch-free batched MLP (native_mlp.h) calls the BLAS's sgemm directly: the libblas.so.3
 # that libtorch loads too (OpenBLAS with libopenblas0-openmp; marl_check_blas warns about the

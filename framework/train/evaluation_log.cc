@@ -135,7 +135,7 @@ nlohmann::json EvaluationLog::protocol(const EnvSpec& spec, const TrainerSetting
   return block;
 }
 
-void EvaluationLog::write_trace(const fs::path& run_dir, const std::string& scenario, const std::string& run,
+void EvaluationLog::write_trace(const fs::path& file, const std::string& scenario, const std::string& run,
                                 std::int64_t train_episodes, const EpisodeResult& episode,
                                 const std::vector<std::string>& records) {
   nlohmann::ordered_json trace;
@@ -153,7 +153,7 @@ void EvaluationLog::write_trace(const fs::path& run_dir, const std::string& scen
       throw Error(fmt::format("{}: trace record {} (trace_record_json) is not JSON: {}", scenario, i, error.what()));
     }
   }
-  write_file_atomically(run_dir / "eval_trace.json", trace.dump(1) + "\n");
+  write_file_atomically(file, trace.dump(1) + "\n");
 }
 
 }  // namespace marl

@@ -44,9 +44,9 @@ class EvaluationLog {
   // gives them: EnvSpec::evaluation_protocol).
   nlohmann::json protocol(const EnvSpec& spec, const TrainerSettings& trainer) const;
 
-  // <run>/eval_trace.json: the scenario's trace records (MultiAgentEnv::trace_record_json) of
-  // one evaluation episode: the reset, then one record per step.
-  static void write_trace(const std::filesystem::path& run_dir, const std::string& scenario, const std::string& run,
+  // `file` (the trainer's <run>/eval_trace.json, marl eval --trace): the scenario's trace records
+  // (MultiAgentEnv::trace_record_json) of one evaluation episode: the reset, then one record per step.
+  static void write_trace(const std::filesystem::path& file, const std::string& scenario, const std::string& run,
                           std::int64_t train_episodes, const EpisodeResult& episode,
                           const std::vector<std::string>& records);
 

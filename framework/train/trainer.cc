@@ -93,7 +93,7 @@ struct Trainer::State {
     }
     const auto summary = evaluations->record(results, progress.episodes_done);
     if (final && !trace.empty())
-      EvaluationLog::write_trace(run_dir, experiment.scenario->name, experiment.run_name, progress.episodes_done,
+      EvaluationLog::write_trace(run_dir / "eval_trace.json", experiment.scenario->name, experiment.run_name, progress.episodes_done,
                                  results.front(), trace);
     if (tensorboard) {
       std::map<std::string, double> scalars;

@@ -254,6 +254,21 @@ py::dict spec_to_python(const EnvSpec& spec, const ScenarioInfo& info, int state
   for (const auto& field : spec.observation_fields) fields.append(py::make_tuple(field.name, field.offset, field.length, field.description));
   out["observation_fields"] = fields;
   out["action_names"] = spec.action_names;
+  // The entity declaration (EnvSpec::entities), None when the scenario declares none.
+  if (spec.entities) {
+    py::dict entities;
+    entities["name"] = spec.entities->name;
+    entities["max_count"] = spec.entities->max_count;
+    py::list features;
+    for (const auto& feature : spec.entities->features)
+      features.append(py::make_tuple(feature.name, feature.offset, feature.stride));
+    entities["features"] = features;
+    entities["presence_feature"] = spec.entities->presence_feature;
+    entities["first_action"] = spec.entities->first_action;
+    out["entities"] = entities;
+  } else {
+    out["entities"] = py::none();
+  }
   return out;
 }
 

@@ -234,3 +234,19 @@ def test_a_plugin_scenario_loads_and_passes_the_api_test(build_dir):
     parallel_seed_test(lambda: marlcpp.make_env("corridor", agents=3))
     with pytest.raises(ValueError, match=r"plugin"):
         marlcpp.load_plugin(build_dir / "no_such_plugin.so")
+
+
+def test_the_entity_declaration_reaches_python_and_indexes_the_observation():
+    env = marlcpp.make_env("uavbs", users={"max_count": 6, "count": 4, "layout": "per_episode"},
+                           observation={"user_position": True})
+    entities = env.scenario_spec["entities"]
+    assert entities["name"] == "users" and entities["max_count"] == 6 and entities["first_action"] == 7
+    names = [name for name, _, _ in entities["features"]]
+    assert names[:3] == ["snr", "observed", "candidate"] and "present" in names
+    present_name, offset, stride = entities["features"][entities["presence_feature"]]
+    assert present_name == "present"
+    obs, _ = env.reset(seed=3)
+    row = obs["agent_0"]["observation"]
+    presence = [row[offset + slot * stride] for slot in range(6)]
+    assert presence == [1, 1, 1, 1, 0, 0]  # four users, two padding slots
+    assert marlcpp.make_env("matrix_game").scenario_spec["entities"] is None

@@ -115,6 +115,14 @@ TaskAllocationEnv::TaskAllocationEnv(TaskAllocationConfig config) : config_(conf
   };
   for (int j = 0; j < config_.tasks; ++j) spec_.action_names.push_back("task_" + std::to_string(j));
   spec_.action_names.push_back("none");
+  // Every task is an entity (there is no padding: all slots hold a task); action j claims task j.
+  EntitySet tasks;
+  tasks.name = "tasks";
+  tasks.max_count = config_.tasks;
+  for (const char* name : {"dx", "dy", "value", "free", "base_score"})
+    tasks.features.push_back({name, kOwn + static_cast<int>(tasks.features.size()), kPerTask});
+  tasks.first_action = 0;
+  spec_.entities = tasks;
   buffers_.resize(spec_);
 }
 

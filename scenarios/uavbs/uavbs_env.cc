@@ -74,8 +74,54 @@ UavbsEnv::UavbsEnv(UavbsConfig config, std::uint64_t run_seed) : config_(std::mo
         {"request_history", config_.request_history_offset(), 2 * config_.max_users,
          "per user slot: requested by another UAV in the previous slot; requested by this agent without serving "
          "since it last served or moved"});
+  const int Nmax_slots = config_.max_users;
+  if (config_.observe_user_position)
+    spec_.observation_fields.push_back(
+        {"user_position", config_.user_position_offset(), kUserPositionFeatures * Nmax_slots,
+         "per user slot: present, served, offset from the UAV (dx, dy, dz) over the building's size"});
+  if (config_.observe_user_floor)
+    spec_.observation_fields.push_back(
+        {"user_floor", config_.user_floor_offset(), Nmax_slots, "per user slot: floor k / (floors - 1)"});
+  if (config_.observe_neighbour_snr)
+    spec_.observation_fields.push_back(
+        {"neighbour_snr", config_.neighbour_snr_offset(), (kMoveActionCount - 1) * Nmax_slots,
+         "per user slot: D of its SNR at the grid points +x, -x, +y, -y, +z, -z (0 when served)"});
+  if (config_.observe_user_best_point)
+    spec_.observation_fields.push_back(
+        {"user_best_point", config_.user_best_point_offset(), kUserBestPointFeatures * Nmax_slots,
+         "per user slot: offset to the grid point of the UAV's region with its highest SNR, D of that SNR"});
   spec_.action_names.assign(kMoveActionNames.begin(), kMoveActionNames.end());
   for (int i = 0; i < config_.max_users; ++i) spec_.action_names.push_back(fmt::format("associate_{}", i));
+  // The user slots are entities (MODEL.md section 4.3), action 7 + i addresses slot i.
+  EntitySet users;
+  users.name = "users";
+  users.max_count = Nmax_slots;
+  users.first_action = kMoveActionCount;
+  users.features = {{"snr", 6, 3}, {"observed", 7, 3}, {"candidate", 8, 3}};
+  if (config_.observe_leakage) users.features.push_back({"leakage", config_.leakage_offset(), 1});
+  if (config_.observe_request_history) {
+    users.features.push_back({"requested_by_other", config_.request_history_offset(), 1});
+    users.features.push_back({"failed_request", config_.request_history_offset() + Nmax_slots, 1});
+  }
+  if (config_.observe_user_position) {
+    users.presence_feature = users.feature_count();
+    const int offset = config_.user_position_offset();
+    for (const char* name : {"present", "served", "dx", "dy", "dz"})
+      users.features.push_back({name, offset + static_cast<int>(users.features.size()) - users.presence_feature,
+                                kUserPositionFeatures});
+  }
+  if (config_.observe_user_floor) users.features.push_back({"floor", config_.user_floor_offset(), 1});
+  if (config_.observe_neighbour_snr)
+    for (int move = 1; move < kMoveActionCount; ++move)
+      users.features.push_back({fmt::format("snr_at_{}", kMoveActionNames[move]),
+                                config_.neighbour_snr_offset() + move - 1, kMoveActionCount - 1});
+  if (config_.observe_user_best_point) {
+    const int first = users.feature_count();
+    for (const char* name : {"best_dx", "best_dy", "best_dz", "best_snr"})
+      users.features.push_back({name, config_.user_best_point_offset() + users.feature_count() - first,
+                                kUserBestPointFeatures});
+  }
+  spec_.entities = std::move(users);
 
   // The fixed layout: drawn once from the run seed.
   if (config_.layout == LayoutMode::fixed) {
@@ -100,6 +146,14 @@ UavbsEnv::UavbsEnv(UavbsConfig config, std::uint64_t run_seed) : config_(std::mo
   path_loss_.reserve(M * Nmax);
   received_mw_.reserve(M * Nmax);
   snr_db_.reserve(M * Nmax);
+  if (config_.observe_neighbour_snr || config_.observe_user_best_point) {
+    neighbour_path_loss_.resize(Nmax);
+    neighbour_snr_db_.resize(Nmax);
+  }
+  if (config_.observe_user_best_point) {
+    best_point_m_.resize(M * Nmax);
+    best_point_snr_db_.resize(M * Nmax);
+  }
   candidate_.assign(M * Nmax, 0);
   candidate_count_.assign(M, 0);
   buffers_.resize(spec_);
@@ -139,8 +193,15 @@ void UavbsEnv::place_layout(std::uint64_t seed) {
     std::copy(fixed_layout_.uav_starts_m.begin(), fixed_layout_.uav_starts_m.end(), positions_.begin());
     return;
   }
+  UserLayoutParams users = config_.users;
+  if (!config_.count_range.empty()) {
+    // Its own stream, so that the layout's draws are those of a fixed count of the same size.
+    Rng count_rng(derive_seed(seed, 0x636f756e74ULL));
+    const int lo = config_.count_range[0], hi = config_.count_range[1];
+    users.count = lo + static_cast<int>(count_rng.uniform_int(static_cast<std::uint64_t>(hi - lo + 1)));
+  }
   Rng rng(seed);
-  Layout layout = sample_layout(config_.building, config_.users, regions_, config_.region.start_offset_m, rng);
+  Layout layout = sample_layout(config_.building, users, regions_, config_.region.start_offset_m, rng);
   if (!config_.file_users_m.empty()) layout.users_m = config_.file_users_m;
   if (!config_.start_positions_m.empty()) layout.uav_starts_m = config_.start_positions_m;
   users_.assign(layout.users_m.begin(), layout.users_m.end());
@@ -164,8 +225,9 @@ double UavbsEnv::potential(int uav) const {
   const double* snr = snr_db_.data() + static_cast<std::size_t>(uav) * user_count_;
   double best = -std::numeric_limits<double>::infinity();
   bool any = false;
+  const bool every_unserved = config_.potential_users == PotentialUsers::unserved;
   for (int n = 0; n < user_count_; ++n)
-    if (!served_[n] && snr[n] >= sensing_db_) {
+    if (!served_[n] && (every_unserved || snr[n] >= sensing_db_)) {
       any = true;
       best = std::max(best, snr[n]);
     }
@@ -298,6 +360,86 @@ void UavbsEnv::write_observations() {
       const std::uint8_t* failed = failed_requests_of(m);
       for (int n = 0; n < N; ++n) own_failed[n] = static_cast<float>(failed[n]);
     }
+    write_entity_features(m, obs);
+  }
+}
+
+void UavbsEnv::find_best_points() {
+  // Every grid point of each UAV's region (eq. 15 there): for each user, the point with the
+  // highest SNR (ties: the first in index order).
+  const int N = user_count_, Nmax = config_.max_users;
+  ChannelRow row;
+  row.path_loss_db = std::span<double>(neighbour_path_loss_).first(N);
+  row.snr_db = std::span<double>(neighbour_snr_db_).first(N);
+  for (int m = 0; m < uav_count_; ++m) {
+    double* best = best_point_snr_db_.data() + static_cast<std::size_t>(m) * Nmax;
+    Vec3* where = best_point_m_.data() + static_cast<std::size_t>(m) * Nmax;
+    std::fill(best, best + N, -std::numeric_limits<double>::infinity());
+    const OperationalRegion& region = regions_[m];
+    const auto counts = region.grid_counts();
+    for (int i = 0; i < counts[0]; ++i)
+      for (int j = 0; j < counts[1]; ++j)
+        for (int k = 0; k < counts[2]; ++k) {
+          const Vec3 point = region.grid_point({i, j, k});
+          compute_channel_row(*model_, config_.channel, point, columns_, row);
+          for (int n = 0; n < N; ++n)
+            if (neighbour_snr_db_[n] > best[n]) {
+              best[n] = neighbour_snr_db_[n];
+              where[n] = point;
+            }
+        }
+  }
+}
+
+void UavbsEnv::write_entity_features(int m, float* obs) {
+  const int N = user_count_;
+  const std::uint8_t* served = served_.data();
+  if (config_.observe_user_position) {
+    float* slot = obs + config_.user_position_offset();
+    const Vec3& uav = positions_[m];
+    const Vec3& size = config_.building.size_m;
+    for (int n = 0; n < N; ++n, slot += kUserPositionFeatures) {
+      slot[0] = 1.0f;
+      slot[1] = static_cast<float>(served[n]);
+      for (int axis = 0; axis < 3; ++axis) slot[2 + axis] = static_cast<float>((users_[n][axis] - uav[axis]) / size[axis]);
+    }
+  }
+  if (config_.observe_user_floor) {
+    float* floor = obs + config_.user_floor_offset();
+    const double top = std::max(1, config_.building.floors - 1);
+    const std::span<const double> floor_index = columns_.floor_index();
+    for (int n = 0; n < N; ++n) floor[n] = static_cast<float>(floor_index[n] / top);
+  }
+  if (config_.observe_neighbour_snr) {
+    // The SNR the UAV would see from each neighbouring grid point (eq. 15 there), whether or not
+    // the move is allowed: which way a user's link gets better.
+    constexpr int kNeighbours = kMoveActionCount - 1;
+    float* neighbour = obs + config_.neighbour_snr_offset();
+    ChannelRow row;
+    row.path_loss_db = std::span<double>(neighbour_path_loss_).first(N);
+    row.snr_db = std::span<double>(neighbour_snr_db_).first(N);
+    for (int move = 1; move < kMoveActionCount; ++move) {
+      Vec3 point = positions_[m];
+      for (int axis = 0; axis < 3; ++axis) point[axis] += kMoveDelta[move][axis] * config_.region.grid_step_m;
+      compute_channel_row(*model_, config_.channel, point, columns_, row);
+      for (int n = 0; n < N; ++n)
+        neighbour[kNeighbours * n + move - 1] = served[n] ? 0.0f : static_cast<float>(feature(neighbour_snr_db_[n]));
+    }
+  }
+  if (config_.observe_user_best_point) {
+    float* slot = obs + config_.user_best_point_offset();
+    const Vec3& uav = positions_[m];
+    const Vec3& size = config_.building.size_m;
+    const std::size_t row_start = static_cast<std::size_t>(m) * config_.max_users;
+    for (int n = 0; n < N; ++n, slot += kUserBestPointFeatures) {
+      if (served[n]) {
+        std::fill(slot, slot + kUserBestPointFeatures, 0.0f);
+        continue;
+      }
+      const Vec3& point = best_point_m_[row_start + n];
+      for (int axis = 0; axis < 3; ++axis) slot[axis] = static_cast<float>((point[axis] - uav[axis]) / size[axis]);
+      slot[3] = static_cast<float>(feature(best_point_snr_db_[row_start + n]));
+    }
   }
 }
 
@@ -343,6 +485,7 @@ StepView UavbsEnv::reset(std::uint64_t seed) {
   associations_.clear();
   served_cumulative_.clear();
   for (int m = 0; m < uav_count_; ++m) recompute_row(m);
+  if (config_.observe_user_best_point) find_best_points();
   trajectory_.insert(trajectory_.end(), positions_.begin(), positions_.end());
   update_candidates_and_masks();
   write_observations();

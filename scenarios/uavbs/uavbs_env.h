@@ -166,6 +166,8 @@ class UavbsEnv final : public MultiAgentEnv {
                                 const std::uint8_t* served);
   void update_candidates_and_masks();
   void write_observations();
+  // observation.user_position, user_floor and neighbour_snr of UAV m, into its observation `obs`.
+  void write_entity_features(int m, float* obs);
   double potential(int uav) const;  // max D over the unserved users this UAV observes
   double feature(double snr_db) const;
   StepView view() const;
@@ -201,6 +203,12 @@ class UavbsEnv final : public MultiAgentEnv {
   std::vector<std::uint8_t> served_;
   std::vector<int> served_by_, served_per_uav_;
   std::vector<double> path_loss_, received_mw_, snr_db_;
+  std::vector<double> neighbour_path_loss_, neighbour_snr_db_;  // observation.neighbour_snr's row scratch (N_max)
+  // observation.user_best_point: per UAV and user slot [M x N_max], the grid point of the UAV's
+  // region with the user's highest SNR, and that SNR; found at reset (the users do not move).
+  std::vector<Vec3> best_point_m_;
+  std::vector<double> best_point_snr_db_;
+  void find_best_points();
   std::vector<std::uint8_t> candidate_;
   std::vector<int> candidate_count_;
 

@@ -111,6 +111,10 @@ const config::BoundSchema<UavbsConfig>& uavbs_parameters() {
         .range(1, 100000);
     s.bind("users.max_count", &C::max_users, "N_max: user slots of the observation and the action space")
         .range(1, 100000);
+    s.bind("users.count_range", &C::count_range,
+           "[lo, hi]: each per-episode layout draws N uniformly from lo..hi in place of users.count (users.layout = "
+           "\"per_episode\", at most users.max_count); []: users.count in every episode")
+        .at_least(1);
     s.bind("users.margin_m", [](C& c) -> auto& { return c.users.margin_m; }, "distance of users from the outer walls (m)")
         .above(0);
     s.bind("users.height_m", [](C& c) -> auto& { return c.users.height_m; }, "user height above its floor (m)").above(0);
@@ -216,12 +220,29 @@ const config::BoundSchema<UavbsConfig>& uavbs_parameters() {
                   "slot would serve without this UAV's request (0 for a UAV that does not request)");
     s.bind("reward.time_penalty", &C::time_penalty, "w6: subtracted from every agent's reward each slot");
     s.bind("reward.gamma", &C::gamma, "discount of the potential shaping").range(0, 1);
+    s.bind_choice("reward.potential_users", &C::potential_users,
+                  {{"observed", PotentialUsers::observed}, {"unserved", PotentialUsers::unserved}},
+                  "Phi_m is the largest D over the unserved users the UAV \"observed\" (eq. 31; 0 when none), or over "
+                  "every \"unserved\" user (beyond the paper: no jump to 0 when the last one drops below the sensing "
+                  "threshold)");
     s.bind("observation.snr_scale_db", &C::snr_scale_db, "SNR normalisation: D = clip(SNR_dB / scale, -1, 1)").above(0);
     s.bind("observation.leakage", &C::observe_leakage,
            "append per user slot D of the user's largest SNR at any other flying UAV (0 when served)");
     s.bind("observation.request_history", &C::observe_request_history,
            "append per user slot two bits: another UAV requested it in the previous slot; this agent requested it "
            "without serving since it last served or moved");
+    s.bind("observation.user_position", &C::observe_user_position,
+           "append per user slot: present (1 for a user of this layout), served, and the user's offset from the UAV "
+           "(dx, dy, dz over the building's size); beyond the paper: the UAV knows where users are");
+    s.bind("observation.user_floor", &C::observe_user_floor,
+           "append per user slot the user's floor k / (floors - 1) (0 for a one-floor building); beyond the paper");
+    s.bind("observation.neighbour_snr", &C::observe_neighbour_snr,
+           "append per user slot D of the user's SNR at each of the 6 neighbouring grid points (+x, -x, +y, -y, "
+           "+z, -z; 0 when served); beyond the paper: which move brings the user closer to a link");
+    s.bind("observation.user_best_point", &C::observe_user_best_point,
+           "append per user slot the offset from the UAV (over the building's size) to the grid point of its region "
+           "where the user's SNR is highest, and D of that SNR (0 when served); beyond the paper: the full-information "
+           "target CBBA's movement rule steers to");
     return s;
   }();
   return bound;
@@ -250,7 +271,18 @@ UavbsConfig UavbsConfig::from_params(const config::Params& params) {
     const int rows = static_cast<int>(c.file_users_m.size());
     c.users.count = rows;
   }
-  if (c.users.count > c.max_users)
+  if (!c.count_range.empty()) {
+    if (c.count_range.size() != 2 || c.count_range[0] > c.count_range[1])
+      params.fail("users.count_range", fmt::format("needs two counts [lo, hi] with lo <= hi, got {} entries",
+                                                   c.count_range.size()));
+    if (c.layout != LayoutMode::per_episode)
+      params.fail("users.count_range", "varies N from episode to episode, so it needs users.layout = \"per_episode\"");
+    if (!c.layout_file.empty())
+      params.fail("users.count_range", "a layout file gives its own users; set one or the other");
+    if (c.count_range[1] > c.max_users)
+      params.fail("users.count_range", fmt::format("{} users exceed users.max_count = {}", c.count_range[1], c.max_users));
+  }
+  if (c.count_range.empty() && c.users.count > c.max_users)  // a range replaces users.count
     params.fail(c.layout_file.empty() ? "users.count" : "users.layout_file",
                 fmt::format("{} users exceed users.max_count = {}", c.users.count, c.max_users));
 

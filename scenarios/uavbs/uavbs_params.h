@@ -21,6 +21,10 @@ enum class LayoutMode { fixed, per_episode };
 enum class ActionSpace { dual, flat };
 enum class AssociationRule { joint, per_link };
 enum class RewardShaping { paper, potential };
+// The users Phi_m (the individual term, eq. 31) takes its largest D over: the unserved users the
+// agent observes (the paper's), or every unserved user (the SNR of a user below the sensing
+// threshold included, which makes the potential continuous in the UAV's position).
+enum class PotentialUsers { observed, unserved };
 // The common term of eq. 33: the team's count (eq. 32) or a difference reward (Wolpert & Tumer):
 // the count minus the count without this UAV's request, which credits the UAV that broke a joint
 // request; within a slot a UAV's best action is unchanged (the subtracted term does not depend
@@ -37,6 +41,11 @@ inline constexpr int kMoveActionCount = 7;  // hover + 6 moves; association slot
 inline constexpr std::array<const char*, kMoveActionCount> kMoveActionNames = {"hover", "+x", "-x", "+y",
                                                                                "-y", "+z", "-z"};
 
+// observation.user_position's features per user slot: present, served, dx, dy, dz.
+inline constexpr int kUserPositionFeatures = 5;
+// observation.user_best_point's features per user slot: dx, dy, dz to the point, D of its SNR there.
+inline constexpr int kUserBestPointFeatures = 4;
+
 // Every parameter of the scenario, resolved and validated (the [scenario] table). Each member's
 // initial value (and those of the physics structs it holds) is its parameter's default:
 // uavbs_parameters() binds every key to its member.
@@ -44,6 +53,9 @@ struct UavbsConfig {
   Building building;
   UserLayoutParams users;          // users.count, users.margin_m, users.height_m
   int max_users = 40;              // users.max_count (N_max, pads the observation and actions)
+  // users.count_range = [lo, hi]: each per-episode layout draws its N uniformly from lo..hi
+  // (empty: users.count in every episode).
+  std::vector<int> count_range;
   LayoutMode layout = LayoutMode::fixed;  // users.layout
   std::string layout_file;         // users.layout_file (resolved path, "" when none)
   std::vector<Vec3> file_users_m;  // the users read from layout_file (empty when none)
@@ -80,9 +92,15 @@ struct UavbsConfig {
   CommonReward common_reward = CommonReward::team;  // reward.common
   double time_penalty = 0.0;       // reward.time_penalty (w6)
   double gamma = 0.99;             // reward.gamma (potential shaping)
+  PotentialUsers potential_users = PotentialUsers::observed;  // reward.potential_users
   double snr_scale_db = 60.0;      // observation.snr_scale_db (D = clip(SNR_dB / scale, -1, 1))
   bool observe_leakage = false;    // observation.leakage
   bool observe_request_history = false;  // observation.request_history
+  // Entity features beyond the paper's observation (MODEL.md section 4.3), off by default.
+  bool observe_user_position = false;  // observation.user_position: present, served, dx, dy, dz
+  bool observe_user_floor = false;     // observation.user_floor
+  bool observe_neighbour_snr = false;  // observation.neighbour_snr: D at the 6 neighbouring grid points
+  bool observe_user_best_point = false;  // observation.user_best_point: where in its region the UAV hears a user best
 
   double battery_j() const { return battery_energy_j(battery_mah, battery_v); }
   int action_count() const { return kMoveActionCount + max_users; }
@@ -91,7 +109,15 @@ struct UavbsConfig {
   // Offsets of the optional observation blocks (equal to obs_dim() when a block is off).
   int leakage_offset() const { return 6 + 3 * max_users; }
   int request_history_offset() const { return leakage_offset() + (observe_leakage ? max_users : 0); }
-  int obs_dim() const { return request_history_offset() + (observe_request_history ? 2 * max_users : 0); }
+  int user_position_offset() const { return request_history_offset() + (observe_request_history ? 2 * max_users : 0); }
+  int user_floor_offset() const { return user_position_offset() + (observe_user_position ? kUserPositionFeatures * max_users : 0); }
+  int neighbour_snr_offset() const { return user_floor_offset() + (observe_user_floor ? max_users : 0); }
+  int user_best_point_offset() const {
+    return neighbour_snr_offset() + (observe_neighbour_snr ? (kMoveActionCount - 1) * max_users : 0);
+  }
+  int obs_dim() const { return user_best_point_offset() + (observe_user_best_point ? kUserBestPointFeatures * max_users : 0); }
+  // The most users an episode can have (users.count, or the top of users.count_range).
+  int most_users() const { return count_range.empty() ? users.count : count_range[1]; }
 
   // Reads and validates the [scenario] table; cross-key errors name the key and where it was set.
   static UavbsConfig from_params(const config::Params& params);

@@ -183,7 +183,7 @@ TEST(ActorCritic, MaddpgTargetsStartEqualAndFollowBySoftUpdates) {
   auto b = build("configs/tests/spread_maddpg.toml", {"algo.replay.warmup=50", "algo.batch_size=32", "algo.tau=0.1",
                                                        "algo.train_every=1000000"});
   auto& maddpg = dynamic_cast<algorithms::MaddpgLearner&>(*b.learner);
-  auto params = [](nn::BatchedMlp& net) {
+  auto params = [](auto& net) {
     std::vector<torch::Tensor> copies;
     for (const auto& p : net->parameters()) copies.push_back(p.detach().clone());
     return copies;

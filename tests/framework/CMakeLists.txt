@@ -1,7 +1,8 @@
 marl_add_test(marl_framework_tests SOURCES
   test_config.cc test_archive.cc test_registry.cc test_trainer.cc test_check_env.cc test_cli.cc
   test_tensorboard.cc test_statistics.cc test_sweep.cc test_presets.cc test_parser_regressions.cc
-  test_conformance.cc test_population.cc test_batched_env.cc test_policy_export.cc test_plugin_runs.cc)
+  test_conformance.cc test_population.cc test_batched_env.cc test_policy_export.cc test_plugin_runs.cc
+  test_entity_learners.cc)
 target_compile_definitions(marl_framework_tests PRIVATE
   MARL_EXAMPLE_PLUGIN_PATH="$<TARGET_FILE:marl_example_corridor>"
   MARL_BINARY_PATH="$<TARGET_FILE:marl_cli>"

@@ -20,6 +20,10 @@ struct Flaws {
   bool leaks_state = false;
   bool ignores_seed = false;
   bool wrong_mask_size = false;
+  // Declares two entity slots (obs [x, present_0 = 1, present_1 = 0], actions 1 and 2 address them).
+  bool declares_entities = false;
+  bool offers_empty_slot = false;    // ... and leaves the empty slot's action legal
+  bool entity_outside_observation = false;  // ... with a feature stride that leaves the observation
 };
 
 class FlawedEnv final : public MultiAgentEnv {
@@ -27,12 +31,22 @@ class FlawedEnv final : public MultiAgentEnv {
   explicit FlawedEnv(Flaws flaws) : flaws_(flaws) {
     spec_.name = "flawed";
     spec_.num_agents = 2;
-    spec_.obs_dim = 1;
+    spec_.obs_dim = flaws_.declares_entities ? 3 : 1;
     spec_.num_actions = 3;
     spec_.horizon = 4;
-    observations_.assign(2, 0.0f);
+    if (flaws_.declares_entities) {
+      EntitySet slots;
+      slots.name = "slots";
+      slots.max_count = 2;
+      slots.features = {{"present", 1, flaws_.entity_outside_observation ? 5 : 1}};
+      slots.presence_feature = 0;
+      slots.first_action = 1;
+      spec_.entities = slots;
+    }
+    observations_.assign(2 * spec_.obs_dim, 0.0f);
     rewards_.assign(2, 0.0f);
     masks_ = {1, 1, 0, 1, 1, 0};
+    if (flaws_.offers_empty_slot) masks_ = {1, 1, 1, 1, 1, 1};
     if (flaws_.wrong_mask_size) masks_.pop_back();
   }
   const EnvSpec& spec() const override { return spec_; }
@@ -40,7 +54,11 @@ class FlawedEnv final : public MultiAgentEnv {
     rng_.seed(flaws_.ignores_seed ? 0 : seed);
     if (!flaws_.leaks_state) counter_ = 0;
     step_ = 0;
-    observations_[0] = observations_[1] = static_cast<float>(rng_.uniform() + counter_);
+    const auto value = static_cast<float>(rng_.uniform() + counter_);
+    for (int agent = 0; agent < 2; ++agent) {
+      observations_[agent * spec_.obs_dim] = value;
+      if (flaws_.declares_entities) observations_[agent * spec_.obs_dim + 1] = 1.0f;  // slot 0 present, slot 1 empty
+    }
     return view();
   }
   StepView step(std::span<const int> actions) override {
@@ -115,6 +133,26 @@ TEST(CheckEnv, StateLeakingAcrossResetIsCaught) {
 TEST(CheckEnv, IgnoredSeedIsCaught) {
   const auto checks = run_checks({.ignores_seed = true});
   EXPECT_EQ(failures(checks), std::vector<std::string>{"different seeds differ"});
+}
+
+TEST(CheckEnv, AConsistentEntityDeclarationPasses) {
+  const auto checks = run_checks({.declares_entities = true});
+  EXPECT_THAT(failures(checks), ::testing::IsEmpty());
+  EXPECT_EQ(checks.at("entity declaration").outcome, EnvCheck::Outcome::Pass);
+  EXPECT_THAT(checks.at("entity declaration").detail, HasSubstr("empty slots seen, none with a legal action"));
+  EXPECT_EQ(run_checks({}).at("entity declaration").outcome, EnvCheck::Outcome::Skip);
+}
+
+TEST(CheckEnv, AnEmptySlotsLegalActionIsCaught) {
+  const auto checks = run_checks({.declares_entities = true, .offers_empty_slot = true});
+  EXPECT_EQ(checks.at("entity declaration").outcome, EnvCheck::Outcome::Fail);
+  EXPECT_THAT(checks.at("entity declaration").detail, HasSubstr("may take action 2 (slots slot 1)"));
+}
+
+TEST(CheckEnv, AnEntityFeatureOutsideTheObservationIsCaught) {
+  const auto checks = run_checks({.declares_entities = true, .entity_outside_observation = true});
+  EXPECT_EQ(checks.at("entity declaration").outcome, EnvCheck::Outcome::Fail);
+  EXPECT_THAT(checks.at("entity declaration").detail, HasSubstr("outside [0, 3)"));
 }
 
 TEST(CheckEnv, WrongShapesAreCaught) {

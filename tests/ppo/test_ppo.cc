@@ -161,7 +161,7 @@ TEST(Ppo, OneUpdatesLossesAreThoseComputedByHand) {
   moments.add(all_returns.data(), all_returns.size());
   const torch::Tensor adv = torch::from_blob(all_advantages.data(), {M, T}).clone();
   const torch::Tensor standardised = (adv - adv.mean()) / (adv.std() + 1e-8);
-  const torch::Tensor logits = nn::agent_network_forward(*twin.actor(), o, false);
+  const torch::Tensor logits = twin.actor().forward(o);
   const torch::Tensor entropy = nn::masked_entropy(logits, m);
   const double actor = (-standardised.mean(1) - 0.05 * entropy.mean(1)).sum().item<double>() / M;
   const torch::Tensor targets = (torch::from_blob(all_returns.data(), {M, T}).clone() - moments.mean) / moments.stddev();

@@ -326,6 +326,26 @@ TEST(UavbsEnv, PotentialShapingUsesTheDifferenceOfMaxima) {
   EXPECT_NEAR(env.last_reward_terms()[0].individual, 0.9 * after - before, 1e-12);
 }
 
+TEST(UavbsEnv, PotentialOverEveryUnservedUserIncludesUsersBelowTheSensingThreshold) {
+  // A user the UAV does not observe (sensing threshold 50 dB): the paper's potential is 0 before
+  // and after the move; over every unserved user it follows the user's SNR.
+  const std::vector<std::string> sets{"channel.sinr_threshold_db=60", "channel.sensing_snr_db=50",
+                                      "reward.shaping=potential", "reward.gamma=0.9"};
+  Scene observed("20,20,1\n", "[[45,20,2.5]]", 1, sets);
+  ASSERT_LT(observed.env->snr_db(0, 0), 50.0);
+  observed.env->step(std::vector<int>{1});
+  EXPECT_EQ(observed.env->last_reward_terms()[0].individual, 0.0);
+  std::vector<std::string> unserved_sets = sets;
+  unserved_sets.push_back("reward.potential_users=unserved");
+  Scene unserved("20,20,1\n", "[[45,20,2.5]]", 1, unserved_sets);
+  UavbsEnv& env = *unserved.env;
+  const double before = std::clamp(env.snr_db(0, 0) / 60.0, -1.0, 1.0);
+  env.step(std::vector<int>{1});  // +x: farther away
+  const double after = std::clamp(env.snr_db(0, 0) / 60.0, -1.0, 1.0);
+  EXPECT_LT(after, before);
+  EXPECT_NEAR(env.last_reward_terms()[0].individual, 0.9 * after - before, 1e-12);
+}
+
 TEST(UavbsEnv, TerminatesWhenAllServedAndTruncatesAtTheHorizon) {
   Scene scene("39,20,1\n39,25,1\n", "[[45,20,2.5],[35,45,2.5]]", 2, {"association.rule=per_link"});
   UavbsEnv& env = *scene.env;

@@ -133,14 +133,15 @@ TEST(UavbsEval, TraceRecordsMatchTheEnvironmentAndDecodeTheActions) {
 }
 
 // A short run of the random learner on the 8-user layout, evaluated before training too.
-fs::path train_small_run(const fs::path& folder, const std::vector<std::string>& extra = {}) {
+fs::path train_small_run(const fs::path& folder, const std::vector<std::string>& extra = {},
+                         const std::string& preset = "configs/uavbs/random.toml") {
   std::vector<std::string> sets = {"scenario.users.count=8",     "trainer.episodes=2",   "trainer.eval_every=1",
                                    "trainer.eval_episodes=2",    "trainer.eval_at_start=true",
                                    "trainer.progress=\"none\"", "trainer.tensorboard=false", "trainer.threads=1"};
   sets.insert(sets.end(), extra.begin(), extra.end());
   TrainOptions options;
   options.run_dir = folder;
-  Trainer(load_experiment("configs/uavbs/random.toml", sets), options).run();
+  Trainer(load_experiment(preset, sets), options).run();
   return folder;
 }
 
@@ -238,6 +239,40 @@ TEST(UavbsEval, CompareAndTheMarlEvalExportAggregateOverTrainingSeeds) {
   const json& last = algorithm["run_1"]["absolute_metrics"];
   EXPECT_EQ(last["served_cumulative_slot_60"], last["served"]);
   EXPECT_EQ(eval.rows().back().at("served"), TableFile::format_number(last["served"][1].get<double>()));
+}
+
+TEST(UavbsEval, EvalOnMoreUsersTakesTheEntityNetworkAndRefusesTheMlp) {
+  TempDir dir;
+  // Two training episodes (no update yet: the replay warms up over 500 transitions).
+  const std::vector<std::string> small{"scenario.users.count_range=[6, 8]", "scenario.users.max_count=8"};
+  const fs::path entity = train_small_run(dir.path() / "entity", small, "configs/uavbs/general_cpu.toml");
+  const std::string marl = std::string(MARL_BINARY_PATH);
+  const std::string more = " --set scenario.users.max_count=12 --set scenario.users.count_range=[11,12] --episodes 2";
+  int exit_code = -1;
+  std::string output = run_command(marl + " eval " + entity.string() + more + " --out more_users.json", exit_code);
+  ASSERT_EQ(exit_code, 0) << output;
+  EXPECT_THAT(output, ::testing::HasSubstr("with scenario.users.max_count=12"));
+  const json result = json::parse(read_text_file(entity / "more_users.json"));
+  EXPECT_EQ(result["scenario_overrides"].size(), 2u);
+  EXPECT_EQ(result["eval_episodes"], 2);
+  EXPECT_TRUE(result["metrics"].contains("connection_ratio")) << result.dump();
+  EXPECT_FALSE(fs::exists(entity / "evaluation.json"));  // --out, not the default file
+
+  // The MLP of the proposed preset reads 6 + 3 N_max entries: refused, naming why.
+  const fs::path mlp = train_small_run(dir.path() / "mlp", {"scenario.users.layout=\"per_episode\"",
+                                                           "scenario.users.max_count=8"},
+                                       "configs/uavbs/proposed_cpu.toml");
+  output = run_command(marl + " eval " + mlp.string() + " --set scenario.users.max_count=12 --episodes 1", exit_code);
+  EXPECT_NE(exit_code, 0) << output;
+  EXPECT_THAT(output, ::testing::HasSubstr("network.kind = \"mlp\" reads the whole observation"));
+  // Another user count within the trained N_max needs no new network, even for the MLP.
+  output = run_command(marl + " eval " + mlp.string() + " --set scenario.users.count=5 --episodes 1 --out five.json",
+                       exit_code);
+  EXPECT_EQ(exit_code, 0) << output;
+  // Only scenario keys may change.
+  output = run_command(marl + " eval " + mlp.string() + " --set algo.learning_rate=0.1", exit_code);
+  EXPECT_NE(exit_code, 0);
+  EXPECT_THAT(output, ::testing::HasSubstr("only scenario.* keys may change"));
 }
 
 bool debian_matplotlib() {

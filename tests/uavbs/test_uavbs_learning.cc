@@ -1,13 +1,17 @@
-// The main job's preset learns (and on the native backend, in a population): proposed_cpu (configs/uavbs/proposed_cpu.toml) trained on a fixed
-// seed at N = 20 and -4.4 dB serves every user in its final greedy evaluation, within the
-// paper's 9 slots (Fig. 10, N = 20).
+// The main job's preset learns (and on the native backend, in a population): proposed_cpu
+// (configs/uavbs/proposed_cpu.toml) trained on a fixed seed at N = 20 and -4.4 dB serves every
+// user in its final greedy evaluation, within the paper's 9 slots (Fig. 10, N = 20); and the
+// entity preset (general_cpu.toml) serves layouts it never saw.
 
 #include <gtest/gtest.h>
 
 #include <nlohmann/json.hpp>
 
 #include "framework/core/io.h"
+#include "framework/core/registry.h"
+#include "framework/train/episode.h"
 #include "framework/train/population.h"
+#include "framework/train/run_folder.h"
 #include "framework/train/trainer.h"
 #include "tests/framework/test_helpers.h"
 
@@ -52,6 +56,49 @@ TEST(UavbsLearning, ProposedCpuOnTheNativeBackendServesEveryUserAtN20OnEachOfFou
     slots += final_evaluation["steps_to_full"].get<double>();
   }
   EXPECT_LE(slots / static_cast<double>(runs.size()), 9.0);
+}
+
+// Greedy episodes of `experiment`'s learner (loaded from `run_dir` when given) on the layouts of
+// seeds first_seed .. first_seed + episodes - 1: the fraction fully served, and the mean slots to
+// full association with an unfinished episode counted as the horizon.
+std::pair<double, double> held_out_results(const Experiment& experiment, const std::filesystem::path& run_dir,
+                                           std::uint64_t first_seed, int episodes) {
+  auto env = experiment.scenario->make(experiment.scenario_params, experiment.seed);
+  auto learner = make_learner(*experiment.algorithm, env->spec(), experiment.algo_params,
+                              run_learner_context(experiment, 1));
+  if (!run_dir.empty()) load_latest_checkpoint(run_dir, *learner);
+  double full = 0.0, slots = 0.0;
+  for (const EpisodeResult& result : evaluate(*env, *learner, first_seed, episodes)) {
+    const bool served = result.metrics.scalars.at("full_association") == 1.0;
+    full += served;
+    slots += served ? result.metrics.scalars.at("steps_to_full") : env->spec().horizon;
+  }
+  return {full / episodes, slots / episodes};
+}
+
+// One policy for every layout (configs/uavbs/general_cpu.toml: the entity network, a new layout
+// every episode) trained with its 300 episodes at N = 20 serves 20 held-out layouts (evaluation seeds that no
+// training episode uses) at least 90% fully and in at most half of random actions' slots, an
+// unfinished episode counting as the horizon (random: about 32 of 60 slots at N = 20).
+TEST(UavbsLearning, TheEntityPresetServesHeldOutLayoutsInHalfRandomsSlotsAtN20) {
+  testing::TempDir dir;
+  TrainOptions options;
+  options.run_dir = dir.path() / "run";
+  Trainer(load_experiment("configs/uavbs/general_cpu.toml",
+                          {"run.seed=3", "scenario.users.count_range=[20, 20]", "trainer.eval_every=0",
+                           "trainer.progress=\"none\""}),
+          options)
+      .run();
+  const std::uint64_t held_out = 9000000;
+  const auto [full, slots] = held_out_results(load_run_experiment(options.run_dir), options.run_dir, held_out, 20);
+  const auto [random_full, random_slots] =
+      held_out_results(load_experiment("configs/uavbs/random.toml", {"scenario.users.layout=\"per_episode\""}), {},
+                       held_out, 20);
+  std::printf("general_cpu, N = 20, 300 episodes, seed 3, 20 held-out layouts: %.0f%% fully served in %.2f slots; "
+              "random %.0f%% in %.2f slots\n",
+              100 * full, slots, 100 * random_full, random_slots);
+  EXPECT_GE(full, 0.9);
+  EXPECT_LE(slots, 0.5 * random_slots);
 }
 
 }  // namespace

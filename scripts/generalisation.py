@@ -1,0 +1,183 @@
+#!/usr/bin/env python3
+"""Evaluates trained uavbs runs on held-out layouts at several user counts, and tabulates them.
+
+Every run folder under the given sweep folders (trained policies and the baselines alike) is
+evaluated greedily with `marl eval RUN --set ...` on the same held-out layouts: for each N of
+--users, the layouts of evaluation seeds --seed .. --seed + --episodes - 1 with exactly N users
+(users.count_range = [N, N]; users.max_count raised to N where N exceeds what the run was
+trained with, which only networks that take other sizes accept). The run's own SINR threshold
+and every other scenario setting stay as it was trained. Results go to each run folder
+(generalisation/N<N>_seed<S>.json, marl eval's per-episode records) and, aggregated per method,
+threshold and N, to a CSV:
+
+  method, threshold_db, users, runs, episodes,
+  full_rate, full_rate_low, full_rate_high        fraction of episodes that served every user,
+  slots, slots_low, slots_high                    mean slots to full association, over the
+                                                  episodes that got there,
+  slots_horizon, slots_horizon_low, slots_horizon_high
+                                                  the same with an episode that never completes
+                                                  counted as the horizon,
+  connection, error                               mean connection ratio; why a method could not
+                                                  be evaluated (blank when it was)
+
+Intervals are 95% percentile-bootstrap intervals of the mean, resampling training runs and then
+each run's episodes (two levels, so that the spread across training seeds counts), from a
+generator seeded with --bootstrap-seed.
+
+  scripts/generalisation.py runs/sweeps/general_cpu runs/sweeps/general_baselines_cpu \\
+      --users 20 28 40 50 --episodes 200 --seed 7000000 --out docs/results/general_cpu.csv
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures
+import csv
+import json
+import math
+import random
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+FIELDS = ["method", "threshold_db", "users", "runs", "episodes",
+          "full_rate", "full_rate_low", "full_rate_high",
+          "slots", "slots_low", "slots_high",
+          "slots_horizon", "slots_horizon_low", "slots_horizon_high",
+          "connection", "error"]
+
+
+def run_folders(sweeps: list[Path]) -> list[tuple[Path, Path]]:
+    """(sweep folder, run folder) of every run under the sweep folders."""
+    runs = []
+    for sweep in sweeps:
+        if not sweep.is_dir():
+            sys.exit(f"generalisation.py: {sweep} is not a folder")
+        # A sweep folder keeps its runs under runs/; a folder of run folders holds them itself.
+        found = sorted(p.parent for pattern in ("*/config.toml", "runs/*/config.toml") for p in sweep.glob(pattern))
+        if not found:
+            sys.exit(f"generalisation.py: {sweep} holds no run folders (no */config.toml)")
+        runs.extend((sweep, run) for run in found)
+    return runs
+
+
+def run_settings(run: Path) -> dict:
+    config = tomllib.loads((run / "config.toml").read_text())
+    scenario = config.get("scenario", {})
+    if scenario.get("name", "uavbs") != "uavbs":
+        sys.exit(f"generalisation.py: {run} is a {scenario.get('name')} run; this script evaluates uavbs runs")
+    users = scenario.get("users", {})
+    return {"method": config["run"]["name"],
+            "threshold_db": float(scenario["channel"]["sinr_threshold_db"]),
+            "max_count": int(users["max_count"]),
+            "horizon": int(scenario["episode"]["max_steps"])}
+
+
+def evaluate_all(marl: str, run: Path, settings: dict, users: list[int], episodes: int, seed: int) -> dict[int, dict]:
+    """One run at every N, one after the other (marl eval holds the run folder's lock)."""
+    return {n: evaluate(marl, run, settings, n, episodes, seed) for n in users}
+
+
+def evaluate(marl: str, run: Path, settings: dict, users: int, episodes: int, seed: int) -> dict:
+    out = Path("generalisation") / f"N{users}_seed{seed}.json"
+    sets = ['scenario.users.layout="per_episode"', f"scenario.users.count_range=[{users},{users}]",
+            f"scenario.users.max_count={max(settings['max_count'], users)}"]
+    command = [marl, "eval", str(run), "--episodes", str(episodes), "--seed", str(seed), "--out", str(out)]
+    for item in sets:
+        command += ["--set", item]
+    (run / "generalisation").mkdir(exist_ok=True)
+    done = subprocess.run(command, capture_output=True, text=True)
+    if done.returncode != 0:
+        lines = [line for line in (done.stdout + done.stderr).splitlines() if line.strip()]
+        return {"error": lines[-1] if lines else f"marl eval exited with {done.returncode}"}
+    return json.loads((run / out).read_text())
+
+
+def bootstrap(groups: list[list[float]], rng: random.Random, resamples: int) -> tuple[float, float, float]:
+    """Mean of every value, and a two-level percentile bootstrap interval (groups, then values)."""
+    values = [v for group in groups for v in group]
+    if not values:
+        return math.nan, math.nan, math.nan
+    mean = sum(values) / len(values)
+    groups = [g for g in groups if g]
+    means = []
+    for _ in range(resamples):
+        total, count = 0.0, 0
+        for _ in groups:
+            group = groups[rng.randrange(len(groups))]
+            for _ in group:
+                total += group[rng.randrange(len(group))]
+                count += 1
+        means.append(total / count)
+    means.sort()
+    return mean, means[int(0.025 * (resamples - 1))], means[int(math.ceil(0.975 * (resamples - 1)))]
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("sweeps", nargs="+", type=Path, help="sweep folders whose run folders to evaluate")
+    parser.add_argument("--users", nargs="+", type=int, default=[20, 28, 40], help="user counts N to evaluate at")
+    parser.add_argument("--episodes", type=int, default=200, help="held-out layouts per N")
+    parser.add_argument("--seed", type=int, default=7000000, help="first evaluation seed (its layouts are held out)")
+    parser.add_argument("--marl", default="build/marl", help="the marl binary")
+    parser.add_argument("--jobs", type=int, default=2, help="evaluations at once")
+    parser.add_argument("--bootstrap-seed", type=int, default=1)
+    parser.add_argument("--resamples", type=int, default=2000)
+    parser.add_argument("--out", type=Path, required=True, help="the CSV to write")
+    parser.add_argument("--method-from", choices=["run", "sweep"], default="run",
+                        help="a row's method: the run's [run] name, or the name of the sweep folder it is in")
+    args = parser.parse_args()
+    if args.episodes < 1 or any(n < 1 for n in args.users):
+        sys.exit("generalisation.py: --episodes and every --users value must be positive")
+
+    found = run_folders(args.sweeps)
+    runs = [run for _, run in found]
+    settings = {run: run_settings(run) for run in runs}
+    if args.method_from == "sweep":
+        for sweep, run in found:
+            settings[run]["method"] = sweep.name
+    results: dict[tuple[Path, int], dict] = {}
+    with concurrent.futures.ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+        futures = {pool.submit(evaluate_all, args.marl, run, settings[run], args.users, args.episodes, args.seed): run
+                   for run in runs}
+        for done, future in enumerate(concurrent.futures.as_completed(futures), 1):
+            run = futures[future]
+            for n, result in future.result().items():
+                results[(run, n)] = result
+                print(f"[{done}/{len(runs)}] {run.name} N={n}: {result.get('error', 'ok')}", flush=True)
+
+    rng = random.Random(args.bootstrap_seed)
+    cells: dict[tuple[str, float, int], list[tuple[Path, dict]]] = {}
+    for (run, n), result in results.items():
+        s = settings[run]
+        cells.setdefault((s["method"], s["threshold_db"], n), []).append((run, result))
+    rows = []
+    for (method, threshold, n), entries in sorted(cells.items()):
+        errors = sorted({r["error"] for _, r in entries if "error" in r})
+        good = [(run, r) for run, r in entries if "error" not in r]
+        row = {"method": method, "threshold_db": threshold, "users": n, "runs": len(good),
+               "episodes": sum(len(r["episodes"]) for _, r in good), "error": "; ".join(errors)}
+        full = [[float(e["full_association"]) for e in r["episodes"]] for _, r in good]
+        slots = [[float(e["steps_to_full"]) for e in r["episodes"] if e["steps_to_full"] is not None] for _, r in good]
+        horizon = [[float(e["steps_to_full"]) if e["steps_to_full"] is not None else float(settings[run]["horizon"])
+                    for e in r["episodes"]] for run, r in good]
+        connection = [[float(e["connection_ratio"]) for e in r["episodes"]] for _, r in good]
+        for name, groups in (("full_rate", full), ("slots", slots), ("slots_horizon", horizon)):
+            mean, low, high = bootstrap(groups, rng, args.resamples)
+            row[name], row[f"{name}_low"], row[f"{name}_high"] = mean, low, high
+        row["connection"] = bootstrap(connection, rng, 1)[0]
+        rows.append(row)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    with args.out.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=FIELDS)
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: (f"{v:.4f}" if isinstance(v, float) and not math.isnan(v) else ("" if isinstance(v, float) else v))
+                             for k, v in row.items()})
+    print(f"wrote {len(rows)} rows to {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
