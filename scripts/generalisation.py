@@ -74,15 +74,20 @@ def run_settings(run: Path) -> dict:
             "horizon": int(scenario["episode"]["max_steps"])}
 
 
-def evaluate_all(marl: str, run: Path, settings: dict, users: list[int], episodes: int, seed: int) -> dict[int, dict]:
+def evaluate_all(marl: str, run: Path, settings: dict, users: list[int], episodes: int, seed: int,
+                 reuse: bool) -> dict[int, dict]:
     """One run at every N, one after the other (marl eval holds the run folder's lock)."""
-    return {n: evaluate(marl, run, settings, n, episodes, seed) for n in users}
+    return {n: evaluate(marl, run, settings, n, episodes, seed, reuse) for n in users}
 
 
-def evaluate(marl: str, run: Path, settings: dict, users: int, episodes: int, seed: int) -> dict:
+def evaluate(marl: str, run: Path, settings: dict, users: int, episodes: int, seed: int, reuse: bool = False) -> dict:
     out = Path("generalisation") / f"N{users}_seed{seed}.json"
     sets = ['scenario.users.layout="per_episode"', f"scenario.users.count_range=[{users},{users}]",
             f"scenario.users.max_count={max(settings['max_count'], users)}"]
+    if reuse and (run / out).exists():
+        earlier = json.loads((run / out).read_text())
+        if earlier.get("scenario_overrides") == sets and earlier.get("eval_episodes") == episodes:
+            return earlier
     command = [marl, "eval", str(run), "--episodes", str(episodes), "--seed", str(seed), "--out", str(out)]
     for item in sets:
         command += ["--set", item]
@@ -114,6 +119,42 @@ def bootstrap(groups: list[list[float]], rng: random.Random, resamples: int) -> 
     return mean, means[int(0.025 * (resamples - 1))], means[int(math.ceil(0.975 * (resamples - 1)))]
 
 
+def write_markdown(path: Path, rows: list[dict], args: argparse.Namespace) -> None:
+    """One table per threshold: a row per method, a column per N (fully served %, slots)."""
+    def interval(row, name, scale=1.0, digits=1):
+        if isinstance(row[name], float) and math.isnan(row[name]):
+            return "-"
+        return (f"{scale * row[name]:.{digits}f} [{scale * row[name + '_low']:.{digits}f}, "
+                f"{scale * row[name + '_high']:.{digits}f}]")
+    lines = [f"Held-out layouts: evaluation seeds {args.seed} to {args.seed + args.episodes - 1} at each N, "
+             f"greedy; 95% two-level bootstrap intervals (training runs, then episodes). Written by "
+             f"scripts/generalisation.py.", ""]
+    for threshold in sorted({r["threshold_db"] for r in rows}):
+        here = [r for r in rows if r["threshold_db"] == threshold]
+        users = sorted({r["users"] for r in here})
+        cbba = {r["users"]: r for r in here if r["method"] == "cbba"}
+        lines += [f"SINR threshold {threshold:g} dB: episodes fully served (%), and slots to full association "
+                  f"over those episodes (x CBBA's)", "",
+                  "| method | runs | " + " | ".join(f"N = {n}" for n in users) + " |",
+                  "|---|---|" + "---|" * len(users)]
+        for method in sorted({r["method"] for r in here}):
+            cells, runs = [], 0
+            for n in users:
+                row = next((r for r in here if r["method"] == method and r["users"] == n), None)
+                if row is None or row["runs"] == 0:
+                    cells.append("refused by marl eval (the CSV says why)" if row and row["error"] else "-")
+                    continue
+                runs = max(runs, row["runs"])
+                ratio = ""
+                if n in cbba and not math.isnan(row["slots"]) and cbba[n]["slots"] > 0:
+                    ratio = f" ({row['slots'] / cbba[n]['slots']:.2f}x)"
+                cells.append(f"{interval(row, 'full_rate', 100.0)}; {interval(row, 'slots', 1.0, 2)}{ratio}")
+            lines.append(f"| {method} | {runs} | " + " | ".join(cells) + " |")
+        lines.append("")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(lines))
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("sweeps", nargs="+", type=Path, help="sweep folders whose run folders to evaluate")
@@ -125,6 +166,11 @@ def main() -> int:
     parser.add_argument("--bootstrap-seed", type=int, default=1)
     parser.add_argument("--resamples", type=int, default=2000)
     parser.add_argument("--out", type=Path, required=True, help="the CSV to write")
+    parser.add_argument("--markdown", type=Path, help="also write the table as markdown, with each method's slots "
+                                                         "over CBBA's (method cbba) on the same layouts")
+    parser.add_argument("--reuse", action="store_true",
+                        help="take a run's earlier results file for the same N, seed and episodes instead of "
+                             "evaluating it again (after a checkpoint changed, leave this off)")
     parser.add_argument("--method-from", choices=["run", "sweep"], default="run",
                         help="a row's method: the run's [run] name, or the name of the sweep folder it is in")
     args = parser.parse_args()
@@ -139,7 +185,8 @@ def main() -> int:
             settings[run]["method"] = sweep.name
     results: dict[tuple[Path, int], dict] = {}
     with concurrent.futures.ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
-        futures = {pool.submit(evaluate_all, args.marl, run, settings[run], args.users, args.episodes, args.seed): run
+        futures = {pool.submit(evaluate_all, args.marl, run, settings[run], args.users, args.episodes, args.seed,
+                               args.reuse): run
                    for run in runs}
         for done, future in enumerate(concurrent.futures.as_completed(futures), 1):
             run = futures[future]
@@ -176,6 +223,9 @@ def main() -> int:
             writer.writerow({k: (f"{v:.4f}" if isinstance(v, float) and not math.isnan(v) else ("" if isinstance(v, float) else v))
                              for k, v in row.items()})
     print(f"wrote {len(rows)} rows to {args.out}")
+    if args.markdown:
+        write_markdown(args.markdown, rows, args)
+        print(f"wrote {args.markdown}")
     return 0
 
 

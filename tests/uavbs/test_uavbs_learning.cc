@@ -77,7 +77,7 @@ std::pair<double, double> held_out_results(const Experiment& experiment, const s
 }
 
 // One policy for every layout (configs/uavbs/general_cpu.toml: the entity network, a new layout
-// every episode) trained with its 300 episodes at N = 20 serves 20 held-out layouts (evaluation seeds that no
+// every episode) trained for 300 episodes at N = 20 (a third of its budget) serves 20 held-out layouts (evaluation seeds that no
 // training episode uses) at least 90% fully and in at most half of random actions' slots, an
 // unfinished episode counting as the horizon (random: about 32 of 60 slots at N = 20).
 TEST(UavbsLearning, TheEntityPresetServesHeldOutLayoutsInHalfRandomsSlotsAtN20) {
@@ -85,8 +85,8 @@ TEST(UavbsLearning, TheEntityPresetServesHeldOutLayoutsInHalfRandomsSlotsAtN20) 
   TrainOptions options;
   options.run_dir = dir.path() / "run";
   Trainer(load_experiment("configs/uavbs/general_cpu.toml",
-                          {"run.seed=3", "scenario.users.count_range=[20, 20]", "trainer.eval_every=0",
-                           "trainer.progress=\"none\""}),
+                          {"run.seed=3", "scenario.users.count_range=[20, 20]", "trainer.episodes=300",
+                           "algo.epsilon.decay=0.0035", "trainer.eval_every=0", "trainer.progress=\"none\""}),
           options)
       .run();
   const std::uint64_t held_out = 9000000;
