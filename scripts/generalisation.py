@@ -26,6 +26,9 @@ generator seeded with --bootstrap-seed.
 
   scripts/generalisation.py runs/sweeps/general_cpu runs/sweeps/general_baselines_cpu \\
       --users 20 28 40 50 --episodes 200 --seed 7000000 --out docs/results/general_cpu.csv
+
+--set scenario.KEY=VALUE (with --tag) changes the scenario of every evaluation further, as the
+walls of Scenario 2 (configs/uavbs/walls.toml) do for docs/results/general_walls_cpu.csv.
 """
 
 from __future__ import annotations
@@ -75,15 +78,17 @@ def run_settings(run: Path) -> dict:
 
 
 def evaluate_all(marl: str, run: Path, settings: dict, users: list[int], episodes: int, seed: int,
-                 reuse: bool) -> dict[int, dict]:
+                 reuse: bool, extra: tuple[list[str], str]) -> dict[int, dict]:
     """One run at every N, one after the other (marl eval holds the run folder's lock)."""
-    return {n: evaluate(marl, run, settings, n, episodes, seed, reuse) for n in users}
+    return {n: evaluate(marl, run, settings, n, episodes, seed, reuse, extra) for n in users}
 
 
-def evaluate(marl: str, run: Path, settings: dict, users: int, episodes: int, seed: int, reuse: bool = False) -> dict:
-    out = Path("generalisation") / f"N{users}_seed{seed}.json"
+def evaluate(marl: str, run: Path, settings: dict, users: int, episodes: int, seed: int, reuse: bool = False,
+             extra: tuple[list[str], str] = ([], "")) -> dict:
+    sets_extra, tag = extra
+    out = Path("generalisation") / f"N{users}_seed{seed}{tag}.json"
     sets = ['scenario.users.layout="per_episode"', f"scenario.users.count_range=[{users},{users}]",
-            f"scenario.users.max_count={max(settings['max_count'], users)}"]
+            f"scenario.users.max_count={max(settings['max_count'], users)}"] + sets_extra
     if reuse and (run / out).exists():
         earlier = json.loads((run / out).read_text())
         if earlier.get("scenario_overrides") == sets and earlier.get("eval_episodes") == episodes:
@@ -128,7 +133,7 @@ def write_markdown(path: Path, rows: list[dict], args: argparse.Namespace) -> No
                 f"{scale * row[name + '_high']:.{digits}f}]")
     lines = [f"Held-out layouts: evaluation seeds {args.seed} to {args.seed + args.episodes - 1} at each N, "
              f"greedy; 95% two-level bootstrap intervals (training runs, then episodes). Written by "
-             f"scripts/generalisation.py.", ""]
+             f"scripts/generalisation.py" + (f" with {' '.join(args.set)}" if args.set else "") + ".", ""]
     for threshold in sorted({r["threshold_db"] for r in rows}):
         here = [r for r in rows if r["threshold_db"] == threshold]
         users = sorted({r["users"] for r in here})
@@ -168,6 +173,10 @@ def main() -> int:
     parser.add_argument("--out", type=Path, required=True, help="the CSV to write")
     parser.add_argument("--markdown", type=Path, help="also write the table as markdown, with each method's slots "
                                                          "over CBBA's (method cbba) on the same layouts")
+    parser.add_argument("--set", action="append", default=[], metavar="scenario.KEY=VALUE",
+                        help="a further scenario setting for every evaluation (repeatable), such as the walls of "
+                             "Scenario 2; needs --tag")
+    parser.add_argument("--tag", default="", help="names the results files of evaluations with --set")
     parser.add_argument("--reuse", action="store_true",
                         help="take a run's earlier results file for the same N, seed and episodes instead of "
                              "evaluating it again (after a checkpoint changed, leave this off)")
@@ -176,6 +185,10 @@ def main() -> int:
     args = parser.parse_args()
     if args.episodes < 1 or any(n < 1 for n in args.users):
         sys.exit("generalisation.py: --episodes and every --users value must be positive")
+    if args.set and not args.tag:
+        sys.exit("generalisation.py: --set needs --tag, which keeps its results files apart from the others")
+    if any(not item.startswith("scenario.") for item in args.set):
+        sys.exit("generalisation.py: --set takes scenario.KEY=VALUE settings only")
 
     found = run_folders(args.sweeps)
     runs = [run for _, run in found]
@@ -186,7 +199,7 @@ def main() -> int:
     results: dict[tuple[Path, int], dict] = {}
     with concurrent.futures.ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
         futures = {pool.submit(evaluate_all, args.marl, run, settings[run], args.users, args.episodes, args.seed,
-                               args.reuse): run
+                               args.reuse, (args.set, f"_{args.tag}" if args.tag else "")): run
                    for run in runs}
         for done, future in enumerate(concurrent.futures.as_completed(futures), 1):
             run = futures[future]

@@ -315,15 +315,20 @@ TEST(UavbsEnv, UnobservedUsersGiveZeroIndividualReward) {
   EXPECT_EQ(env.last_reward_terms()[0].common, 0.0);
 }
 
-TEST(UavbsEnv, PotentialShapingUsesTheDifferenceOfMaxima) {
-  Scene scene("20,20,1\n", "[[45,20,2.5]]", 1,
-              {"channel.sinr_threshold_db=60", "reward.shaping=potential", "reward.gamma=0.9"});
-  UavbsEnv& env = *scene.env;
+// One UAV and one user: a step +x (farther away) gives the individual term gamma Phi(after) -
+// Phi(before) with Phi = D of the user's SNR (gamma 0.9).
+void expect_shaped_by_the_users_snr(UavbsEnv& env) {
   const double before = std::clamp(env.snr_db(0, 0) / 60.0, -1.0, 1.0);
-  env.step(std::vector<int>{1});  // +x: farther away
+  env.step(std::vector<int>{1});
   const double after = std::clamp(env.snr_db(0, 0) / 60.0, -1.0, 1.0);
   EXPECT_LT(after, before);
   EXPECT_NEAR(env.last_reward_terms()[0].individual, 0.9 * after - before, 1e-12);
+}
+
+TEST(UavbsEnv, PotentialShapingUsesTheDifferenceOfMaxima) {
+  Scene scene("20,20,1\n", "[[45,20,2.5]]", 1,
+              {"channel.sinr_threshold_db=60", "reward.shaping=potential", "reward.gamma=0.9"});
+  expect_shaped_by_the_users_snr(*scene.env);
 }
 
 TEST(UavbsEnv, PotentialOverEveryUnservedUserIncludesUsersBelowTheSensingThreshold) {
@@ -338,12 +343,7 @@ TEST(UavbsEnv, PotentialOverEveryUnservedUserIncludesUsersBelowTheSensingThresho
   std::vector<std::string> unserved_sets = sets;
   unserved_sets.push_back("reward.potential_users=unserved");
   Scene unserved("20,20,1\n", "[[45,20,2.5]]", 1, unserved_sets);
-  UavbsEnv& env = *unserved.env;
-  const double before = std::clamp(env.snr_db(0, 0) / 60.0, -1.0, 1.0);
-  env.step(std::vector<int>{1});  // +x: farther away
-  const double after = std::clamp(env.snr_db(0, 0) / 60.0, -1.0, 1.0);
-  EXPECT_LT(after, before);
-  EXPECT_NEAR(env.last_reward_terms()[0].individual, 0.9 * after - before, 1e-12);
+  expect_shaped_by_the_users_snr(*unserved.env);
 }
 
 TEST(UavbsEnv, TerminatesWhenAllServedAndTruncatesAtTheHorizon) {
