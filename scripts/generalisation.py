@@ -1,4 +1,4 @@
-#!/usr/bin/env python3
+#!/usr/bin/python3
 """Evaluates trained uavbs runs on held-out layouts at several user counts, and tabulates them.
 
 Every run folder under the given sweep folders (trained policies and the baselines alike) is
@@ -100,7 +100,9 @@ def evaluate(marl: str, run: Path, settings: dict, users: int, episodes: int, se
     done = subprocess.run(command, capture_output=True, text=True)
     if done.returncode != 0:
         lines = [line for line in (done.stdout + done.stderr).splitlines() if line.strip()]
-        return {"error": lines[-1] if lines else f"marl eval exited with {done.returncode}"}
+        # The run's name in place of its path, so that the table reads the same wherever the runs are.
+        message = lines[-1].replace(str(run), run.name) if lines else f"marl eval exited with {done.returncode}"
+        return {"error": message}
     return json.loads((run / out).read_text())
 
 
@@ -160,6 +162,33 @@ def write_markdown(path: Path, rows: list[dict], args: argparse.Namespace) -> No
     path.write_text("\n".join(lines))
 
 
+def draw_figure(path: Path, rows: list[dict], args: argparse.Namespace) -> None:
+    """Slots to full association (over the episodes that got there) against N, with intervals."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    thresholds = sorted({r["threshold_db"] for r in rows})
+    figure, axes = plt.subplots(1, len(thresholds), figsize=(5.5 * len(thresholds), 4.2), squeeze=False)
+    for axis, threshold in zip(axes[0], thresholds):
+        for method in sorted({r["method"] for r in rows}):
+            here = sorted((r for r in rows if r["method"] == method and r["threshold_db"] == threshold
+                           and r["runs"] > 0 and not math.isnan(r["slots"])), key=lambda r: r["users"])
+            if not here:
+                continue
+            n = [r["users"] for r in here]
+            axis.errorbar(n, [r["slots"] for r in here],
+                          yerr=[[r["slots"] - r["slots_low"] for r in here], [r["slots_high"] - r["slots"] for r in here]],
+                          marker="o", capsize=3, label=method)
+        axis.set_title(f"SINR threshold {threshold:g} dB, held-out layouts")
+        axis.set_xlabel("users N")
+        axis.set_ylabel("slots to full association (episodes that got there)")
+        axis.grid(alpha=0.3)
+        axis.legend(fontsize=8)
+    figure.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=110)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("sweeps", nargs="+", type=Path, help="sweep folders whose run folders to evaluate")
@@ -173,6 +202,8 @@ def main() -> int:
     parser.add_argument("--out", type=Path, required=True, help="the CSV to write")
     parser.add_argument("--markdown", type=Path, help="also write the table as markdown, with each method's slots "
                                                          "over CBBA's (method cbba) on the same layouts")
+    parser.add_argument("--figure", type=Path, help="also draw slots to full association against N, one line per "
+                                                       "method and threshold with its 95%% interval (PNG, matplotlib)")
     parser.add_argument("--set", action="append", default=[], metavar="scenario.KEY=VALUE",
                         help="a further scenario setting for every evaluation (repeatable), such as the walls of "
                              "Scenario 2; needs --tag")
@@ -213,7 +244,9 @@ def main() -> int:
         s = settings[run]
         cells.setdefault((s["method"], s["threshold_db"], n), []).append((run, result))
     rows = []
-    for (method, threshold, n), entries in sorted(cells.items()):
+    for (method, threshold, n), unordered in sorted(cells.items()):
+        # In run order, whatever order the evaluations finished in: the bootstrap's draws follow it.
+        entries = sorted(unordered, key=lambda entry: str(entry[0]))
         errors = sorted({r["error"] for _, r in entries if "error" in r})
         good = [(run, r) for run, r in entries if "error" not in r]
         row = {"method": method, "threshold_db": threshold, "users": n, "runs": len(good),
@@ -239,6 +272,9 @@ def main() -> int:
     if args.markdown:
         write_markdown(args.markdown, rows, args)
         print(f"wrote {args.markdown}")
+    if args.figure:
+        draw_figure(args.figure, rows, args)
+        print(f"wrote {args.figure}")
     return 0
 
 
