@@ -132,12 +132,17 @@ TEST(UavbsEntities, PositionFloorAndNeighbourFeaturesHoldTheirValues) {
 
 TEST(UavbsEntities, ServedUsersStayPresentAndLoseTheirNeighbourSnr) {
   auto env = make_env({"observation.user_position=true", "observation.neighbour_snr=true", "users.max_count=4",
-                       "users.count=4", "uav.count=1", "dual.allow_hover_in_association=true"});
-  StepView view = env->reset(0);
+                       "users.count=4", "uav.count=1", "users.layout=per_episode",
+                       "dual.allow_hover_in_association=true"});
+  // The first of the layouts of seeds 0, 1, ... in which the UAV has a candidate at the start.
+  StepView view;
   int candidate = -1;
-  for (int n = 0; n < 4 && candidate < 0; ++n)
-    if (env->is_candidate(0, n)) candidate = n;
-  if (candidate < 0) GTEST_SKIP() << "no candidate in this layout";
+  for (std::uint64_t seed = 0; seed < 50 && candidate < 0; ++seed) {
+    view = env->reset(seed);
+    for (int n = 0; n < 4 && candidate < 0; ++n)
+      if (env->is_candidate(0, n)) candidate = n;
+  }
+  ASSERT_GE(candidate, 0) << "no layout of seeds 0-49 gives the UAV a candidate";
   view = env->step(std::vector<int>{kMoveActionCount + candidate});
   ASSERT_EQ(env->served()[candidate], 1);
   const EntitySet& users = *env->spec().entities;
