@@ -37,4 +37,10 @@ ActorCritic make_actor_critic(const EnvSpec& spec, const ActorCriticOptions& opt
   return networks;
 }
 
+void copy_trained_actor(const ActorCritic& trained, ActorCritic& copy) {
+  nn::load_module_bytes(*copy.actor, nn::save_module_bytes(*trained.actor));
+  if (trained.target_actor && copy.target_actor)
+    nn::load_module_bytes(*copy.target_actor, nn::save_module_bytes(*trained.target_actor));
+}
+
 }  // namespace marl::algorithms::ac

@@ -55,6 +55,11 @@ struct ActorCritic {
 ActorCritic make_actor_critic(const EnvSpec& spec, const ActorCriticOptions& options, double actor_learning_rate,
                               double critic_learning_rate, const torch::Device& device, bool with_targets);
 
+// The trained actor's weights (and its target's, where both have one) into `copy`, whose actor
+// was built for another number of entities (Learner::acting_copy: an entity actor's weights do
+// not depend on it). The critics stay as `copy` built them.
+void copy_trained_actor(const ActorCritic& trained, ActorCritic& copy);
+
 // The networks' inputs and outputs; their widths, activation and learning rates are the config's.
 struct ActorCriticDims {
   int members = 1;  // networks of each kind: one per agent, or one shared

@@ -43,6 +43,7 @@ double RunningMoments::stddev() const { return count > 1 ? std::max(std::sqrt(m2
 PpoLearner::PpoLearner(const EnvSpec& spec, PpoConfig config, const LearnerContext& context)
     : spec_(spec),
       config_(std::move(config)),
+      context_(context),
       device_(nn::resolve_device(config_.device)),
       // A shared actor and critic read the one-hot agent id after their input.
       networks_(ac::make_actor_critic(config_, spec_,
@@ -55,6 +56,16 @@ PpoLearner::PpoLearner(const EnvSpec& spec, PpoConfig config, const LearnerConte
                                       context.seed, device_)),
       minibatch_rng_(derive_seed(context.seed, 5)),
       streams_(static_cast<std::size_t>(config_.num_envs)) {}
+
+std::unique_ptr<Learner> PpoLearner::acting_copy(const EnvSpec& spec) const {
+  nn::check_network_takes(networks_.actor, spec_, spec);
+  auto copy = std::make_unique<PpoLearner>(spec, config_, context_);
+  ac::copy_trained_actor(networks_, copy->networks_);
+  copy->steps_ = steps_;
+  copy->episodes_ = episodes_;
+  copy->updates_ = updates_;
+  return copy;
+}
 
 int PpoLearner::critic_input_dim() const {
   if (config_.critic_input == CriticInput::Observation) return spec_.obs_dim;

@@ -67,6 +67,10 @@ class PpoLearner final : public Learner {
   std::optional<ExportedNetwork> export_acting_network() const override {
     return ac::export_actor(networks_.actor, config_.share_parameters);
   }
+  // A learner that acts as this one on `spec` (another number of entities: an entity actor's
+  // weights do not depend on it): the trained actor; the critic, which only training reads, as
+  // built for the new sizes.
+  std::unique_ptr<Learner> acting_copy(const EnvSpec& spec) const override;
 
   // Action probabilities [M, B, A] of observations [M, B, obs] under masks [M, B, A].
   torch::Tensor policy(const torch::Tensor& observations, const torch::Tensor& masks);
@@ -91,6 +95,7 @@ class PpoLearner final : public Learner {
 
   EnvSpec spec_;
   PpoConfig config_;
+  LearnerContext context_;
   torch::Device device_;
   ac::ActorCritic networks_;  // actor, critic and their optimisers (the actor-critic kit)
   Rng minibatch_rng_;

@@ -444,9 +444,9 @@ int export_policy(const std::string& run_dir, const std::string& out_path) {
                             {"episodes_trained", std::to_string(run.episodes_trained)},
                             {"run", fs::absolute(run_dir).lexically_normal().string()},
                             {"probe_seed", std::to_string(e.trainer.eval_seed)}});
-  std::printf("%s: %s's %s (%d member(s), widths %s, %s) after %lld training episodes, checked on %d greedy steps -> %s\n",
+  std::printf("%s: %s's %s (%d member(s), %s, %s) after %lld training episodes, checked on %d greedy steps -> %s\n",
               run_dir.c_str(), e.algorithm->name.c_str(), network->role.c_str(), network->members,
-              nlohmann::json(network->widths).dump().c_str(), network->activation.c_str(),
+              network->shape_text().c_str(), network->activation.c_str(),
               static_cast<long long>(run.episodes_trained), probe.steps, out.string().c_str());
   return 0;
 }

@@ -2,8 +2,8 @@
 // The network an agent acts with, whichever kind network.kind chose (network_kind.h): a
 // BatchedMlp over the whole observation, or an EntityNetwork over the scenario's entities. The
 // learners hold AgentNetworks, so that acting, updates, target copies, clipping and checkpoints
-// are written once for both kinds; what only one kind has (the native backend, `marl export`'s
-// MLP format) asks for mlp() and says so when it is absent.
+// are written once for both kinds; what only one kind has (the native backend) asks for mlp()
+// and says so when it is absent.
 //
 // A torch header: include it only from torch translation units.
 
@@ -39,6 +39,7 @@ class AgentNetwork {
   torch::Tensor forward(const torch::Tensor& observations);
 
   NetworkKind kind() const { return entity_ ? NetworkKind::kEntity : NetworkKind::kMlp; }
+  explicit operator bool() const { return static_cast<bool>(mlp_) || static_cast<bool>(entity_); }  // built
   // The MLP, or nullptr for an entity network (and the other way round).
   // (A handle to shared modules, as torch's ModuleHolder: const does not make the module const.)
   BatchedMlpImpl* mlp() const { return mlp_ ? mlp_.ptr().get() : nullptr; }
@@ -64,9 +65,9 @@ class AgentNetwork {
 // What `agents` agents acting once each through `network` cost (Learner::inference_cost),
 // named "<role> <members> x <shape>".
 InferenceCost agent_network_cost(const AgentNetwork& network, int agents, const std::string& role);
-// The network as `marl export` writes it, `role` naming its outputs ("q_network", "actor"): the
-// MLP (the export format holds MLPs), none for an entity network.
-std::optional<ExportedNetwork> export_agent_network(const AgentNetwork& network, const std::string& role, bool shared);
+// The network as `marl export` writes it, `role` naming its outputs ("q_network", "actor"): kind
+// "mlp" or "entity" as the network is.
+ExportedNetwork export_agent_network(const AgentNetwork& network, const std::string& role, bool shared);
 
 // marl::Error, saying what differs, unless `network` (built for `trained`) reads the
 // observations and writes the actions of `other`: for the MLP the same sizes; for the entity

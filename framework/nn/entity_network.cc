@@ -30,13 +30,6 @@ EntityNetworkOptions EntityNetworkOptions::for_spec(const EnvSpec& spec, bool sh
   return options;
 }
 
-int EntityNetworkOptions::own_width() const {
-  EnvSpec spec;
-  spec.obs_dim = obs_dim;
-  spec.entities = entities;
-  return static_cast<int>(own_feature_indices(spec).size()) + (shared ? agents : 0);
-}
-
 namespace {
 
 BatchedMlpOptions layer_options(int members, int input, const std::vector<int>& hidden, int output, Activation activation,
@@ -80,9 +73,10 @@ void EntityNetworkImpl::reset() {
   entity_index_ = torch::tensor(entity, torch::kLong);
 
   const int context = E + o.settings.pooled_width();
+  const int own_width = static_cast<int>(own_indices_.size()) + (o.shared ? o.agents : 0);  // own features, agent id
   // Each part its own seed from the network's, so that adding a part leaves the others' draws.
   own_encoder_ = register_module(
-      "own_encoder", BatchedMlp(layer_options(members, std::max(o.own_width(), 1), none, E, o.activation, derive_seed(o.seed, 1))));
+      "own_encoder", BatchedMlp(layer_options(members, std::max(own_width, 1), none, E, o.activation, derive_seed(o.seed, 1))));
   entity_encoder_ = register_module(
       "entity_encoder", BatchedMlp(layer_options(members, F, none, E, o.activation, derive_seed(o.seed, 2))));
   attention_inputs_.clear();
@@ -222,8 +216,7 @@ std::int64_t EntityNetworkImpl::inference_flops(int entity_count) const {
 
 std::string EntityNetworkImpl::shape_text() const {
   const auto& s = options_.settings;
-  const char* pooling = s.pooling == EntityPooling::kMean ? "mean" : s.pooling == EntityPooling::kMax ? "max" : "mean_max";
-  std::string text = fmt::format("entity(E={}, {}, attention {}; own {}, entity {}", s.embed_dim, pooling,
+  std::string text = fmt::format("entity(E={}, {}, attention {}; own {}, entity {}", s.embed_dim, entity_pooling_name(s.pooling),
                                  s.attention_layers, mlp_shape_text(own_encoder_->options().shape),
                                  mlp_shape_text(entity_encoder_->options().shape));
   if (fixed_head_) text += ", fixed " + mlp_shape_text(fixed_head_->options().shape);
@@ -237,6 +230,30 @@ std::string EntityNetworkImpl::shape_text() const {
 
 void EntityNetworkImpl::pretty_print(std::ostream& stream) const {
   stream << "marl::nn::EntityNetwork(members=" << members() << ", " << shape_text() << ")";
+}
+
+ExportedNetwork EntityNetworkImpl::export_weights(const std::string& role) const {
+  const EntityNetworkOptions& o = options_;
+  ExportedNetwork out;
+  out.role = role;
+  out.members = o.members();
+  out.agent_id_input = o.shared;
+  out.activation = std::string(activation_name(o.activation));
+  for (const auto& child : named_children())  // every part is a BatchedMlp (reset())
+    out.parts[child.key()] = export_layers(*std::dynamic_pointer_cast<BatchedMlpImpl>(child.value()));
+  ExportedEntityLayout layout;
+  layout.own_indices = own_indices_;
+  layout.max_count = o.entities.max_count;
+  layout.feature_count = o.entities.feature_count();
+  for (int slot = 0; slot < layout.max_count; ++slot)
+    for (int f = 0; f < layout.feature_count; ++f) layout.entity_indices.push_back(o.entities.observation_index(slot, f));
+  layout.presence_feature = o.entities.presence_feature;
+  layout.first_action = o.entities.addresses_actions() ? o.entities.first_action : -1;
+  layout.embed_dim = o.settings.embed_dim;
+  layout.pooling = std::string(entity_pooling_name(o.settings.pooling));
+  layout.attention_layers = o.settings.attention_layers;
+  out.entity = std::move(layout);
+  return out;
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -290,9 +307,9 @@ InferenceCost agent_network_cost(const AgentNetwork& network, int agents, const 
   return cost;
 }
 
-std::optional<ExportedNetwork> export_agent_network(const AgentNetwork& network, const std::string& role, bool shared) {
-  if (!network.mlp()) return std::nullopt;
-  return export_network(*network.mlp(), role, shared);
+ExportedNetwork export_agent_network(const AgentNetwork& network, const std::string& role, bool shared) {
+  if (network.entity()) return network.entity()->export_weights(role);
+  return export_network(network.require_mlp("export"), role, shared);
 }
 
 void check_network_takes(const AgentNetwork& network, const EnvSpec& trained, const EnvSpec& other) {

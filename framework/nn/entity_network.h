@@ -24,6 +24,7 @@
 #include <vector>
 
 #include "framework/core/env.h"
+#include "framework/core/policy_export.h"
 #include "framework/nn/network_kind.h"
 #include "framework/nn/torch_modules.h"
 
@@ -44,7 +45,6 @@ struct EntityNetworkOptions {
   static EntityNetworkOptions for_spec(const EnvSpec& spec, bool shared, std::vector<int> hidden, Activation activation,
                                        EntityNetworkSettings settings, std::uint64_t seed);
   int members() const { return shared ? 1 : agents; }
-  int own_width() const;  // own features plus the agent id
   int fixed_actions() const { return num_actions - (entities.addresses_actions() ? entities.max_count : 0); }
 };
 
@@ -68,6 +68,8 @@ class EntityNetworkImpl : public torch::nn::Cloneable<EntityNetworkImpl> {
   std::string shape_text() const;
 
   void pretty_print(std::ostream& stream) const override;
+  // Its parts and layout as plain weights (framework/core/policy_export.h, kind "entity").
+  ExportedNetwork export_weights(const std::string& role) const;
 
  private:
   torch::Tensor attend(std::size_t layer, const torch::Tensor& encodings, const torch::Tensor& present);

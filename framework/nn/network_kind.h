@@ -33,6 +33,9 @@ struct EntityNetworkSettings {
 };
 
 inline std::string_view network_kind_name(NetworkKind kind) { return kind == NetworkKind::kMlp ? "mlp" : "entity"; }
+inline std::string_view entity_pooling_name(EntityPooling pooling) {
+  return pooling == EntityPooling::kMean ? "mean" : pooling == EntityPooling::kMax ? "max" : "mean_max";
+}
 
 // The keys of EntityNetworkSettings, bound to `member` of the learner's config.
 // `member` may belong to a base of Config (QLearningConfig's, for dqn's DqnConfig).

@@ -54,16 +54,9 @@ const bool kComputeThreadsBackendInstalled = [] {
 // ---------------------------------------------------------------------------------------------
 // Export
 
-ExportedNetwork export_network(const BatchedMlpImpl& net, const std::string& role, bool agent_id_input) {
-  ExportedNetwork out;
-  out.role = role;
-  out.members = net.members();
-  out.agent_id_input = agent_id_input;
-  const MlpShape& shape = net.options().shape;
-  out.widths.push_back(shape.input_dim);
-  out.widths.insert(out.widths.end(), shape.hidden.begin(), shape.hidden.end());
-  out.widths.push_back(shape.output_dim);
-  out.activation = std::string(activation_name(net.options().activation));
+ExportedLayers export_layers(const BatchedMlpImpl& net) {
+  ExportedLayers out;
+  out.widths = net.options().shape.widths();
   const auto host = [](const torch::Tensor& tensor) {
     const torch::Tensor values = tensor.detach().to(torch::kCPU, torch::kFloat).contiguous();
     return std::vector<float>(values.data_ptr<float>(), values.data_ptr<float>() + values.numel());
@@ -72,6 +65,16 @@ ExportedNetwork export_network(const BatchedMlpImpl& net, const std::string& rol
     out.weights.push_back(host(net.weight(layer)));
     out.biases.push_back(host(net.bias(layer)));
   }
+  return out;
+}
+
+ExportedNetwork export_network(const BatchedMlpImpl& net, const std::string& role, bool agent_id_input) {
+  ExportedNetwork out;
+  out.role = role;
+  out.members = net.members();
+  out.agent_id_input = agent_id_input;
+  out.activation = std::string(activation_name(net.options().activation));
+  out.parts["layers"] = export_layers(net);
   return out;
 }
 

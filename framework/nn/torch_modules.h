@@ -116,6 +116,8 @@ torch::Tensor masked_entropy(const torch::Tensor& logits, const torch::Tensor& m
 // what its outputs are ("q_network", "actor"); `agent_id_input` that its one shared member reads
 // the one-hot agent id after the observation (agent_network_forward's shared layout).
 ExportedNetwork export_network(const BatchedMlpImpl& net, const std::string& role, bool agent_id_input);
+// Its layers alone (one part of an exported network).
+ExportedLayers export_layers(const BatchedMlpImpl& net);
 
 // Number of scalar parameters (all parameters, recursively).
 std::int64_t parameter_count(const torch::nn::Module& module);

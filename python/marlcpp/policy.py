@@ -4,7 +4,9 @@
     actions = policy.act(obs)                            # a ParallelEnv's observation dict
 
 `marl export RUN` writes RUN/policy.safetensors: the acting network (the Q-networks of dqn, vdn
-and qmix, the actors of iac, ippo, mappo and maddpg) as weights [members, in, out], and a probe:
+and qmix, the actors of iac, ippo, mappo and maddpg; an MLP, or with network.kind = "entity" the
+parts of the entity network and where its entities sit in the observation) as weights
+[members, in, out], and a probe:
 the observations of one greedy episode with the learner's own actions and marl's outputs. Loading
 checks the NumPy forward pass against that probe, so a policy that loads acts as marl's does.
 """
@@ -69,27 +71,58 @@ class Policy:
         tensors, meta = read_safetensors(self.path)
         if meta.get("format") != "marl-policy":
             raise ValueError(f"{self.path}: not a marl policy (no 'marl-policy' format in its metadata)")
-        if meta.get("format_version") != "1":
-            raise ValueError(f"{self.path}: marl policy format {meta.get('format_version')}; this package reads 1")
+        version = meta.get("format_version")
+        if version not in ("1", "2"):
+            raise ValueError(f"{self.path}: marl policy format {version}; this package reads 1 and 2")
         self.metadata = dict(meta)
         self.algorithm = meta.get("algorithm", "")
         self.scenario = meta.get("scenario", "")
         self.role = meta["role"]  # "q_network" or "actor"
+        self.kind = meta.get("kind", "mlp")  # format 1 holds only MLPs
         self.members = int(meta["members"])
         self.agent_id_input = meta["agent_id_input"] == "true"
-        self.widths = json.loads(meta["widths"])
         self.activation = meta["activation"]
         self.num_agents = int(meta["num_agents"])
         self.obs_dim = int(meta["obs_dim"])
-        self.num_actions = self.widths[-1]
         self.possible_agents = [f"agent_{i}" for i in range(self.num_agents)]
         self._activate = _activation(self.activation)
-        layers = len(self.widths) - 1
-        self.weights = [tensors[f"layers.{l}.weight"] for l in range(layers)]  # [members, in, out]
-        self.biases = [tensors[f"layers.{l}.bias"] for l in range(layers)]     # [members, out]
+        if self.kind == "mlp":
+            self.widths = json.loads(meta["widths"])
+            part_widths = {"layers": self.widths}
+        elif self.kind == "entity":
+            self.widths = None
+            part_widths = json.loads(meta["parts"])
+            self.entity = json.loads(meta["entity"])
+        else:
+            raise ValueError(f"{self.path}: network kind '{self.kind}'; this package reads mlp and entity")
+        # Every part: its layers' weights [members, in, out] and biases [members, out].
+        self.parts = {}
+        for name, widths in part_widths.items():
+            try:
+                self.parts[name] = [(tensors[f"{name}.{l}.weight"], tensors[f"{name}.{l}.bias"])
+                                    for l in range(len(widths) - 1)]
+            except KeyError as missing:
+                raise ValueError(f"{self.path}: tensor {missing} of part {name} is missing") from None
+        if self.kind == "mlp":
+            self.weights = [weight for weight, _ in self.parts["layers"]]
+            self.biases = [bias for _, bias in self.parts["layers"]]
+            self.num_actions = self.widths[-1]
+        else:
+            fixed = part_widths["fixed_head"][-1] if "fixed_head" in part_widths else 0
+            self.num_actions = fixed + (self.entity["max_count"] if self.entity["first_action"] >= 0 else 0)
         self.probe = {key[len("probe."):]: value for key, value in tensors.items() if key.startswith("probe.")}
         if verify:
             self.verify()
+
+    def _layers(self, name: str, x: np.ndarray) -> np.ndarray:
+        """Part `name` on x [agents, rows, in]: member m (or the one shared member) takes agent m's
+        rows; the activation between layers, none after the last."""
+        layers = self.parts[name]
+        for index, (weight, bias) in enumerate(layers):
+            x = np.matmul(x, weight) + bias[:, None, :]
+            if index + 1 < len(layers):
+                x = self._activate(x)
+        return x
 
     def forward(self, observations: np.ndarray) -> np.ndarray:
         """Outputs (..., agents, num_actions) of observations (..., agents, obs_dim): Q-values or
@@ -98,17 +131,70 @@ class Policy:
         if x.shape[-2:] != (self.num_agents, self.obs_dim):
             raise ValueError(f"forward: observations end in shape {x.shape[-2:]}, the policy takes "
                              f"({self.num_agents}, {self.obs_dim})")
-        if self.agent_id_input:
-            ids = np.broadcast_to(np.eye(self.num_agents, dtype=np.float32), x.shape[:-1] + (self.num_agents,))
-            x = np.concatenate([x, ids], axis=-1)
-        # Agents on the leading axis: member m (or the one shared member) takes agent m's rows.
-        x = np.moveaxis(x, -2, 0).reshape(self.num_agents, -1, x.shape[-1])
-        for layer, (weight, bias) in enumerate(zip(self.weights, self.biases)):
-            x = np.matmul(x, weight) + bias[:, None, :]
-            if layer + 1 < len(self.weights):
-                x = self._activate(x)
-        out = x.reshape((self.num_agents,) + np.shape(observations)[:-2] + (self.num_actions,))
+        leading = x.shape[:-2]
+        x = np.moveaxis(x, -2, 0).reshape(self.num_agents, -1, self.obs_dim)  # agents first
+        if self.kind == "entity":
+            out = self._entity_forward(x)
+        else:
+            if self.agent_id_input:
+                ids = np.broadcast_to(np.eye(self.num_agents, dtype=np.float32)[:, None, :],
+                                      (self.num_agents, x.shape[1], self.num_agents))
+                x = np.concatenate([x, ids], axis=-1)
+            out = self._layers("layers", x)
+        out = out.reshape((self.num_agents,) + leading + (self.num_actions,))
         return np.moveaxis(out, 0, -2)
+
+    def _entity_forward(self, x: np.ndarray) -> np.ndarray:
+        """The entity network (framework/nn/entity_network.h) on x [agents, rows, obs_dim], in
+        double precision: [agents, rows, num_actions]."""
+        layout, act = self.entity, self._activate
+        x = x.astype(np.float64)
+        agents, rows = x.shape[:2]
+        own = x[..., layout["own_indices"]]
+        if self.agent_id_input:
+            own = np.concatenate([own, np.broadcast_to(np.eye(agents)[:, None, :], (agents, rows, agents))], axis=-1)
+        if own.shape[-1] == 0:
+            own = np.zeros((agents, rows, 1))  # nothing of its own: one zero input
+        own_encoding = act(self._layers("own_encoder", own))
+        slots, features, width = layout["max_count"], layout["feature_count"], layout["embed_dim"]
+        entities = x[..., layout["entity_indices"]].reshape(agents, rows, slots, features)
+        if layout["presence_feature"] >= 0:
+            present = entities[..., layout["presence_feature"]] != 0
+        else:
+            present = (entities != 0).any(axis=-1)
+        h = act(self._layers("entity_encoder", entities.reshape(agents, rows * slots, features)))
+        h = h.reshape(agents, rows, slots, width)
+        any_present = present.any(axis=-1)  # [agents, rows]
+        for layer in range(layout["attention_layers"]):
+            qkv = self._layers(f"attention{layer}_qkv", h.reshape(agents, rows * slots, width))
+            q, k, v = np.split(qkv.reshape(agents, rows, slots, 3 * width), 3, axis=-1)
+            scores = np.matmul(q, np.swapaxes(k, -1, -2)) / np.sqrt(width)  # [agents, rows, slots, slots]
+            # Absent keys are left out; a row with none present mixes nothing.
+            scores = np.where((~present & any_present[..., None])[:, :, None, :], -np.inf, scores)
+            scores = np.exp(scores - scores.max(axis=-1, keepdims=True))
+            weights = scores / scores.sum(axis=-1, keepdims=True) * any_present[..., None, None]
+            mixed = np.matmul(weights, v)
+            h = h + act(self._layers(f"attention{layer}_out", mixed.reshape(agents, rows * slots, width))).reshape(h.shape)
+        weight = present[..., None].astype(np.float64)
+        count = weight.sum(axis=2)
+        summary = [own_encoding]
+        if layout["pooling"] != "max":
+            summary.append((h * weight).sum(axis=2) / np.maximum(count, 1.0))
+        if layout["pooling"] != "mean":
+            largest = np.where(present[..., None], h, -np.inf).max(axis=2)
+            summary.append(np.where(count > 0, largest, 0.0))
+        summary = np.concatenate(summary, axis=-1)  # [agents, rows, C]
+        fixed = self._layers("fixed_head", summary) if "fixed_head" in self.parts else np.zeros((agents, rows, 0))
+        first = layout["first_action"]
+        if first < 0:
+            return fixed
+        # Q_i = MLP_value([summary, h_i]).
+        pairs = np.concatenate([np.broadcast_to(summary[:, :, None, :], (agents, rows, slots, summary.shape[-1])), h], -1)
+        value = self._layers("value_input", pairs.reshape(agents, rows * slots, -1))
+        if "value_rest" in self.parts:
+            value = self._layers("value_rest", act(value))
+        value = value.reshape(agents, rows, slots)
+        return np.concatenate([fixed[..., :first], value, fixed[..., first:]], axis=-1)
 
     def greedy_actions(self, observations: np.ndarray, masks: np.ndarray) -> np.ndarray:
         """The legal argmax per agent, int64 (..., agents); the first of equal outputs."""
@@ -156,8 +242,10 @@ class Policy:
                              f"{int(legal[step, agent].argmax())}")
 
     def __repr__(self) -> str:
-        return (f"Policy({self.algorithm} on {self.scenario}: {self.role}, {self.members} member(s), "
-                f"widths {self.widths}, {self.activation})")
+        shape = f"widths {self.widths}" if self.kind == "mlp" else (
+            f"entity network over {self.entity['max_count']} slots, parts "
+            + ", ".join(f"{name} {len(layers)} layer(s)" for name, layers in self.parts.items()))
+        return f"Policy({self.algorithm} on {self.scenario}: {self.role}, {self.members} member(s), {shape}, {self.activation})"
 
 
 def export_policy(run_dir: str | os.PathLike, out: str | os.PathLike | None = None, *,

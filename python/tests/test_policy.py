@@ -31,6 +31,13 @@ def greedy_return(policy, env, seed):
     ("configs/uavbs/qmix_cpu.toml", {"algo.network.hidden": [32]}),
     ("configs/uavbs/mappo_cpu.toml", {"algo.network.share_parameters": True}),
     ("configs/uavbs/maiac_cpu.toml", {"algo.actor.hidden": [32], "algo.critic.hidden": [32]}),
+    # Entity networks: per-episode layouts of 20 to 40 users in 40 slots, so the probe meets padding.
+    ("configs/uavbs/general_cpu.toml", {"algo.network.hidden": [16], "algo.network.entity.embed_dim": 8,
+                                        "algo.network.entity.attention_layers": 1}),
+    ("configs/uavbs/general_cpu.toml", {"algo.network.hidden": [16], "algo.network.entity.embed_dim": 8,
+                                        "algo.network.share_parameters": True, "algo.network.entity.pooling": "max"}),
+    ("configs/uavbs/mappo_cpu.toml", {"algo.network.kind": "entity", "algo.network.entity.embed_dim": 8,
+                                      "scenario.observation.user_position": True}),
 ])
 def test_a_loaded_policy_acts_as_the_trained_learner(repo, marl_binary, tmp_path, preset, overrides):
     run = marlcpp.train(repo / preset, {**SMALL, **overrides}, out=tmp_path / "run")
@@ -38,6 +45,7 @@ def test_a_loaded_policy_acts_as_the_trained_learner(repo, marl_binary, tmp_path
     policy = marlcpp.load_policy(run)  # exports first: the run has no policy.safetensors yet
     assert (run / "policy.safetensors").is_file()
     assert policy.scenario == "uavbs" and policy.agent_id_input == bool(overrides.get("algo.network.share_parameters"))
+    assert policy.kind == ("entity" if "general" in preset or "algo.network.kind" in overrides else "mlp")
     # marl eval's greedy episodes (seeds eval_seed, eval_seed + 1) against the same in Python.
     import subprocess
 

@@ -173,8 +173,73 @@ TEST(EntityLearners, UpdateAndCheckpointWithTheEntityNetwork) {
     EXPECT_EQ(a, b);
     EXPECT_GT(learner->inference_cost().flops_per_step, 0);
     EXPECT_THAT(learner->inference_cost().networks, HasSubstr("entity(E="));
-    EXPECT_FALSE(learner->export_acting_network().has_value());  // the export format holds MLPs
+    const auto exported = learner->export_acting_network();
+    ASSERT_TRUE(exported.has_value()) << "marl export writes entity networks too";
+    EXPECT_EQ(exported->kind(), "entity");
   }
+}
+
+TEST(EntityLearners, AnActingCopyForMoreEntitiesActsAsTheTrainedLearnerOnPaddedObservations) {
+  // Learner::acting_copy (marl eval --set on another number of entities): the copy for 8 task
+  // slots acts on a 5-task observation padded with 3 empty slots as the learner does on the
+  // 5-task one. qmix's mixer reads the global state, whose size changes, so it refuses; iac and
+  // maddpg hand over no copy (marl eval then loads their checkpoint into a learner for the new
+  // sizes, which an MLP-sized critic refuses).
+  auto env = task_env();
+  const EnvSpec& spec = env->spec();
+  const ScenarioInfo& info = registries().scenarios.get("task_allocation");
+  config::Table table;
+  config::apply_overrides(table, {"agents=2", "tasks=8", "bundle_size=3"});
+  const EnvSpec larger = info.make(validate_scenario_table(info, table), 1)->spec();
+  const std::vector<int> own = own_feature_indices(spec), own_larger = own_feature_indices(larger);
+  ASSERT_EQ(own.size(), own_larger.size());
+  std::vector<std::string> copied;
+  for (const std::string& name : entity_algorithms()) {
+    SCOPED_TRACE(name);
+    auto learner = make_entity_learner(name, spec, {"num_envs=1"});
+    std::unique_ptr<Learner> copy;
+    try {
+      copy = learner->acting_copy(larger);
+    } catch (const Error& error) {
+      EXPECT_EQ(name, "qmix");
+      EXPECT_THAT(error.what(), HasSubstr("global state"));
+      continue;
+    }
+    if (!copy) continue;
+    copied.push_back(name);
+    // Entity actions keep their slot; the fixed actions after them move up by the new slots.
+    const auto moved = [&](int a) {
+      return a < spec.entities->first_action + spec.entities->max_count ? a
+                                                                         : a + larger.entities->max_count - spec.entities->max_count;
+    };
+    for (std::uint64_t seed = 0; seed < 5; ++seed) {
+      const StepView view = env->reset(seed);
+      std::vector<float> padded(static_cast<std::size_t>(spec.num_agents * larger.obs_dim), 0.0f);
+      std::vector<std::uint8_t> padded_masks(static_cast<std::size_t>(spec.num_agents * larger.num_actions), 0);
+      for (int agent = 0; agent < spec.num_agents; ++agent) {
+        const float* row = view.observations.data() + agent * spec.obs_dim;
+        float* out = padded.data() + agent * larger.obs_dim;
+        for (std::size_t i = 0; i < own.size(); ++i) out[own_larger[i]] = row[own[i]];
+        for (int slot = 0; slot < spec.entities->max_count; ++slot)
+          for (int f = 0; f < spec.entities->feature_count(); ++f)
+            out[larger.entities->observation_index(slot, f)] = row[spec.entities->observation_index(slot, f)];
+        for (int a = 0; a < spec.num_actions; ++a)
+          padded_masks[agent * larger.num_actions + moved(a)] = view.action_masks[agent * spec.num_actions + a];
+      }
+      StepView original = view, widened = view;
+      original.state = {};
+      widened.observations = padded;
+      widened.action_masks = padded_masks;
+      widened.state = {};
+      std::vector<int> actions(spec.num_agents), copy_actions(spec.num_agents);
+      Rng rng(1), copy_rng(1);
+      learner->act(original, ActMode::Greedy, rng, actions);
+      copy->act(widened, ActMode::Greedy, copy_rng, copy_actions);
+      for (int& action : actions) action = moved(action);
+      EXPECT_EQ(copy_actions, actions) << "seed " << seed;
+    }
+  }
+  EXPECT_EQ(copied, (std::vector<std::string>{"dqn", "ippo", "mappo", "vdn"}));
 }
 
 TEST(EntityLearners, AScenarioWithoutEntitiesIsRefusedNamingTheKey) {

@@ -20,10 +20,11 @@
 namespace marl {
 namespace {
 
-std::unique_ptr<Learner> small_learner(const AlgorithmInfo& algorithm, const EnvSpec& spec, bool shared) {
+std::unique_ptr<Learner> small_learner(const AlgorithmInfo& algorithm, const EnvSpec& spec, bool shared, bool entity) {
   config::Table overrides;
   std::vector<std::string> sets = testing::small_learner_overrides(algorithm.params);
   if (shared) sets.push_back("network.share_parameters=true");
+  if (entity) sets.push_back("network.kind=\"entity\"");
   config::apply_overrides(overrides, sets);
   const config::Params params = config::validate_section("algo", algorithm.params, overrides);
   return make_learner(algorithm, spec, params, testing::learner_context(5));
@@ -36,18 +37,23 @@ bool declares(const AlgorithmInfo& algorithm, const std::string& key) {
 }
 
 TEST(PolicyExport, EveryNetworkLearnerActsAsTheMaskedArgmaxOfItsExportedNetwork) {
-  std::set<std::string> exported;
+  std::set<std::string> exported, exported_entity;
   for (const std::string scenario_name : {"uavbs", "spread"}) {
     const ScenarioInfo& scenario = registries().scenarios.get(scenario_name);
-    const config::Params scenario_params = validate_scenario_table(scenario, {});
+    // uavbs with its users' positions, so that the entity network also meets padding slots.
+    config::Table scenario_table;
+    if (scenario_name == "uavbs")
+      config::apply_overrides(scenario_table, {"observation.user_position=true", "users.count=5", "users.max_count=8"});
+    const config::Params scenario_params = validate_scenario_table(scenario, scenario_table);
     for (const auto& [name, algorithm] : registries().algorithms.entries()) {
-      for (bool shared : {false, true}) {
+      for (const auto& [shared, entity] : {std::pair{false, false}, {true, false}, {false, true}, {true, true}}) {
         if (shared && !declares(algorithm, "network.share_parameters")) continue;
-        SCOPED_TRACE(scenario_name + " / " + name + (shared ? " (shared)" : ""));
+        if (entity && (scenario_name != "uavbs" || !declares(algorithm, "network.kind"))) continue;
+        SCOPED_TRACE(scenario_name + " / " + name + (shared ? " (shared)" : "") + (entity ? " (entity)" : ""));
         auto env = scenario.make(scenario_params, 1);
         std::unique_ptr<Learner> learner;
         try {
-          learner = small_learner(algorithm, env->spec(), shared);
+          learner = small_learner(algorithm, env->spec(), shared, entity);
         } catch (const Error&) {
           continue;  // cbba and the planner refuse scenarios they cannot plan on (Conformance says which)
         }
@@ -60,7 +66,8 @@ TEST(PolicyExport, EveryNetworkLearnerActsAsTheMaskedArgmaxOfItsExportedNetwork)
         learner->end_episode();
         const auto network = learner->export_acting_network();
         ASSERT_TRUE(network.has_value()) << "a learner that acts with a network must export it";
-        exported.insert(name);
+        (entity ? exported_entity : exported).insert(name);
+        EXPECT_EQ(network->kind(), entity ? "entity" : "mlp");
         const EnvSpec& spec = env->spec();
         network->check(spec.num_agents, spec.obs_dim, spec.num_actions);
         EXPECT_EQ(network->agent_id_input, shared);
@@ -76,34 +83,36 @@ TEST(PolicyExport, EveryNetworkLearnerActsAsTheMaskedArgmaxOfItsExportedNetwork)
     }
   }
   EXPECT_EQ(exported, (std::set<std::string>{"dqn", "iac", "ippo", "maddpg", "mappo", "qmix", "vdn"}));
+  EXPECT_EQ(exported_entity, exported) << "every network learner takes network.kind = \"entity\"";
 }
 
 TEST(PolicyExport, TheSafetensorsFileHoldsTheWeightsTheProbeAndTheMetadata) {
   ExportedNetwork network;
   network.role = "q_network";
   network.members = 2;
-  network.widths = {3, 4, 2};
+  ExportedLayers& layers = network.parts["layers"];
+  layers.widths = {3, 4, 2};
   network.activation = "tanh";
   for (std::size_t l = 0; l < 2; ++l) {
-    const auto in = static_cast<std::size_t>(network.widths[l]), out = static_cast<std::size_t>(network.widths[l + 1]);
+    const auto in = static_cast<std::size_t>(layers.widths[l]), out = static_cast<std::size_t>(layers.widths[l + 1]);
     std::vector<float> weight(2 * in * out), bias(2 * out);
     for (std::size_t i = 0; i < weight.size(); ++i) weight[i] = 0.1f * static_cast<float>(i) - 1.0f;
     for (std::size_t i = 0; i < bias.size(); ++i) bias[i] = 0.01f * static_cast<float>(i);
-    network.weights.push_back(weight);
-    network.biases.push_back(bias);
+    layers.weights.push_back(weight);
+    layers.biases.push_back(bias);
   }
   const std::vector<float> observation = {0.5f, -1.0f, 2.0f, 1.0f, 0.0f, -0.5f};
   const std::vector<float> outputs = exported_forward(network, observation, 2);
   // Agent 1, by hand: member 1's layers on its observation.
   double hidden[4];
   for (int j = 0; j < 4; ++j) {
-    double sum = network.biases[0][4 + j];
-    for (int i = 0; i < 3; ++i) sum += observation[3 + i] * network.weights[0][12 + i * 4 + j];
+    double sum = layers.biases[0][4 + j];
+    for (int i = 0; i < 3; ++i) sum += observation[3 + i] * layers.weights[0][12 + i * 4 + j];
     hidden[j] = std::tanh(sum);
   }
   for (int j = 0; j < 2; ++j) {
-    double sum = network.biases[1][2 + j];
-    for (int i = 0; i < 4; ++i) sum += hidden[i] * network.weights[1][8 + i * 2 + j];
+    double sum = layers.biases[1][2 + j];
+    for (int i = 0; i < 4; ++i) sum += hidden[i] * layers.weights[1][8 + i * 2 + j];
     EXPECT_NEAR(outputs[2 + j], sum, 1e-6);
   }
   PolicyProbe probe;
@@ -134,14 +143,15 @@ TEST(PolicyExport, TheSafetensorsFileHoldsTheWeightsTheProbeAndTheMetadata) {
     std::memcpy(values.data(), file.data() + 8 + header_size + offsets[0].get<std::size_t>(), values.size() * 4);
     return values;
   };
-  EXPECT_EQ(read_floats("layers.1.weight"), network.weights[1]);
-  EXPECT_EQ(read_floats("layers.0.bias"), network.biases[0]);
+  EXPECT_EQ(read_floats("layers.1.weight"), layers.weights[1]);
+  EXPECT_EQ(read_floats("layers.0.bias"), layers.biases[0]);
   EXPECT_EQ(read_floats("probe.outputs"), outputs);
   EXPECT_EQ(8 + header_size + header["probe.outputs"]["data_offsets"][1].get<std::size_t>(), file.size());
 
-  network.widths = {3, 4, 5};
+  EXPECT_EQ(header["__metadata__"]["format_version"], "1") << "an MLP's file is as format 1 wrote it";
+  layers.widths = {3, 4, 5};
   EXPECT_THROW(network.check(2, 3, 2), Error);
-  network.widths = {3, 4, 2};
+  layers.widths = {3, 4, 2};
   network.activation = "sigmoid";
   EXPECT_THROW(network.check(2, 3, 2), Error);
 }

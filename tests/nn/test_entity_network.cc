@@ -99,8 +99,8 @@ constexpr Variant kVariants[] = {{EntityPooling::kMeanMax, 0, false}, {EntityPoo
                                  {EntityPooling::kMeanMax, 2, true}};
 
 std::string variant_name(const Variant& v) {
-  const char* pooling = v.pooling == EntityPooling::kMean ? "mean" : v.pooling == EntityPooling::kMax ? "max" : "mean_max";
-  return std::string(pooling) + ", attention " + std::to_string(v.attention_layers) + (v.shared ? ", shared" : "");
+  return std::string(entity_pooling_name(v.pooling)) + ", attention " + std::to_string(v.attention_layers) +
+         (v.shared ? ", shared" : "");
 }
 
 TEST(EntityNetwork, PermutingEntitiesPermutesTheirValuesAndKeepsTheFixedOnes) {
@@ -203,6 +203,68 @@ TEST(EntityNetwork, OutputsEqualTheFormulaComputedFromItsParameters) {
       EXPECT_NEAR(q[row][2 + slot].item<double>(), value[0].item<double>(), 1e-5) << "slot " << slot;
     }
   }
+}
+
+TEST(EntityNetwork, ItsExportedWeightsGiveItsOutputs) {
+  // `marl export`'s plain weights and exported_forward (framework/core/policy_export.h), the
+  // reference marlcpp.load_policy is checked against, on rows with empty slots and a row with
+  // none present, for every variant.
+  for (const Variant& variant : kVariants) {
+    for (const bool presence_bit : {true, false}) {
+      SCOPED_TRACE(variant_name(variant) + (presence_bit ? "" : ", no presence bit"));
+      const EnvSpec spec = entity_spec(4, 2, presence_bit);
+      EntityNetwork net = make_network(spec, entity_settings(variant.pooling, variant.attention_layers), variant.shared);
+      const ExportedNetwork exported = net->export_weights("q_network");
+      exported.check(spec.num_agents, spec.obs_dim, spec.num_actions);
+      EXPECT_EQ(exported.kind(), "entity");
+      EXPECT_EQ(exported.agent_id_input, variant.shared);
+      EXPECT_EQ(exported.output_width(), spec.num_actions);
+      torch::Tensor obs = random_observations(spec, 3, 21);
+      const auto empty = [&](int row, int slot) {
+        for (int f = 0; f < 3; ++f) obs[0][row].select(-1, spec.entities->observation_index(slot, f)).fill_(0.0);
+        for (int f = 0; f < 3; ++f) obs[1][row].select(-1, spec.entities->observation_index(slot, f)).fill_(0.0);
+      };
+      empty(1, 2);
+      for (int slot = 0; slot < 4; ++slot) empty(2, slot);
+      torch::NoGradGuard no_grad;
+      const torch::Tensor q = net->forward(obs);
+      for (int row = 0; row < 3; ++row) {
+        const torch::Tensor joint = obs.select(1, row).contiguous();  // [agents, obs_dim]
+        const std::vector<float> values(joint.data_ptr<float>(), joint.data_ptr<float>() + joint.numel());
+        const std::vector<float> outputs = exported_forward(exported, values, spec.num_agents);
+        const torch::Tensor expected = q.select(1, row).contiguous();
+        for (std::size_t j = 0; j < outputs.size(); ++j)
+          EXPECT_NEAR(outputs[j], expected.data_ptr<float>()[j], 1e-5 * (1.0 + std::abs(outputs[j]))) << "row " << row << ", entry " << j;
+      }
+    }
+  }
+}
+
+TEST(EntityNetwork, AnExportThatDoesNotFitIsRefusedByName) {
+  const EnvSpec spec = entity_spec(3);
+  EntityNetwork net = make_network(spec, entity_settings(EntityPooling::kMeanMax, 1));
+  const ExportedNetwork good = net->export_weights("actor");
+  const auto refusal = [&](ExportedNetwork bad) {
+    try {
+      bad.check(spec.num_agents, spec.obs_dim, spec.num_actions);
+    } catch (const Error& error) {
+      return std::string(error.what());
+    }
+    return std::string("accepted");
+  };
+  ExportedNetwork missing = good;
+  missing.parts.erase("attention0_out");
+  EXPECT_NE(refusal(missing).find("attention0_out is missing"), std::string::npos) << refusal(missing);
+  ExportedNetwork outside = good;
+  outside.entity->entity_indices.back() = spec.obs_dim;
+  EXPECT_NE(refusal(outside).find("outside the observation"), std::string::npos) << refusal(outside);
+  ExportedNetwork pooled = good;
+  pooled.entity->pooling = "mean";  // the heads were built for mean and max side by side
+  EXPECT_NE(refusal(pooled).find("fixed_head maps"), std::string::npos) << refusal(pooled);
+  ExportedNetwork truncated = good;
+  truncated.parts["entity_encoder"].weights[0].pop_back();
+  EXPECT_NE(refusal(truncated).find("entity_encoder: layer 0 has the wrong size"), std::string::npos) << refusal(truncated);
+  EXPECT_EQ(refusal(good), "accepted");
 }
 
 TEST(EntityNetwork, WithoutAPresenceBitAnAllZeroSlotIsEmpty) {
