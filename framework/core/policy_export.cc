@@ -24,6 +24,9 @@ double activate(double value, const std::string& activation) {
   return value > 0.0 ? value : 0.01 * value;  // leaky_relu (check() admits nothing else)
 }
 
+void activate_all(std::vector<double>& values, const std::string& activation) {
+  for (double& value : values) value = activate(value, activation);
+}
 
 // The stack's output for one member on one input, the activation between layers.
 std::vector<double> apply_layers(const ExportedLayers& layers, std::size_t member, std::vector<double> values,
@@ -36,15 +39,10 @@ std::vector<double> apply_layers(const ExportedLayers& layers, std::size_t membe
     std::vector<double> next(bias, bias + out);
     for (std::size_t i = 0; i < in; ++i)
       for (std::size_t j = 0; j < out; ++j) next[j] += values[i] * weight[i * out + j];
-    if (l + 1 < count)
-      for (double& value : next) value = activate(value, activation);
+    if (l + 1 < count) activate_all(next, activation);
     values = std::move(next);
   }
   return values;
-}
-
-void activate_all(std::vector<double>& values, const std::string& activation) {
-  for (double& value : values) value = activate(value, activation);
 }
 
 int fixed_action_count(const ExportedEntityLayout& layout, int num_actions) {
@@ -71,6 +69,7 @@ std::vector<double> entity_forward(const ExportedNetwork& network, std::size_t m
 
   const auto K = static_cast<std::size_t>(layout.max_count), F = static_cast<std::size_t>(layout.feature_count);
   const auto E = static_cast<std::size_t>(layout.embed_dim);
+  const ExportedLayers& entity_encoder = *part("entity_encoder");
   std::vector<std::vector<double>> h(K);
   std::vector<bool> present(K);
   std::size_t present_count = 0;
@@ -80,14 +79,16 @@ std::vector<double> entity_forward(const ExportedNetwork& network, std::size_t m
     present[k] = layout.presence_feature >= 0 ? features[static_cast<std::size_t>(layout.presence_feature)] != 0.0
                                               : std::any_of(features.begin(), features.end(), [](double x) { return x != 0.0; });
     present_count += present[k] ? 1 : 0;
-    h[k] = apply_layers(*part("entity_encoder"), member, features, act);
+    h[k] = apply_layers(entity_encoder, member, features, act);
     activate_all(h[k], act);
   }
   // Masked single-head self-attention, h_k += act(W_out sum_j softmax_j(q_k . k_j / sqrt(E)) v_j)
   // over the present j; with none present the mix is zero.
   for (int layer = 0; layer < layout.attention_layers; ++layer) {
+    const ExportedLayers& qkv_layer = *part("attention" + std::to_string(layer) + "_qkv");
+    const ExportedLayers& out_layer = *part("attention" + std::to_string(layer) + "_out");
     std::vector<std::vector<double>> qkv(K), updates(K);
-    for (std::size_t k = 0; k < K; ++k) qkv[k] = apply_layers(*part("attention" + std::to_string(layer) + "_qkv"), member, h[k], act);
+    for (std::size_t k = 0; k < K; ++k) qkv[k] = apply_layers(qkv_layer, member, h[k], act);
     for (std::size_t k = 0; k < K; ++k) {
       std::vector<double> mixed(E, 0.0);
       if (present_count > 0) {
@@ -107,7 +108,7 @@ std::vector<double> entity_forward(const ExportedNetwork& network, std::size_t m
           for (std::size_t e = 0; e < E; ++e) mixed[e] += weight * qkv[j][2 * E + e];
         }
       }
-      updates[k] = apply_layers(*part("attention" + std::to_string(layer) + "_out"), member, mixed, act);
+      updates[k] = apply_layers(out_layer, member, mixed, act);
       activate_all(updates[k], act);
     }
     for (std::size_t k = 0; k < K; ++k)  // every row's mix reads the encodings from before the layer
@@ -134,13 +135,15 @@ std::vector<double> entity_forward(const ExportedNetwork& network, std::size_t m
   if (const ExportedLayers* head = part("fixed_head")) fixed = apply_layers(*head, member, summary, act);
   if (layout.first_action < 0) return fixed;
   std::vector<double> outputs(fixed.begin(), fixed.begin() + layout.first_action);
+  const ExportedLayers& value_input = *part("value_input");
+  const ExportedLayers* value_rest = part("value_rest");
   for (std::size_t k = 0; k < K; ++k) {  // Q_k = MLP_value([summary, h_k])
     std::vector<double> input = summary;
     input.insert(input.end(), h[k].begin(), h[k].end());
-    std::vector<double> value = apply_layers(*part("value_input"), member, input, act);
-    if (const ExportedLayers* rest = part("value_rest")) {
+    std::vector<double> value = apply_layers(value_input, member, input, act);
+    if (value_rest) {
       activate_all(value, act);
-      value = apply_layers(*rest, member, value, act);
+      value = apply_layers(*value_rest, member, value, act);
     }
     outputs.push_back(value.front());
   }
