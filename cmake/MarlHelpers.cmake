@@ -42,14 +42,30 @@ function(marl_skip_sanitizers_for_torch target)
   endif()
 endfunction()
 
+# Every TORCH component reuses one precompiled <torch/torch.h> (target marl_torch_pch) rather than
+# precompiling its own: each .gch is about 600 MB and a minute of one core, so one per component
+# took 5 GB of disk per build folder (a CI run failed while writing them, most likely for lack of
+# disk) and a quarter of a cold build. marl_torch_pch is compiled with what every TORCH component is compiled
+# with (marl_deps, marl_torch, the sanitizer exemption), which is what REUSE_FROM requires.
+function(marl_use_torch_precompiled_header target)
+  if(NOT TARGET marl_torch_pch)
+    add_library(marl_torch_pch OBJECT ${PROJECT_SOURCE_DIR}/cmake/torch_precompiled_header.cc)
+    target_include_directories(marl_torch_pch PRIVATE ${PROJECT_SOURCE_DIR})
+    target_link_libraries(marl_torch_pch PRIVATE marl_deps marl_torch)
+    target_precompile_headers(marl_torch_pch PRIVATE <torch/torch.h>)
+    marl_skip_sanitizers_for_torch(marl_torch_pch)
+  endif()
+  target_precompile_headers(${target} REUSE_FROM marl_torch_pch)
+endfunction()
+
 # marl_add_component(NAME SOURCES ... [CORE] [TORCH] [DEPENDS other_components...])
 # Compiles SOURCES into an OBJECT library and adds its objects to one of the two shared libraries:
 #   CORE   libmarl_core.so: the framework core and the scenarios, torch-free, which the Python
 #          bindings (python/) and scenario plugins load without libtorch;
 #   other  libmarl.so: the learners (algorithms, framework/nn), linked to libmarl_core.so.
 # A CORE component must not use a symbol of libmarl.so (libmarl_core.so is linked with
-# --no-undefined, so the build says so). TORCH gives the component libtorch's headers and a
-# precompiled torch header, so that the heavy include is paid once per component, not once per
+# --no-undefined, so the build says so). TORCH gives the component libtorch's headers and the
+# shared precompiled torch header, so that the heavy include is paid once per build, not once per
 # file. With MARL_BUILD_LEARNERS=OFF (the Python package's build) only CORE components are built.
 function(marl_add_component name)
   cmake_parse_arguments(ARG "CORE;TORCH" "" "SOURCES;DEPENDS" ${ARGN})
@@ -64,8 +80,8 @@ function(marl_add_component name)
   target_link_libraries(${name} PUBLIC marl_deps ${ARG_DEPENDS})
   if(ARG_TORCH)
     target_link_libraries(${name} PUBLIC marl_torch)
-    target_precompile_headers(${name} PRIVATE <torch/torch.h>)
     marl_skip_sanitizers_for_torch(${name})
+    marl_use_torch_precompiled_header(${name})
   endif()
   if(ARG_CORE)
     set(library marl_core)

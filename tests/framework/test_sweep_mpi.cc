@@ -398,10 +398,12 @@ TEST(SweepMpi, AKilledRankLosesNoFinishedRun) {
   if (!sweep_mpi_available()) GTEST_SKIP() << "marl is built without MPI support (the previous test checks its refusal)";
   TempDir dir;
   const fs::path out = dir.path() / "out";
-  // The random learner on two games, 4 runs of about 1 s each: long enough that the kill below
-  // lands while a run is unfinished also when the test machine is busy (with 0.5 s runs, all
-  // four once finished before it under a loaded parallel test run).
-  const auto file = dir.write("s.toml", tiny_sweep(out, 8000, {"configs/matrix_game/climbing.toml", "configs/matrix_game/penalty.toml"}));
+  // The random learner on three games, 6 runs of about 1 s each. The kill below lands once one
+  // run has finished: by then each rank may be about to finish the run it trains, so up to three
+  // can be finished, never all six (with 4 runs, all four once were under a loaded parallel test
+  // run).
+  const auto file = dir.write("s.toml", tiny_sweep(out, 8000, {"configs/matrix_game/climbing.toml", "configs/matrix_game/penalty.toml",
+                                                                 "configs/matrix_game/two_step.toml"}));
   const Sweep sweep = load_sweep(file.string());
   const pid_t launcher = spawn(mpirun_command(*mpirun, file, 2), dir.path() / "out.txt");
   // Once a run has finished and rank 1 is training one, kill rank 1 (a child of mpirun).
@@ -428,12 +430,13 @@ TEST(SweepMpi, AKilledRankLosesNoFinishedRun) {
   for (const auto& run : sweep.runs)
     if (run_status(run.run_dir) == RunStatus::Finished) finished_train[run.name] = read_text_file(run.run_dir / "train.csv");
   ASSERT_GE(finished_train.size(), 1u);
-  ASSERT_LT(finished_train.size(), 4u);
+  ASSERT_LT(finished_train.size(), sweep.runs.size());
   // Rerunning the sweep keeps the finished runs and trains (or resumes) the rest.
   const Finished rerun = run(mpirun_command(*mpirun, file, 2), dir.path() / "rerun.txt");
   EXPECT_EQ(rerun.exit_code, 0) << rerun.output;
   const int finished = static_cast<int>(finished_train.size());
-  EXPECT_THAT(rerun.output, HasSubstr(fmt::format("{} run(s) trained, {} already finished, 0 failed", 4 - finished, finished)));
+  EXPECT_THAT(rerun.output, HasSubstr(fmt::format("{} run(s) trained, {} already finished, 0 failed",
+                                                  static_cast<int>(sweep.runs.size()) - finished, finished)));
   for (const auto& run : sweep.runs) EXPECT_EQ(run_status(run.run_dir), RunStatus::Finished) << run.name;
   for (const auto& [name, train] : finished_train)
     EXPECT_EQ(read_text_file(out / "mpi" / "runs" / name / "train.csv"), train) << name;
