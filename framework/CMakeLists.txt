@@ -5,6 +5,7 @@ marl_add_component(marl_framework_core CORE SOURCES
   train/experiment.cc train/table_file.cc train/progress.cc train/statistics.cc train/episode.cc
   train/evaluation_summary.cc train/evaluation_log.cc train/inference_timing.cc train/run_folder.cc train/trainer.cc train/population.cc
   experiments/sweep.cc experiments/results_store.cc experiments/report.cc experiments/marl_eval_export.cc
+  experiments/aggregate_statistics.cc experiments/aggregate_report.cc
   cli/commands.cc cli/check_env.cc
   DEPENDS ZLIB::ZLIB)
 # The learners' building blocks (libmarl.so).

@@ -25,6 +25,20 @@ left out. Figures go to DIR (default: <first argument>/plots):
                          final evaluation (eval_trace.json of the group's first seed)
   fig14_action_timeline_<group>.png  per slot and UAV: move direction or association (failed
                          requests marked), and the users served per slot
+
+    scripts/plot.py --aggregates DIR [--proposed METHOD] [--out DIR2]
+
+draws the figures of Agarwal et al. (2021) from the files `marl report SWEEP --aggregate --out
+DIR` writes, one set per normalised score (<score> in the names):
+
+  aggregate_intervals_<score>.png         IQM, median, mean and optimality gap per method, with
+                                          their stratified bootstrap intervals
+  performance_profile_<score>.png         the fraction of runs x tasks above tau, with bands
+  probability_of_improvement_<score>.png  P(row > column) for every pair of methods, and
+                                          P(METHOD > other) with intervals (--proposed; default:
+                                          the method with the highest IQM)
+  sample_efficiency_<score>.png           the IQM at each evaluation point over training, with
+                                          bands (a method evaluated once: a dashed level)
 """
 import argparse
 import csv
@@ -543,9 +557,121 @@ def plot_action_timeline(trace, title, path, written):
     save(fig, path, written)
 
 
+def read_aggregate_files(folder):
+    """The CSV files of `marl report --aggregate --out folder`, each a list of row dicts."""
+    names = ["aggregates", "probability_of_improvement", "performance_profile", "sample_efficiency"]
+    missing = [n for n in names if not os.path.exists(os.path.join(folder, n + ".csv"))]
+    if missing:
+        sys.exit(f"plot.py: --aggregates {folder}: no {missing[0]}.csv there (write them with "
+                 f"`marl report SWEEP --aggregate --out {folder}`)")
+    return {n: read_csv(os.path.join(folder, n + ".csv")) for n in names}
+
+
+def plot_aggregates(folder, out, proposed, written):
+    files = read_aggregate_files(folder)
+    scores = list(dict.fromkeys(row["score"] for row in files["aggregates"]))
+    for score in scores:
+        rows = [r for r in files["aggregates"] if r["score"] == score]
+        methods = list(dict.fromkeys(r["method"] for r in rows))
+        statistics = list(dict.fromkeys(r["statistic"] for r in rows))
+        estimate = {(r["method"], r["statistic"]): (float(r["estimate"]), float(r["low"]), float(r["high"])) for r in rows}
+        iqm = {m: estimate[(m, "IQM")][0] for m in methods if (m, "IQM") in estimate}
+        # Methods from the lowest IQM (bottom) to the highest (top), in every figure.
+        methods.sort(key=lambda m: iqm.get(m, -math.inf))
+        colours = {m: plt.cm.tab10(i % 10) for i, m in enumerate(reversed(methods))}
+        name = safe_name(score)
+
+        fig, axes = plt.subplots(1, len(statistics), figsize=(3.2 * len(statistics), 0.45 * len(methods) + 1.4),
+                                 sharey=True, squeeze=False)
+        for ax, statistic in zip(axes[0], statistics):
+            for y, method in enumerate(methods):
+                point, low, high = estimate[(method, statistic)]
+                ax.barh(y, high - low, left=low, height=0.6, color=colours[method], alpha=0.75)
+                ax.vlines(point, y - 0.3, y + 0.3, color="black", linewidth=1.5)
+            ax.set_title(statistic)
+            ax.grid(axis="x", alpha=0.3)
+            ax.set_yticks(range(len(methods)), methods)
+        fig.supxlabel(f"normalised score: {score}")
+        fig.tight_layout()
+        save(fig, os.path.join(out, f"aggregate_intervals_{name}.png"), written)
+
+        fig, ax = plt.subplots(figsize=(6.5, 4.2))
+        for method in reversed(methods):
+            points = [r for r in files["performance_profile"] if r["score"] == score and r["method"] == method]
+            tau = [float(r["tau"]) for r in points]
+            ax.plot(tau, [float(r["fraction"]) for r in points], color=colours[method], label=method, linewidth=1.6)
+            ax.fill_between(tau, [float(r["low"]) for r in points], [float(r["high"]) for r in points],
+                            color=colours[method], alpha=0.2, linewidth=0)
+        ax.set_xlabel(f"normalised score ({score}) tau")
+        ax.set_ylabel("fraction of runs x tasks with score > tau")
+        ax.set_title("Performance profile")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        save(fig, os.path.join(out, f"performance_profile_{name}.png"), written)
+
+        pairs = {(r["method_x"], r["method_y"]): (float(r["probability"]), float(r["low"]), float(r["high"]))
+                 for r in files["probability_of_improvement"] if r["score"] == score}
+        chosen = proposed or max(iqm, key=iqm.get)
+        if chosen not in methods:
+            sys.exit(f"plot.py: --proposed {chosen}: no such method for {score} (methods: {', '.join(methods)})")
+        order = list(reversed(methods))
+        fig, (heat, bars) = plt.subplots(1, 2, figsize=(6 + 0.55 * len(methods), 0.5 * len(methods) + 2),
+                                         gridspec_kw={"width_ratios": [len(methods), 4]})
+        matrix = np.full((len(order), len(order)), np.nan)
+        for i, x in enumerate(order):
+            for j, y in enumerate(order):
+                if (x, y) in pairs:
+                    matrix[i, j] = pairs[(x, y)][0]
+        heat.imshow(matrix, cmap="RdBu", vmin=0.0, vmax=1.0)
+        for i in range(len(order)):
+            for j in range(len(order)):
+                if not np.isnan(matrix[i, j]):
+                    heat.text(j, i, f"{matrix[i, j]:.2f}", ha="center", va="center", fontsize=6)
+        heat.set_xticks(range(len(order)), order, rotation=60, ha="right", fontsize=7)
+        heat.set_yticks(range(len(order)), order, fontsize=7)
+        heat.set_title("P(row > column)")
+        others = [m for m in methods if m != chosen]
+        for y, other in enumerate(others):
+            point, low, high = pairs[(chosen, other)]
+            bars.barh(y, high - low, left=low, height=0.6, color=colours[other], alpha=0.75)
+            bars.vlines(point, y - 0.3, y + 0.3, color="black", linewidth=1.5)
+        bars.axvline(0.5, color="grey", linestyle="--", linewidth=1)
+        bars.set_yticks(range(len(others)), others, fontsize=7)
+        bars.set_xlim(0, 1)
+        bars.set_title(f"P({chosen} > method)", fontsize=9)
+        fig.tight_layout()
+        save(fig, os.path.join(out, f"probability_of_improvement_{name}.png"), written)
+
+        fig, ax = plt.subplots(figsize=(6.5, 4.2))
+        for method in reversed(methods):
+            points = sorted((int(r["train_episode"]), float(r["iqm"]), float(r["low"]), float(r["high"]))
+                            for r in files["sample_efficiency"] if r["score"] == score and r["method"] == method)
+            if not points:
+                continue
+            if len(points) == 1:
+                ax.axhline(points[0][1], linestyle="--", linewidth=1.2, color=colours[method], label=method)
+                continue
+            x = [p[0] for p in points]
+            ax.plot(x, [p[1] for p in points], color=colours[method], label=method, linewidth=1.6)
+            ax.fill_between(x, [p[2] for p in points], [p[3] for p in points], color=colours[method], alpha=0.2,
+                            linewidth=0)
+        ax.set_xlabel("training episode")
+        ax.set_ylabel(f"IQM of the normalised score ({score})")
+        ax.set_title("Sample efficiency")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        save(fig, os.path.join(out, f"sample_efficiency_{name}.png"), written)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("paths", nargs="+")
+    parser.add_argument("paths", nargs="*")
+    parser.add_argument("--aggregates", metavar="DIR", default=None,
+                        help="draw the aggregate figures from the files of `marl report SWEEP --aggregate --out DIR`")
+    parser.add_argument("--proposed", metavar="METHOD", default=None,
+                        help="with --aggregates: the method whose P(METHOD > other) is drawn with intervals")
     parser.add_argument("--out", default=None)
     parser.add_argument("--smooth", type=int, default=0, help="moving-average window (default: episodes / 50)")
     parser.add_argument("--where", action="append", default=[], metavar="KEY=VALUE",
@@ -555,6 +681,18 @@ def main():
                         help="average each curve over the runs that differ in KEY too, e.g. "
                              "scenario.users.count (repeatable)")
     args = parser.parse_args()
+    if args.aggregates:
+        if args.paths:
+            sys.exit("plot.py: --aggregates DIR draws the aggregate figures alone: give no run folders with it")
+        out = args.out or args.aggregates
+        os.makedirs(out, exist_ok=True)
+        written = []
+        plot_aggregates(args.aggregates, out, args.proposed, written)
+        for path in written:
+            print(f"wrote {path}")
+        return
+    if not args.paths:
+        parser.error("give run folders (or a sweep folder), or --aggregates DIR")
     unknown = [key for key in args.average_over if "." not in key]
     if unknown:
         sys.exit(f"plot.py: --average-over takes a dotted config key such as scenario.users.count, got {unknown[0]}")

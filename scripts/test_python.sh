@@ -6,7 +6,7 @@
 #    user's own learner brings (the DQN example's).
 # 2. `pip install .[test]`: scikit-build-core compiles libmarl_core.so and the pybind11 extension
 #    into build-python/ (kept, so a second run compiles only what changed), with pettingzoo,
-#    gymnasium and pytest from PyPI.
+#    gymnasium, pytest and rliable (the reference of python/tests/test_aggregates.py) from PyPI.
 # 3. pytest, which must pass every test, skip none, and run at least the count in
 #    python/tests/minimum_test_count.txt.
 set -euo pipefail
@@ -16,7 +16,12 @@ venv=.venv-python
 python=/usr/bin/python3  # Debian's: its python3-torch and numpy are what the venv sees
 if [[ ! -x "$venv/bin/python" ]]; then "$python" -m venv --system-site-packages "$venv"; fi
 export CMAKE_BUILD_PARALLEL_LEVEL="${CMAKE_BUILD_PARALLEL_LEVEL:-$(nproc)}"
-"$venv/bin/pip" install --quiet --disable-pip-version-check ".[test]"
+# The test extra's rliable brings pandas and statsmodels, which would upgrade the venv's numpy past
+# the one Debian's python3-torch is built against: the numpy the venv sees stays.
+constraints="$(mktemp)"
+trap 'rm -f "$constraints"' EXIT
+"$venv/bin/python" -c 'import numpy; print(f"numpy=={numpy.__version__}")' > "$constraints"
+"$venv/bin/pip" install --quiet --disable-pip-version-check ".[test]" -c "$constraints"
 report="$build/python-tests.xml"
 MARL_BUILD_DIR="$build" "$venv/bin/python" -m pytest -q -p no:cacheprovider python/tests --junitxml="$report"
 "$venv/bin/python" - "$report" python/tests/minimum_test_count.txt <<'CHECK'

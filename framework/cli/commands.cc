@@ -26,6 +26,7 @@
 #include "framework/train/experiment.h"
 #include "framework/experiments/marl_eval_export.h"
 #include "framework/train/evaluation_log.h"
+#include "framework/experiments/aggregate_report.h"
 #include "framework/experiments/report.h"
 #include "framework/experiments/results_store.h"
 #include "framework/train/statistics.h"
@@ -644,22 +645,53 @@ const CommandRegistrar compare_command({"compare", "compare the final greedy eva
     };
   }});
 
-const CommandRegistrar report_command({"report", "paper-style tables of a sweep (text, Markdown or CSV)",
+const CommandRegistrar report_command({"report", "paper-style tables of a sweep, or its aggregates across runs x tasks",
   [](CLI::App& command) -> std::function<int()> {
     struct Options {
       std::string folder;
       std::string format = "text";
+      bool aggregate = false;
+      std::string out;
+      std::optional<int> resamples;
+      std::optional<std::int64_t> seed;
     };
     auto o = std::make_shared<Options>();
     command.add_option("folder", o->folder, "sweep folder (holding results.sqlite)")->required();
-    command.add_option("--format", o->format, "text, markdown or csv")->check(CLI::IsMember({"text", "markdown", "csv"}));
+    command.add_option("--format", o->format, "text, markdown, csv or latex")
+        ->check(CLI::IsMember({"text", "markdown", "csv", "latex"}));
+    command.add_flag("--aggregate", o->aggregate,
+                     "IQM, median, mean and optimality gap of the normalised scores, the probability of improvement "
+                     "of every pair of methods and the performance profile, with stratified bootstrap intervals "
+                     "(framework/experiments/aggregate_report.h)");
+    command.add_option("--out", o->out,
+                       "with --aggregate: also write aggregates.csv, probability_of_improvement.csv, "
+                       "performance_profile.csv and sample_efficiency.csv here (scripts/plot.py aggregate DIR)");
+    command.add_option("--resamples", o->resamples, "with --aggregate: bootstrap resamples of the intervals "
+                                                     "(default: the report's aggregate.resamples)")
+        ->check(CLI::Range(1, 10000000));
+    command.add_option("--bootstrap-seed", o->seed, "with --aggregate: seed of the bootstrap (default: the report's "
+                                                    "aggregate.seed)");
     return [o] {
       const fs::path store = fs::path(o->folder) / "results.sqlite";
       const auto results = read_results_store(store);
       const ReportFormat format = o->format == "markdown" ? ReportFormat::Markdown
                                   : o->format == "csv"    ? ReportFormat::Csv
+                                  : o->format == "latex"  ? ReportFormat::Latex
                                                           : ReportFormat::Text;
-      std::fputs(render_report(results, format, read_report_spec(store), read_inference_costs(store)).c_str(), stdout);
+      if (!o->aggregate) {
+        if (!o->out.empty() || o->resamples || o->seed)
+          throw Error("marl report: --out, --resamples and --bootstrap-seed go with --aggregate");
+        std::fputs(render_report(results, format, read_report_spec(store), read_inference_costs(store)).c_str(), stdout);
+        return 0;
+      }
+      ReportSpec spec = read_report_spec(store);
+      if (o->resamples) spec.aggregate.resamples = *o->resamples;
+      if (o->seed) spec.aggregate.seed = *o->seed;
+      std::vector<ScoreAggregates> aggregates;
+      for (const auto& score : spec.scores)
+        aggregates.push_back(compute_aggregates(results, read_evaluation_curves(store, score.metric), score, spec.aggregate));
+      std::fputs(render_aggregates(aggregates, spec.aggregate, format).c_str(), stdout);
+      if (!o->out.empty()) write_aggregate_files(aggregates, o->out);
       return 0;
     };
   }});

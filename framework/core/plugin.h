@@ -24,8 +24,9 @@ namespace marl {
 // the virtual trace_record_json(), which changes its vtable; 3: Registries gained the adapters,
 // ScenarioInfo its report, EnvSpec its evaluation_protocol; 4: Learner gained the virtual
 // export_acting_network(), and the scenarios moved to libmarl_core.so; 5: config::ParamSpec, which
-// every ScenarioInfo's and AlgorithmInfo's schema holds, gained retired_for).
-inline constexpr int kPluginApiVersion = 5;
+// every ScenarioInfo's and AlgorithmInfo's schema holds, gained retired_for; 6: ReportSpec, every
+// ScenarioInfo's report, gained the normalised scores and settings of `marl report --aggregate`).
+inline constexpr int kPluginApiVersion = 6;
 
 // A plugin file's identity: its contents' CRC-32 (zlib's, 8 lowercase hex digits) and size: a
 // check that the file is the one recorded, not a defence against a forged one.

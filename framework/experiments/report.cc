@@ -43,49 +43,6 @@ std::string column_key(const ReportSpec& spec, const StoredResult& result) {
   return "all";
 }
 
-// One table as CSV ("# title" then rows), Markdown or aligned text.
-std::string render_table(const std::string& title, const std::vector<std::string>& header,
-                         const std::vector<std::vector<std::string>>& rows, ReportFormat format) {
-  std::string out;
-  if (format == ReportFormat::Csv) {
-    // Cells such as "0.93 [0.88, 0.97] (n=5)" hold commas: quote them (RFC 4180).
-    auto csv_cell = [](const std::string& cell) {
-      if (cell.find_first_of(",\"") == std::string::npos) return cell;
-      std::string quoted = "\"";
-      for (char c : cell) quoted += c == '"' ? std::string("\"\"") : std::string(1, c);
-      return quoted + "\"";
-    };
-    out += "# " + title + "\n";
-    for (std::size_t i = 0; i < header.size(); ++i) out += (i ? "," : "") + csv_cell(header[i]);
-    out += "\n";
-    for (const auto& row : rows) {
-      for (std::size_t i = 0; i < row.size(); ++i) out += (i ? "," : "") + csv_cell(row[i]);
-      out += "\n";
-    }
-    return out + "\n";
-  }
-  std::vector<std::size_t> widths(header.size());
-  for (std::size_t i = 0; i < header.size(); ++i) widths[i] = header[i].size();
-  for (const auto& row : rows)
-    for (std::size_t i = 0; i < row.size(); ++i) widths[i] = std::max(widths[i], row[i].size());
-  auto line = [&](const std::vector<std::string>& cells_of_row) {
-    std::string text = format == ReportFormat::Markdown ? "|" : "";
-    for (std::size_t i = 0; i < cells_of_row.size(); ++i)
-      text += format == ReportFormat::Markdown ? fmt::format(" {:<{}} |", cells_of_row[i], widths[i])
-                                               : fmt::format("{:<{}}  ", cells_of_row[i], widths[i]);
-    return text + "\n";
-  };
-  out += (format == ReportFormat::Markdown ? "### " : "") + title + "\n\n";
-  out += line(header);
-  if (format == ReportFormat::Markdown) {
-    std::string rule = "|";
-    for (auto w : widths) rule += std::string(w + 2, '-') + "|";
-    out += rule + "\n";
-  }
-  for (const auto& row : rows) out += line(row);
-  return out + "\n";
-}
-
 // The inference-cost table: per row (as row_key), the means over its runs of FLOPs, parameters and each
 // run's median and 90th-percentile act() latency.
 std::string render_inference_table(const ReportSpec& spec, const std::vector<StoredInference>& costs,
@@ -130,6 +87,69 @@ std::string render_inference_table(const ReportSpec& spec, const std::vector<Sto
 
 }  // namespace
 
+std::string render_table(const std::string& title, const std::vector<std::string>& header,
+                         const std::vector<std::vector<std::string>>& rows, ReportFormat format) {
+  std::string out;
+  if (format == ReportFormat::Csv) {
+    // Cells such as "0.93 [0.88, 0.97] (n=5)" hold commas: quote them (RFC 4180).
+    auto csv_cell = [](const std::string& cell) {
+      if (cell.find_first_of(",\"") == std::string::npos) return cell;
+      std::string quoted = "\"";
+      for (char c : cell) quoted += c == '"' ? std::string("\"\"") : std::string(1, c);
+      return quoted + "\"";
+    };
+    out += "# " + title + "\n";
+    for (std::size_t i = 0; i < header.size(); ++i) out += (i ? "," : "") + csv_cell(header[i]);
+    out += "\n";
+    for (const auto& row : rows) {
+      for (std::size_t i = 0; i < row.size(); ++i) out += (i ? "," : "") + csv_cell(row[i]);
+      out += "\n";
+    }
+    return out + "\n";
+  }
+  if (format == ReportFormat::Latex) {
+    // A booktabs tabular; TeX's special characters in cells escaped.
+    auto tex = [](const std::string& text) {
+      std::string escaped;
+      for (char c : text) {
+        if (c == '_' || c == '&' || c == '%' || c == '#' || c == '$' || c == '{' || c == '}') escaped += '\\';
+        if (c == '>') { escaped += "$>$"; continue; }
+        escaped += c;
+      }
+      return escaped;
+    };
+    out += "% " + title + "\n\\begin{tabular}{l" + std::string(header.size() - 1, 'r') + "}\n\\toprule\n";
+    auto line = [&](const std::vector<std::string>& cells_of_row) {
+      std::string text;
+      for (std::size_t i = 0; i < cells_of_row.size(); ++i) text += (i ? " & " : "") + tex(cells_of_row[i]);
+      return text + " \\\\\n";
+    };
+    out += line(header) + "\\midrule\n";
+    for (const auto& row : rows) out += line(row);
+    return out + "\\bottomrule\n\\end{tabular}\n\n";
+  }
+  std::vector<std::size_t> widths(header.size());
+  for (std::size_t i = 0; i < header.size(); ++i) widths[i] = header[i].size();
+  for (const auto& row : rows)
+    for (std::size_t i = 0; i < row.size(); ++i) widths[i] = std::max(widths[i], row[i].size());
+  auto line = [&](const std::vector<std::string>& cells_of_row) {
+    std::string text = format == ReportFormat::Markdown ? "|" : "";
+    for (std::size_t i = 0; i < cells_of_row.size(); ++i)
+      text += format == ReportFormat::Markdown ? fmt::format(" {:<{}} |", cells_of_row[i], widths[i])
+                                               : fmt::format("{:<{}}  ", cells_of_row[i], widths[i]);
+    return text + "\n";
+  };
+  out += (format == ReportFormat::Markdown ? "### " : "") + title + "\n\n";
+  out += line(header);
+  if (format == ReportFormat::Markdown) {
+    std::string rule = "|";
+    for (auto w : widths) rule += std::string(w + 2, '-') + "|";
+    out += rule + "\n";
+  }
+  for (const auto& row : rows) out += line(row);
+  return out + "\n";
+}
+
 const config::BoundSchema<ReportSpec>& report_parameters() {
   static const config::BoundSchema<ReportSpec> bound = [] {
     config::BoundSchema<ReportTable> table;
@@ -137,8 +157,33 @@ const config::BoundSchema<ReportSpec>& report_parameters() {
     table.bind("metrics", &ReportTable::metrics, "metric names, the first one the results hold is shown");
     table.bind("scale", &ReportTable::scale, "each run's mean is multiplied by it (100: a ratio as a percentage)");
     table.bind("decimals", &ReportTable::decimals, "decimals of each cell").range(0, 12);
+    config::BoundSchema<NormalisedScore> score;
+    score.bind("name", &NormalisedScore::name, "the score's title");
+    score.bind("metric", &NormalisedScore::metric, "the per-run final-evaluation mean the score is computed from");
+    score.bind("zero_method", &NormalisedScore::zero_method, "the method whose mean scores 0; \"\": zero_value");
+    score.bind("zero_value", &NormalisedScore::zero_value, "the value scoring 0 where zero_method is \"\"");
+    score.bind("one_method", &NormalisedScore::one_method, "the method whose mean scores 1; \"\": one_value");
+    score.bind("one_value", &NormalisedScore::one_value, "the value scoring 1 where one_method is \"\"");
+    score.bind("pair_by_seed", &NormalisedScore::pair_by_seed,
+               "references from their run with the same run.seed (where the layout follows the seed)");
     config::BoundSchema<ReportSpec> s;
     s.bind_table_list("tables", &ReportSpec::tables, table, "the tables ([[report.tables]]), in order");
+    s.bind_table_list("scores", &ReportSpec::scores, score,
+                      "the normalised scores of marl report --aggregate ([[report.scores]]), in order");
+    s.bind("aggregate.resamples", [](ReportSpec& r) -> auto& { return r.aggregate.resamples; },
+           "bootstrap resamples of the aggregate intervals and probabilities of improvement")
+        .range(1, 10000000);
+    s.bind("aggregate.curve_resamples", [](ReportSpec& r) -> auto& { return r.aggregate.curve_resamples; },
+           "bootstrap resamples of the performance profiles and sample-efficiency curves")
+        .range(1, 10000000);
+    s.bind("aggregate.confidence", [](ReportSpec& r) -> auto& { return r.aggregate.confidence; },
+           "coverage of every aggregate interval")
+        .range(0.5, 0.999);
+    s.bind("aggregate.seed", [](ReportSpec& r) -> auto& { return r.aggregate.seed; },
+           "seed of the bootstrap (each estimate's stream derives from it and the estimate's name)");
+    s.bind("aggregate.profile_points", [](ReportSpec& r) -> auto& { return r.aggregate.profile_points; },
+           "taus of the performance profile, evenly spaced over the scores' range")
+        .range(2, 10001);
     s.bind("columns", &ReportSpec::column_axes,
            "grid keys whose value names a run's column (the first one its grid holds); []: one column");
     s.bind("column_unit", &ReportSpec::column_unit, "written after each column value in the header");
@@ -157,6 +202,14 @@ nlohmann::json report_spec_json(const ReportSpec& spec) {
   out["columns"] = spec.column_axes;
   out["column_unit"] = spec.column_unit;
   out["inference_title"] = spec.inference_title;
+  out["scores"] = nlohmann::json::array();
+  for (const auto& score : spec.scores)
+    out["scores"].push_back({{"name", score.name}, {"metric", score.metric}, {"zero_method", score.zero_method},
+                             {"zero_value", score.zero_value}, {"one_method", score.one_method},
+                             {"one_value", score.one_value}, {"pair_by_seed", score.pair_by_seed}});
+  out["aggregate"] = {{"resamples", spec.aggregate.resamples}, {"curve_resamples", spec.aggregate.curve_resamples},
+                      {"confidence", spec.aggregate.confidence}, {"seed", spec.aggregate.seed},
+                      {"profile_points", spec.aggregate.profile_points}};
   return out;
 }
 
@@ -169,6 +222,20 @@ ReportSpec report_spec_from_json(const nlohmann::json& json) {
   spec.column_axes = json.at("columns").get<std::vector<std::string>>();
   spec.column_unit = json.at("column_unit").get<std::string>();
   spec.inference_title = json.at("inference_title").get<std::string>();
+  // A store written before --aggregate existed holds neither: the defaults stand.
+  if (json.contains("scores")) {
+    spec.scores.clear();
+    for (const auto& score : json.at("scores"))
+      spec.scores.push_back({score.at("name").get<std::string>(), score.at("metric").get<std::string>(),
+                             score.at("zero_method").get<std::string>(), score.at("zero_value").get<double>(),
+                             score.at("one_method").get<std::string>(), score.at("one_value").get<double>(),
+                             score.at("pair_by_seed").get<bool>()});
+  }
+  if (json.contains("aggregate")) {
+    const auto& a = json.at("aggregate");
+    spec.aggregate = {a.at("resamples").get<int>(), a.at("curve_resamples").get<int>(), a.at("confidence").get<double>(),
+                      a.at("seed").get<std::int64_t>(), a.at("profile_points").get<int>()};
+  }
   return spec;
 }
 

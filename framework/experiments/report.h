@@ -20,7 +20,12 @@
 
 namespace marl {
 
-enum class ReportFormat { Text, Markdown, Csv };
+enum class ReportFormat { Text, Markdown, Csv, Latex };
+
+// One table: aligned text, Markdown ("### title"), CSV ("# title" then RFC 4180 rows) or a
+// LaTeX booktabs tabular ("% title" above it).
+std::string render_table(const std::string& title, const std::vector<std::string>& header,
+                         const std::vector<std::vector<std::string>>& rows, ReportFormat format);
 
 std::string render_report(const std::vector<StoredResult>& results, ReportFormat format, const ReportSpec& spec,
                           const std::vector<StoredInference>& inference = {});

@@ -219,7 +219,7 @@ std::vector<StoredResult> read_results_store(const fs::path& path) {
   Grids grids = read_grids(db);
   std::vector<StoredResult> results;
   sqlite3_stmt* s = db.prepare(
-      "SELECT r.run, r.config, r.algorithm, m.metric, m.mean, m.ci95_low, m.ci95_high FROM final_metrics m "
+      "SELECT r.run, r.config, r.algorithm, m.metric, m.mean, m.ci95_low, m.ci95_high, r.seed FROM final_metrics m "
       "JOIN runs r ON r.run = m.run ORDER BY r.run, m.metric");
   while (sqlite3_step(s) == SQLITE_ROW) {
     StoredResult result;
@@ -231,10 +231,37 @@ std::vector<StoredResult> read_results_store(const fs::path& path) {
     result.mean = column(4);
     result.ci95_low = column(5);
     result.ci95_high = column(6);
+    result.seed = sqlite3_column_int64(s, 7);
     result.grid = grids[result.run];
     results.push_back(std::move(result));
   }
   return results;
+}
+
+std::vector<StoredCurve> read_evaluation_curves(const fs::path& path, const std::string& metric) {
+  if (!fs::exists(path)) throw Error(path.string() + ": no results store (run marl sweep first)");
+  Database db(path, SQLITE_OPEN_READONLY);
+  Grids grids = read_grids(db);
+  std::vector<StoredCurve> curves;
+  sqlite3_stmt* s = db.prepare(
+      "SELECT r.run, r.config, r.algorithm, r.seed, e.train_episode, AVG(e.value) FROM eval_episodes e "
+      "JOIN runs r ON r.run = e.run WHERE e.metric = ? GROUP BY e.run, e.train_episode ORDER BY e.run, e.train_episode");
+  bind_value(s, 1, metric);
+  while (sqlite3_step(s) == SQLITE_ROW) {
+    const std::string run = text_column(s, 0);
+    if (curves.empty() || curves.back().run != run) {
+      StoredCurve curve;
+      curve.run = run;
+      curve.config = text_column(s, 1);
+      curve.algorithm = text_column(s, 2);
+      curve.seed = sqlite3_column_int64(s, 3);
+      curve.grid = grids[run];
+      curves.push_back(std::move(curve));
+    }
+    if (sqlite3_column_type(s, 5) != SQLITE_NULL)
+      curves.back().points.emplace_back(sqlite3_column_int64(s, 4), sqlite3_column_double(s, 5));
+  }
+  return curves;
 }
 
 ReportSpec read_report_spec(const fs::path& path) {

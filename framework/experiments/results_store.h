@@ -13,6 +13,7 @@
 // Rebuilt from the run folders (the source of truth) into a temporary file that replaces the
 // old one atomically, so a reader never sees a half-written store.
 
+#include <cstdint>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -29,10 +30,21 @@ int write_results_store(const Sweep& sweep);
 struct StoredResult {
   std::string run, config, algorithm;
   std::vector<std::pair<std::string, std::string>> grid;
+  std::int64_t seed = 0;  // the run's run.seed
   std::string metric;
   double mean = 0, ci95_low = 0, ci95_high = 0;
 };
 std::vector<StoredResult> read_results_store(const std::filesystem::path& path);
+
+// One run's evaluation means of one metric over training (eval_episodes averaged per
+// evaluation), with the run as read_results_store gives it; `points` in order of training episode.
+struct StoredCurve {
+  std::string run, config, algorithm;
+  std::vector<std::pair<std::string, std::string>> grid;
+  std::int64_t seed = 0;
+  std::vector<std::pair<std::int64_t, double>> points;  // (train_episode, mean over its episodes)
+};
+std::vector<StoredCurve> read_evaluation_curves(const std::filesystem::path& path, const std::string& metric);
 
 // One row of the inference table joined with its run's algorithm and grid values. NaN where
 // the run measured no latency.

@@ -155,12 +155,25 @@ Sweep load_sweep(const std::string& path, const fs::path& folder) {
       throw Error(path + ": run " + run.name + ": " + error.what());
     }
   }
+  // The scenario's declaration (where the runs share one scenario), of which a [report] table
+  // replaces the keys it writes: a sweep that declares its own scores keeps the scenario's tables.
+  if (scenarios.size() == 1) sweep.report = (*scenarios.begin())->report;
   if (tree.count("report")) {
     static const Schema report_schema = report_parameters().schema();
-    sweep.report = report_parameters().make(validate_section("report", report_schema, table("report")));
+    const config::Table& written = table("report");
+    const ReportSpec declared = report_parameters().make(validate_section("report", report_schema, written));
+    if (written.count("tables")) sweep.report.tables = declared.tables;
+    if (written.count("columns")) sweep.report.column_axes = declared.column_axes;
+    if (written.count("column_unit")) sweep.report.column_unit = declared.column_unit;
+    if (written.count("inference_title")) sweep.report.inference_title = declared.inference_title;
+    if (written.count("scores")) sweep.report.scores = declared.scores;
+    for (std::size_t k = 0; k < sweep.report.scores.size(); ++k)
+      if (sweep.report.scores[k].name.empty() || sweep.report.scores[k].metric.empty())
+        throw Error(fmt::format("{}: [[report.scores]] entry {} needs a name and a metric (an evaluation metric of the "
+                                "runs, such as \"return\")",
+                                path, k + 1));
+    if (written.count("aggregate")) sweep.report.aggregate = declared.aggregate;
     if (sweep.report.tables.empty()) throw Error(path + ": [report] declares no table ([[report.tables]])");
-  } else if (scenarios.size() == 1) {
-    sweep.report = (*scenarios.begin())->report;
   }
   return sweep;
 }

@@ -10,6 +10,7 @@ The scenarios run in C++ (libmarl_core.so, no libtorch); parameters are the keys
 [scenario] table, validated the same way.
 """
 
+from . import aggregates
 from ._core import Error, IllegalActionError
 from .env import ParallelEnv, load_plugin, make_env, scenario_names, scenarios
 from .policy import Policy, export_policy, load_policy
@@ -22,6 +23,7 @@ __all__ = [
     "ParallelEnv",
     "Policy",
     "VectorEnv",
+    "aggregates",
     "export_policy",
     "find_marl_binary",
     "load_plugin",

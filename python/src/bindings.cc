@@ -14,13 +14,16 @@
 #include <pybind11/stl.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdint>
+#include <functional>
 #include <limits>
 #include <map>
 #include <memory>
 #include <mutex>
 #include <optional>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include "framework/config/loader.h"
@@ -31,6 +34,7 @@
 #include "framework/core/error.h"
 #include "framework/core/plugin.h"
 #include "framework/core/registry.h"
+#include "framework/experiments/aggregate_statistics.h"
 #include "framework/core/rng.h"
 #include "framework/train/config_tables.h"
 #include "framework/train/experiment.h"
@@ -483,6 +487,66 @@ std::vector<std::string> load_plugin_into_registry(const std::string& path) {
 }  // namespace
 }  // namespace marl::python
 
+namespace marl::python {
+namespace {
+
+// marlcpp.aggregates (python/marlcpp/aggregates.py): the statistics of `marl report --aggregate`
+// on scores given task by task (by_task[m]: task m's run scores). resamples = 0: the point
+// estimate alone, the interval's ends NaN.
+using Estimate = std::tuple<double, double, double>;
+
+std::vector<Estimate> estimates_of(const std::vector<double>& points, const std::function<std::vector<IntervalEstimate>()>& intervals,
+                                   int resamples) {
+  std::vector<Estimate> out;
+  if (resamples == 0) {
+    for (double point : points) out.emplace_back(point, NAN, NAN);
+    return out;
+  }
+  for (const auto& e : intervals()) out.emplace_back(e.estimate, e.low, e.high);
+  return out;
+}
+
+Estimate aggregate_estimate(const std::string& statistic, std::vector<std::vector<double>> by_task, int resamples,
+                            double confidence, std::uint64_t seed, double gamma) {
+  ScoreStatistic function;
+  if (statistic == "iqm") function = [](const TaskScores& s) { return std::vector<double>{aggregate_iqm(s)}; };
+  else if (statistic == "median") function = [](const TaskScores& s) { return std::vector<double>{aggregate_median(s)}; };
+  else if (statistic == "mean") function = [](const TaskScores& s) { return std::vector<double>{aggregate_mean(s)}; };
+  else if (statistic == "optimality_gap")
+    function = [gamma](const TaskScores& s) { return std::vector<double>{aggregate_optimality_gap(s, gamma)}; };
+  else throw Error("aggregate: statistic \"" + statistic + "\" is none of iqm, median, mean, optimality_gap");
+  const TaskScores scores{std::move(by_task)};
+  return estimates_of(function(scores), [&] { return stratified_bootstrap(scores, function, {resamples, confidence, seed}); },
+                      resamples)
+      .front();
+}
+
+Estimate improvement_estimate(std::vector<std::vector<double>> x_by_task, std::vector<std::vector<double>> y_by_task,
+                              int resamples, double confidence, std::uint64_t seed) {
+  const TaskScores x{std::move(x_by_task)}, y{std::move(y_by_task)};
+  const PairStatistic function = [](const TaskScores& a, const TaskScores& b) {
+    return std::vector<double>{probability_of_improvement(a, b)};
+  };
+  return estimates_of(function(x, y), [&] { return stratified_bootstrap(x, y, function, {resamples, confidence, seed}); },
+                      resamples)
+      .front();
+}
+
+std::vector<Estimate> profile_estimates(std::vector<std::vector<double>> by_task, std::vector<double> taus, int resamples,
+                                        double confidence, std::uint64_t seed) {
+  const TaskScores scores{std::move(by_task)};
+  const ScoreStatistic function = [taus](const TaskScores& s) {
+    std::vector<double> fractions;
+    for (double tau : taus) fractions.push_back(score_distribution(s, tau));
+    return fractions;
+  };
+  return estimates_of(function(scores), [&] { return stratified_bootstrap(scores, function, {resamples, confidence, seed}); },
+                      resamples);
+}
+
+}  // namespace
+}  // namespace marl::python
+
 PYBIND11_MODULE(_core, m) {
   using namespace marl::python;
   m.doc() = "marl's scenarios in C++ (libmarl_core.so); use the marlcpp package rather than this module";
@@ -507,6 +571,12 @@ PYBIND11_MODULE(_core, m) {
   m.def("derive_seed", [](std::uint64_t parent, std::uint64_t stream) { return marl::derive_seed(parent, stream); },
         py::arg("parent"), py::arg("stream"), "marl's derive_seed (framework/core/rng.h)");
   m.def("scenarios", &describe_scenarios, "every registered scenario with its declared parameters");
+  m.def("aggregate_estimate", &aggregate_estimate, py::arg("statistic"), py::arg("by_task"), py::arg("resamples"),
+        py::arg("confidence"), py::arg("seed"), py::arg("gamma"), "framework/experiments/aggregate_statistics.h");
+  m.def("improvement_estimate", &improvement_estimate, py::arg("x_by_task"), py::arg("y_by_task"), py::arg("resamples"),
+        py::arg("confidence"), py::arg("seed"), "framework/experiments/aggregate_statistics.h");
+  m.def("profile_estimates", &profile_estimates, py::arg("by_task"), py::arg("taus"), py::arg("resamples"),
+        py::arg("confidence"), py::arg("seed"), "framework/experiments/aggregate_statistics.h");
   m.def("load_plugin", &load_plugin_into_registry, py::arg("path"),
         "loads a marl plugin (a shared library linked to libmarl_core.so); returns the scenarios it added");
 

@@ -162,6 +162,9 @@ ScenarioInfo matrix_game_info() {
   info.make = [](const config::Params& params, std::uint64_t) {
     return std::make_unique<MatrixGame>(MatrixGameConfig::from_params(params));
   };
+  // `marl report --aggregate`: the share of plays at the game's optimum (1: always the best
+  // joint action), comparable across games whose payoffs differ in scale.
+  info.report.scores = {{"plays at the optimum", "optimal_rate", "", 0.0, "", 1.0, false}};
   return info;
 }
 

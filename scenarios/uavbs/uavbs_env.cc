@@ -735,6 +735,14 @@ ScenarioInfo uavbs_info() {
   info.report.column_axes = {"scenario.channel.sinr_threshold_db"};
   info.report.column_unit = "dB";
   info.report.inference_title = "Inference cost per joint greedy act (Table VIII)";
+  // `marl report --aggregate`: an episode ends once every user is served, so its length
+  // ("steps") is the slots to full association, the horizon where it never is; random scores 0
+  // and the planner 1, each on the run's own layout (paper protocol: the layout follows
+  // run.seed). The connection ratio as it is.
+  info.report.scores = {
+      {"slots to full association", "steps", "random", 0.0, "planner", 1.0, true},
+      {"connection ratio", "connection_ratio", "", 0.0, "", 1.0, false},
+  };
   return info;
 }
 

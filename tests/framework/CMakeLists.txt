@@ -17,6 +17,11 @@ add_dependencies(marl_fault_injection_tests marl_cli)
 # Inference cost (Table VIII): summary.json "inference", the results store and the report.
 marl_add_test(marl_report_inference_tests SOURCES test_report_inference.cc)
 
+# `marl report --aggregate`: the statistics on values worked by hand, the normalisation, the tables.
+marl_add_test(marl_aggregate_tests SOURCES test_aggregates.cc)
+target_compile_definitions(marl_aggregate_tests PRIVATE MARL_BINARY_PATH="$<TARGET_FILE:marl_cli>")
+add_dependencies(marl_aggregate_tests marl_cli)
+
 # Sweeps across MPI ranks against the local pool (mpirun -np 2; skipped without mpirun).
 # Labelled "mpi", not "unit": scripts/sanitize.sh runs the unit tests under LeakSanitizer, and
 # tests/sanitizer/ has no suppressions for OpenMPI, which the ranks would run under it.
