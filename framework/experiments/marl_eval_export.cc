@@ -55,6 +55,34 @@ ConfigParts config_parts(const Sweep& sweep, const SweepRun& run) {
 
 bool is_algo_axis(const std::string& axis) { return axis.rfind("algo.", 0) == 0; }
 
+// A folder's evaluations (eval.csv and eval_series.csv: a run folder's, or its absolute/) in
+// order of training episode: metric -> values over that evaluation's episodes. Per-step series
+// (aligned to the horizon) become one metric per slot, so that every metric stays a list over
+// evaluation episodes as the format requires.
+using Evaluations = std::map<long long, std::map<std::string, std::vector<double>>>;
+
+Evaluations read_evaluations(const fs::path& folder) {
+  Evaluations evaluations;
+  const TableFile eval = TableFile::read_all(folder / "eval.csv");
+  for (const auto& row : eval.rows()) {
+    auto& metrics = evaluations[std::stoll(row.at("train_episode"))];
+    for (const auto& [column, value] : row) {
+      if (column == "train_episode" || column == "eval_episode" || column == "seed" || value.empty()) continue;
+      metrics[column].push_back(std::stod(value));
+    }
+  }
+  if (fs::exists(folder / "eval_series.csv")) {
+    const TableFile series = TableFile::read_all(folder / "eval_series.csv");
+    for (const auto& row : series.rows()) {
+      auto& metrics = evaluations[std::stoll(row.at("train_episode"))];
+      const std::string& name = row.at("series");
+      for (const auto& [column, value] : row)
+        if (column.rfind("slot_", 0) == 0 && !value.empty()) metrics[name + "_" + column].push_back(std::stod(value));
+    }
+  }
+  return evaluations;
+}
+
 }  // namespace
 
 int write_marl_eval_json(const Sweep& sweep) {
@@ -99,27 +127,7 @@ int write_marl_eval_json(const Sweep& sweep) {
       throw Error(fmt::format("{}: runs {} and {} would both be {}: they differ in nothing that names a task, an "
                               "algorithm or a seed",
                               (sweep.folder / "marl_eval.json").string(), other->second, run.name, where));
-    // Evaluations in order of training episode; metric -> values over that evaluation's episodes.
-    std::map<long long, std::map<std::string, std::vector<double>>> evaluations;
-    const TableFile eval = TableFile::read_all(run.run_dir / "eval.csv");
-    for (const auto& row : eval.rows()) {
-      auto& metrics = evaluations[std::stoll(row.at("train_episode"))];
-      for (const auto& [column, value] : row) {
-        if (column == "train_episode" || column == "eval_episode" || column == "seed" || value.empty()) continue;
-        metrics[column].push_back(std::stod(value));
-      }
-    }
-    // Per-step series (eval_series.csv, aligned to the horizon) as one metric per slot, so that
-    // every metric stays a list over evaluation episodes as the format requires.
-    if (fs::exists(run.run_dir / "eval_series.csv")) {
-      const TableFile series = TableFile::read_all(run.run_dir / "eval_series.csv");
-      for (const auto& row : series.rows()) {
-        auto& metrics = evaluations[std::stoll(row.at("train_episode"))];
-        const std::string& name = row.at("series");
-        for (const auto& [column, value] : row)
-          if (column.rfind("slot_", 0) == 0 && !value.empty()) metrics[name + "_" + column].push_back(std::stod(value));
-      }
-    }
+    const Evaluations evaluations = read_evaluations(run.run_dir);
     nlohmann::json entry = nlohmann::json::object();
     int k = 0;
     for (const auto& [episode, metrics] : evaluations) {
@@ -128,9 +136,14 @@ int write_marl_eval_json(const Sweep& sweep) {
       for (const auto& [metric, values] : metrics) step[metric] = values;
       entry["step_" + std::to_string(k++)] = step;
     }
-    if (!evaluations.empty()) {
+    // The absolute metric: the best policy's re-evaluation (<run>/absolute/, trainer.absolute_metric_factor),
+    // else (a run trained without it) the final evaluation's episodes.
+    const Evaluations absolute_evaluation =
+        fs::exists(run.run_dir / "absolute" / "eval.csv") ? read_evaluations(run.run_dir / "absolute") : Evaluations{};
+    const Evaluations& absolute_source = absolute_evaluation.empty() ? evaluations : absolute_evaluation;
+    if (!absolute_source.empty()) {
       nlohmann::json absolute = nlohmann::json::object();
-      for (const auto& [metric, values] : evaluations.rbegin()->second) absolute[metric] = values;
+      for (const auto& [metric, values] : absolute_source.rbegin()->second) absolute[metric] = values;
       entry["absolute_metrics"] = absolute;
     }
     root[env][task][algorithm]["run_" + seed] = entry;

@@ -4,7 +4,7 @@
 //
 //   { env: { task: { algorithm: { "run_<seed>": {
 //       "step_<k>": { "step_count": episodes, "return": [per evaluation episode], <metric>: [...] },
-//       "absolute_metrics": { <metric>: [final evaluation's episodes] } } } } }
+//       "absolute_metrics": { <metric>: [the best policy's re-evaluation episodes] } } } } }
 //
 // env is the scenario and each evaluation of a run one "step_<k>". The algorithm is the
 // learner's name ("dqn"), or the base config's stem where the sweep's base configs are other

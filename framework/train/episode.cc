@@ -2,6 +2,9 @@
 
 #include "framework/core/error.h"
 
+#include <algorithm>
+#include <limits>
+
 namespace marl {
 namespace {
 
@@ -149,9 +152,18 @@ std::vector<EpisodeResult> evaluate(MultiAgentEnv& env, Learner& learner, std::u
   return results;
 }
 
+std::uint64_t evaluation_seed_count(const TrainerSettings& trainer) {
+  // The absolute metric's episodes extend the evaluation's; saturating where the product would
+  // pass 2^63 - 1 (eval_episodes is at most that, the factor at most 1000, both validated).
+  const auto episodes = static_cast<std::uint64_t>(trainer.eval_episodes);
+  const auto factor = static_cast<std::uint64_t>(std::max<std::int64_t>(1, trainer.absolute_metric_factor));
+  const std::uint64_t limit = static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max());
+  return episodes > limit / factor ? limit : episodes * factor;
+}
+
 bool is_evaluation_seed(std::uint64_t seed, const TrainerSettings& trainer) {
-  // eval_seed and eval_episodes are at most 2^63 - 1 each (validated), so the range never wraps.
-  return seed >= trainer.eval_seed && seed - trainer.eval_seed < static_cast<std::uint64_t>(trainer.eval_episodes);
+  // eval_seed and the count are at most 2^63 - 1 each, so the range never wraps.
+  return seed >= trainer.eval_seed && seed - trainer.eval_seed < evaluation_seed_count(trainer);
 }
 
 std::uint64_t training_episode_seed(std::uint64_t run_seed, std::int64_t episode, const TrainerSettings& trainer) {

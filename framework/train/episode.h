@@ -47,8 +47,11 @@ std::vector<EpisodeResult> run_episodes_in_lockstep(std::span<MultiAgentEnv* con
 std::vector<EpisodeResult> evaluate(MultiAgentEnv& env, Learner& learner, std::uint64_t first_seed, int episodes,
                                     std::vector<std::string>* first_episode_trace = nullptr);
 
-// Whether `seed` is one of the evaluation seeds [eval_seed, eval_seed + eval_episodes).
+// Whether `seed` is one of the evaluation seeds [eval_seed, eval_seed + evaluation_seed_count).
 bool is_evaluation_seed(std::uint64_t seed, const TrainerSettings& trainer);
+// How many seeds from eval_seed on the evaluations use: eval_episodes, times
+// absolute_metric_factor where the absolute metric is on.
+std::uint64_t evaluation_seed_count(const TrainerSettings& trainer);
 
 // The environment seed of training episode `episode`: derive_seed(run_seed, episode), derived
 // again (derive_seed(seed, k), k = 1, 2, ...) while it is an evaluation seed, so that per-episode

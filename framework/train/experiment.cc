@@ -36,6 +36,10 @@ const BoundSchema<TrainerSettings>& trainer_parameters() {
         .at_least(0);
     s.bind("eval_at_start", &C::eval_at_start,
            "also evaluate the untrained policy before the first episode (train_episode 0)");
+    s.bind("absolute_metric_factor", &C::absolute_metric_factor,
+           "the best evaluation's policy (highest mean return) is re-evaluated at the end on this many times "
+           "eval_episodes episodes, seeds eval_seed + i (summary.json \"absolute_metric\"; 0: not at all)")
+        .range(0, 1000);
     s.bind("checkpoint_every", &C::checkpoint_every, "episodes between checkpoints (0: only at the end)").at_least(0);
     s.bind("keep_checkpoints", &C::keep_checkpoints, "checkpoints kept on disk (the newest)").at_least(1);
     s.bind("threads", &C::threads_requested, "compute threads for the learner's tensors (\"auto\": every core)")

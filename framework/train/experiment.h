@@ -30,6 +30,10 @@ struct TrainerSettings {
   std::int64_t eval_episodes = 10;
   std::uint64_t eval_seed = 1000000;    // evaluation episode i uses seed eval_seed + i
   bool eval_at_start = false;           // also evaluate the untrained policy (train_episode 0)
+  // The absolute metric (marl-eval): the policy of the evaluation with the highest mean return,
+  // re-evaluated at the end with absolute_metric_factor x eval_episodes greedy episodes on seeds
+  // eval_seed + i (the evaluation seeds and more); 0: none.
+  std::int64_t absolute_metric_factor = 10;
   std::int64_t checkpoint_every = 100;  // episodes between checkpoints (0: only at the end)
   std::int64_t keep_checkpoints = 3;
   std::optional<int> threads_requested; // "auto" (nullopt): every core

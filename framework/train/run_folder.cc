@@ -94,7 +94,8 @@ TrainerCheckpoint read_checkpoint(const fs::path& path, Learner& learner) {
 void check_same_experiment(const config::Table& stored, const config::Table& current, const fs::path& stored_path) {
   if (auto difference = experiment_difference(stored, current, /*ignore_episodes=*/true))
     throw Error("--resume: the config differs from the run's " + stored_path.string() + " (" + *difference +
-                "); only trainer.episodes, trainer.threads and the progress display may change on resume");
+                "); only trainer.episodes, trainer.threads, trainer.absolute_metric_factor and the progress display may "
+                "change on resume");
 }
 
 bool holds_nothing_but_its_lock(const fs::path& run_dir) {

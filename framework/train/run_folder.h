@@ -71,10 +71,13 @@ NumericalError write_failure_record(const std::filesystem::path& run_dir, const 
 // (for `marl eval`). Returns the episode count of that checkpoint.
 std::int64_t load_latest_checkpoint(const std::filesystem::path& run_dir, Learner& learner);
 
-// The [trainer] keys that change how a run is displayed or how fast it goes, never its results:
-// comparing configs (resume, sweeps, `marl compare`'s grouping by method) ignores them.
-inline constexpr std::array<const char*, 3> kTrainerKeysWithoutEffectOnResults = {"progress", "progress_interval_s",
-                                                                                   "threads"};
+// The [trainer] keys that change how a run is displayed or how fast it goes, never its results,
+// and absolute_metric_factor, which only sizes the re-evaluation after training (it also widens
+// the range of seeds training avoids, which a derived 64-bit seed falls in with odds below
+// 10^-14 per run): comparing configs (resume, sweeps, `marl compare`'s grouping by method) ignores them, so
+// that runs trained before the absolute metric existed stay finished and resumable.
+inline constexpr std::array<const char*, 4> kTrainerKeysWithoutEffectOnResults = {
+    "progress", "progress_interval_s", "threads", "absolute_metric_factor"};
 
 // Where two resolved configs differ ("stored: 'x = 1', now: 'x = 2'"), ignoring
 // kTrainerKeysWithoutEffectOnResults and, if asked, trainer.episodes; nothing when they

@@ -5,9 +5,11 @@
 #include <cmath>
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
+#include <limits>
 #include <optional>
 
 #include "framework/config/loader.h"
+#include "framework/core/archive.h"
 #include "framework/core/error.h"
 #include "framework/core/folder_lock.h"
 #include "framework/core/stop_signal.h"
@@ -40,6 +42,93 @@ struct Trainer::State {
   InferenceTiming inference;
   std::unique_ptr<TensorBoardWriter> tensorboard;
   std::optional<FolderLock> lock;  // one writer per run folder, held from construction to destruction
+  LearnerContext context;
+
+  // The absolute metric (TrainerSettings::absolute_metric_factor): the policy of the evaluation
+  // with the highest mean return so far, as the learner's acting copy (Learner::acting_copy: its
+  // networks without replay) where it has one, else its whole state. Kept in
+  // checkpoints/best_policy.bin whenever it changes, so that a resumed run goes on from it.
+  struct BestPolicy {
+    std::int64_t train_episode = 0;
+    double return_mean = 0.0;
+    bool acting_copy = false;
+    std::vector<std::uint8_t> learner;
+  };
+  std::optional<BestPolicy> best;
+  nlohmann::json absolute_metric;  // summary.json "absolute_metric", once measured
+
+  fs::path best_policy_path() const { return run_dir / "checkpoints" / "best_policy.bin"; }
+
+  // Keeps the policy just evaluated if its mean return beats the best so far (ties keep the
+  // earlier one).
+  void consider_best_policy(double return_mean) {
+    if (experiment.trainer.absolute_metric_factor == 0 || std::isnan(return_mean)) return;
+    if (best && !(return_mean > best->return_mean)) return;
+    std::unique_ptr<Learner> copy;
+    try {
+      copy = learner->acting_copy(train_env->spec());
+    } catch (const Error&) {
+      // A learner whose copy needs something the spec lacks: its whole state instead.
+    }
+    BinaryWriter state;
+    (copy ? *copy : *learner).save(state);
+    BestPolicy policy{progress.episodes_done, return_mean, copy != nullptr, state.take()};
+    BinaryWriter file;
+    file.write_tag("best_policy");
+    file.write(policy.train_episode);
+    file.write(policy.return_mean);
+    file.write<std::uint8_t>(policy.acting_copy ? 1 : 0);
+    file.write_vector(policy.learner);
+    write_archive_file(best_policy_path(), file.bytes());
+    best = std::move(policy);
+  }
+
+  void restore_best_policy() {
+    if (!fs::exists(best_policy_path())) return;
+    const std::vector<std::uint8_t> payload = read_archive_file(best_policy_path());
+    BinaryReader in(payload, best_policy_path().string());
+    in.expect_tag("best_policy");
+    BestPolicy policy;
+    policy.train_episode = in.read<std::int64_t>();
+    policy.return_mean = in.read<double>();
+    policy.acting_copy = in.read<std::uint8_t>() != 0;
+    policy.learner = in.read_vector<std::uint8_t>();
+    in.expect_end();
+    best = std::move(policy);
+  }
+
+  // The best policy re-evaluated on evaluation_seed_count() episodes from eval_seed: <run>/absolute/
+  // (eval.csv, eval_series.csv, eval_history.json, as the periodic evaluations' files) and
+  // summary.json "absolute_metric".
+  void run_absolute_evaluation() {
+    if (experiment.trainer.absolute_metric_factor == 0 || !best) return;
+    std::unique_ptr<Learner> policy =
+        best->acting_copy ? learner->acting_copy(train_env->spec())
+                          : make_learner(*experiment.algorithm, train_env->spec(), experiment.algo_params, context);
+    BinaryReader in(best->learner, best_policy_path().string());
+    policy->load(in);
+    const auto episodes = static_cast<int>(
+        std::min<std::uint64_t>(evaluation_seed_count(experiment.trainer), std::numeric_limits<int>::max()));
+    std::vector<EpisodeResult> results;
+    try {
+      results = evaluate(*eval_env, *policy, experiment.trainer.eval_seed, episodes);
+    } catch (const NumericalError& error) {
+      throw numerical_failure(error, /*evaluation=*/true);
+    }
+    EvaluationLog log(static_cast<std::size_t>(eval_env->spec().horizon));
+    log.record(results, best->train_episode);
+    fs::create_directories(run_dir / "absolute");
+    log.write(run_dir / "absolute");
+    absolute_metric = {
+        {"train_episode", best->train_episode},
+        {"selected_by", "the highest mean return of the greedy evaluations (the earliest on a tie)"},
+        {"selection_return", best->return_mean},
+        {"episodes", episodes},
+        {"first_seed", experiment.trainer.eval_seed},
+        {"metrics", log.last_summary()},
+        {"series", log.last_series()},
+    };
+  }
 
   // A numerical guard fired. In training (`evaluation` false): in training episode `episode`
   // (1-based), which began after `steps_before` steps. In an evaluation: in the greedy episodes
@@ -101,6 +190,7 @@ struct Trainer::State {
       tensorboard->write_scalars(progress.episodes_done, scalars);
     }
     progress.last_eval = fmt::format("eval return {:.3f}", summary.at("return").at("mean"));
+    consider_best_policy(summary.at("return").at("mean"));
   }
 
   void write_summary(bool finished) {
@@ -117,6 +207,7 @@ struct Trainer::State {
     summary["final_eval_series"] = evaluations->last_series();
     summary["evaluation"] = evaluations->protocol(eval_env->spec(), experiment.trainer);
     summary["inference"] = inference.block(*learner);
+    if (!absolute_metric.is_null()) summary["absolute_metric"] = absolute_metric;
     // Training returns over the last tenth of the episodes (at least one).
     const auto& rows = train_table.rows();
     const std::size_t tail = std::max<std::size_t>(1, rows.size() / 10);
@@ -151,7 +242,8 @@ Trainer::Trainer(Experiment experiment, TrainOptions options) : state_(std::make
 
   s.train_env = e.scenario->make(e.scenario_params, e.seed);
   s.eval_env = e.scenario->make(e.scenario_params, e.seed);
-  const LearnerContext context = run_learner_context(e, threads);
+  s.context = run_learner_context(e, threads);
+  const LearnerContext& context = s.context;
   s.learner = make_learner(*e.algorithm, s.train_env->spec(), e.algo_params, context);
   for (int k = 1; k < s.learner->parallel_envs(); ++k) s.train_env_copies.push_back(e.scenario->make(e.scenario_params, e.seed));
   s.explore_rng.seed(derive_seed(e.seed, 0xE8B1));
@@ -193,6 +285,9 @@ Trainer::Trainer(Experiment experiment, TrainOptions options) : state_(std::make
       s.train_table = TableFile::read(s.run_dir / "train.csv", s.progress.train_rows);
       s.evaluations->restore(s.run_dir, s.progress.episodes_done, s.progress.eval_rows,
                              nlohmann::json::parse(s.progress.last_eval_summary));
+      // The best policy so far; one found after the checkpoint is found again as the run replays
+      // those episodes (the same evaluations, and a tie keeps the earlier).
+      s.restore_best_policy();
     }
     // With no checkpoint yet, the run starts over in the same folder.
   } else if (!s.options.resume) {
@@ -300,6 +395,7 @@ TrainOutcome Trainer::run() {
                                s.progress.last_eval.empty() ? "" : " | " + s.progress.last_eval));
   }
   const bool finished = s.progress.episodes_done >= settings.episodes;
+  if (finished) s.run_absolute_evaluation();
   if (!finished) {
     // Stopped early on request: make sure what ran is on disk and resumable.
     s.progress.wall_s = wall_now();

@@ -305,7 +305,10 @@ TEST(ResultsStore, HoldsEveryFinishedRunAndFeedsTheReport) {
   ASSERT_TRUE(run.contains("step_0"));
   EXPECT_EQ(run["step_0"]["step_count"], 20);
   EXPECT_EQ(run["step_0"]["return"].size(), 3u);
-  EXPECT_EQ(run["absolute_metrics"]["return"], run["step_0"]["return"]);
+  // The absolute metric: the best (here the only) evaluation's policy on 10 x 3 episodes, the
+  // first 3 on the evaluation's own seeds.
+  ASSERT_EQ(run["absolute_metrics"]["return"].size(), 30u);
+  for (int i = 0; i < 3; ++i) EXPECT_EQ(run["absolute_metrics"]["return"][i], run["step_0"]["return"][i]) << i;
 
   // The store is replaced atomically: a rewrite that fails midway (the third run's eval.csv
   // now holds a value that is no number) names the file and leaves the previous store whole.
@@ -357,7 +360,7 @@ TEST(MarlEvalExport, GridValuesOfAlgoKeysNameAlgorithmsAndTheOtherKeysTasks) {
   EXPECT_EQ(algorithms_by_task(exported, "matrix_game"), expected) << exported.dump().substr(0, 400);
   const auto& dqn = exported["matrix_game"]["scenario.noise_std=0.5"]["dqn"]["run_1"];
   EXPECT_EQ(dqn["step_0"]["step_count"], 20);
-  EXPECT_EQ(dqn["absolute_metrics"]["return"].size(), 2u);
+  EXPECT_EQ(dqn["absolute_metrics"]["return"].size(), 20u);
 
   // Two base configs that are two methods of one learner (DQN and Double DQN on the penalty
   // game): "dqn" would name both, so their stems name the algorithms, the algo.* values after them.

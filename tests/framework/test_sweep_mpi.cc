@@ -148,8 +148,10 @@ std::map<std::string, std::string> sweep_contents(const fs::path& folder) {
     if (events) name = (entry.path().parent_path().lexically_relative(folder) / "events").string();
     std::string& value = contents[name];
     // Logs hold progress timings, checkpoints and TensorBoard files the wall clock, lock files
-    // their last holder's PID; the store is compared by rows.
-    if (name.rfind("logs/", 0) == 0 || extension == ".ckpt" || extension == ".sqlite" || events || file == ".lock")
+    // their last holder's PID; the best policy (like a checkpoint) torch's optimiser state, which
+    // names parameters by their address; the store is compared by rows.
+    if (name.rfind("logs/", 0) == 0 || extension == ".ckpt" || extension == ".sqlite" || events || file == ".lock" ||
+        file == "best_policy.bin")
       continue;
     const std::string text = read_text_file(entry.path());
     if (extension == ".csv") {

@@ -153,6 +153,9 @@ TEST(Trainer, EveryLearnerResumesToTheUninterruptedResult) {
     EXPECT_TRUE(Trainer(load_experiment(config.string(), sets), interrupted).run().finished);
     EXPECT_EQ(without_wall_clock(straight.run_dir / "train.csv"), without_wall_clock(interrupted.run_dir / "train.csv"));
     EXPECT_EQ(read_text_file(straight.run_dir / "eval.csv"), read_text_file(interrupted.run_dir / "eval.csv"));
+    // The absolute metric's best policy, kept as an acting copy or as the whole learner.
+    EXPECT_EQ(read_text_file(straight.run_dir / "absolute" / "eval.csv"),
+              read_text_file(interrupted.run_dir / "absolute" / "eval.csv"));
     ++learners;
   }
   EXPECT_GE(learners, 6);  // random, dqn, iac, maddpg, vdn, qmix, ...
@@ -223,7 +226,7 @@ TEST(Trainer, AHalfLoadedLearnerIsRebuiltBeforeTheRunStartsOver) {
   std::vector<std::uint8_t> payload = read_archive_file(checkpoint);
   payload.resize(payload.size() - 8);
   write_archive_file(checkpoint, payload);
-  ASSERT_EQ(std::distance(fs::directory_iterator(checkpoint.parent_path()), fs::directory_iterator()), 1);
+  ASSERT_EQ(list_checkpoints(interrupted.run_dir).size(), 1u);
   interrupted.resume = true;
   interrupted.stop_after_episodes = -1;
   ::testing::internal::CaptureStderr();
@@ -308,6 +311,120 @@ TEST(Trainer, EvaluationIsReproducibleAndIndependentOfTraining) {
     EXPECT_EQ(first[i].agent_returns, second[i].agent_returns);
     EXPECT_EQ(first[i].seed, 100 + i);
   }
+}
+
+// The absolute metric (trainer.absolute_metric_factor): the policy of the evaluation with the
+// highest mean return, re-evaluated at the end on 10 x eval_episodes episodes from eval_seed.
+// DQN on the penalty game (configs/tests/penalty_dqn.toml), seed 1, evaluated every 10 of 120
+// episodes: its evaluations give 10 up to episode 90 and 0 from episode 100 on, so the best
+// (the earliest of the ties: the untrained policy's, train_episode 0) is not the final policy.
+const std::vector<std::string> kAbsoluteMetricRun = {"run.seed=1", "trainer.episodes=120", "trainer.eval_every=10",
+                                                     "trainer.checkpoint_every=30"};
+
+// eval.csv's rows of one evaluation (train_episode column dropped), or absolute/eval.csv's first `count`.
+std::vector<std::string> evaluation_rows(const fs::path& file, const std::string& train_episode, std::size_t count) {
+  std::vector<std::string> rows;
+  std::istringstream in(read_text_file(file));
+  std::string line;
+  std::getline(in, line);  // header
+  while (std::getline(in, line) && rows.size() < count)
+    if (line.substr(0, line.find(',')) == train_episode) rows.push_back(line.substr(line.find(',') + 1));
+  return rows;
+}
+
+TEST(AbsoluteMetric, TheBestEvaluationsPolicyIsReevaluatedOnTenTimesItsEpisodes) {
+  TempDir dir;
+  const std::string config = "configs/tests/penalty_dqn.toml";
+  TrainOptions options;
+  options.run_dir = dir.path() / "run";
+  Trainer(load_experiment(config, kAbsoluteMetricRun), options).run();
+  // The best evaluation by mean return, the earliest on a tie.
+  const auto history = nlohmann::json::parse(read_text_file(options.run_dir / "eval_history.json"));
+  std::int64_t best = -1;
+  double best_return = 0.0;
+  for (const auto& evaluation : history)
+    if (best < 0 || evaluation["return"].get<double>() > best_return) {
+      best = evaluation["train_episode"].get<std::int64_t>();
+      best_return = evaluation["return"].get<double>();
+    }
+  ASSERT_NE(best, 120) << "the fixture's best evaluation is its last: choose another seed";
+  const auto summary = nlohmann::json::parse(read_text_file(options.run_dir / "summary.json"));
+  const auto& absolute = summary.at("absolute_metric");
+  EXPECT_EQ(absolute.at("train_episode").get<std::int64_t>(), best);
+  EXPECT_EQ(absolute.at("selection_return").get<double>(), best_return);
+  EXPECT_EQ(absolute.at("episodes").get<int>(), 50);
+  EXPECT_EQ(absolute.at("first_seed").get<std::uint64_t>(), 1000000u);
+  EXPECT_EQ(absolute.at("metrics").at("return").at("count").get<double>(), 50.0);
+  EXPECT_EQ(absolute.at("metrics").at("return").at("mean").get<double>(), best_return);
+  EXPECT_NE(summary.at("final_eval").at("return").at("mean").get<double>(), best_return);
+  // Its first 5 episodes are that evaluation's, episode for episode (same seeds, same policy).
+  const auto reevaluated = evaluation_rows(options.run_dir / "absolute" / "eval.csv", std::to_string(best), 50);
+  ASSERT_EQ(reevaluated.size(), 50u);
+  const auto original = evaluation_rows(options.run_dir / "eval.csv", std::to_string(best), 5);
+  ASSERT_EQ(original.size(), 5u);
+  for (std::size_t i = 0; i < 5; ++i) EXPECT_EQ(reevaluated[i], original[i]) << i;
+  EXPECT_THAT(reevaluated[49], ::testing::StartsWith("49,1000049,"));
+}
+
+TEST(AbsoluteMetric, AResumedRunEndsWithTheSameAbsoluteMetric) {
+  TempDir dir;
+  const std::string config = "configs/tests/penalty_dqn.toml";
+  TrainOptions straight;
+  straight.run_dir = dir.path() / "straight";
+  Trainer(load_experiment(config, kAbsoluteMetricRun), straight).run();
+  // Stopped at 70 and resumed from the checkpoint at 60 (the one at 70 lost, as if killed).
+  TrainOptions interrupted;
+  interrupted.run_dir = dir.path() / "interrupted";
+  interrupted.stop_after_episodes = 70;
+  Trainer(load_experiment(config, kAbsoluteMetricRun), interrupted).run();
+  ASSERT_TRUE(fs::exists(interrupted.run_dir / "checkpoints" / "best_policy.bin"));
+  const auto saved = list_checkpoints(interrupted.run_dir);
+  ASSERT_GE(saved.size(), 2u);
+  fs::remove(saved.front().second);
+  interrupted.resume = true;
+  interrupted.stop_after_episodes = -1;
+  Trainer(load_experiment(config, kAbsoluteMetricRun), interrupted).run();
+  EXPECT_EQ(read_text_file(straight.run_dir / "absolute" / "eval.csv"), read_text_file(interrupted.run_dir / "absolute" / "eval.csv"));
+  const auto a = nlohmann::json::parse(read_text_file(straight.run_dir / "summary.json"));
+  const auto b = nlohmann::json::parse(read_text_file(interrupted.run_dir / "summary.json"));
+  EXPECT_EQ(a.at("absolute_metric"), b.at("absolute_metric"));
+}
+
+// A run trained before the absolute metric existed (its config.toml has no
+// absolute_metric_factor) still resumes, and gets the absolute metric of its evaluations after
+// the resume.
+TEST(AbsoluteMetric, ARunFromBeforeTheKeyResumes) {
+  TempDir dir;
+  const auto config = dir.write("noisy.toml", noisy_config(60));
+  TrainOptions options;
+  options.run_dir = dir.path() / "run";
+  options.stop_after_episodes = 50;
+  Trainer(load_experiment(config.string(), {}), options).run();
+  const fs::path stored = options.run_dir / "config.toml";
+  std::string text = read_text_file(stored);
+  const auto line = text.find("absolute_metric_factor = 10\n");
+  ASSERT_NE(line, std::string::npos) << text;
+  text.erase(line, std::string("absolute_metric_factor = 10\n").size());
+  write_file_atomically(stored, text);
+  fs::remove(options.run_dir / "checkpoints" / "best_policy.bin");
+  options.resume = true;
+  options.stop_after_episodes = -1;
+  EXPECT_TRUE(Trainer(load_experiment(config.string(), {}), options).run().finished);
+  const auto summary = nlohmann::json::parse(read_text_file(options.run_dir / "summary.json"));
+  EXPECT_EQ(summary.at("absolute_metric").at("train_episode").get<std::int64_t>(), 60);
+}
+
+TEST(AbsoluteMetric, AFactorOfZeroMeasuresNothing) {
+  TempDir dir;
+  const auto config = dir.write("noisy.toml", noisy_config(40));
+  TrainOptions options;
+  options.run_dir = dir.path() / "run";
+  Trainer(load_experiment(config.string(), {"trainer.absolute_metric_factor=0"}), options).run();
+  EXPECT_FALSE(fs::exists(options.run_dir / "absolute"));
+  EXPECT_FALSE(fs::exists(options.run_dir / "checkpoints" / "best_policy.bin"));
+  EXPECT_FALSE(nlohmann::json::parse(read_text_file(options.run_dir / "summary.json")).contains("absolute_metric"));
+  EXPECT_THAT(error_of([&] { load_experiment(config.string(), {"trainer.absolute_metric_factor=1001"}); }),
+              HasSubstr("absolute_metric_factor"));
 }
 
 TEST(Trainer, SummarizeSkipsUndefinedValues) {
@@ -470,10 +587,20 @@ TEST(Evaluation, TrainingSeedsNeverHitTheEvaluationSeeds) {
   TrainerSettings settings;
   settings.eval_seed = natural;
   settings.eval_episodes = 2;
+  // The evaluations use 2 seeds, the absolute metric's re-evaluation 10 x 2 (the default factor).
+  EXPECT_EQ(evaluation_seed_count(settings), 20u);
   EXPECT_TRUE(is_evaluation_seed(natural, settings));
-  EXPECT_TRUE(is_evaluation_seed(natural + 1, settings));
-  EXPECT_FALSE(is_evaluation_seed(natural + 2, settings));
+  EXPECT_TRUE(is_evaluation_seed(natural + 19, settings));
+  EXPECT_FALSE(is_evaluation_seed(natural + 20, settings));
   EXPECT_FALSE(is_evaluation_seed(natural - 1, settings));
+  TrainerSettings without_absolute = settings;
+  without_absolute.absolute_metric_factor = 0;
+  EXPECT_EQ(evaluation_seed_count(without_absolute), 2u);
+  EXPECT_TRUE(is_evaluation_seed(natural + 1, without_absolute));
+  EXPECT_FALSE(is_evaluation_seed(natural + 2, without_absolute));
+  TrainerSettings saturated = settings;
+  saturated.eval_episodes = INT64_MAX / 2;
+  EXPECT_EQ(evaluation_seed_count(saturated), static_cast<std::uint64_t>(INT64_MAX));
   const std::uint64_t moved = training_episode_seed(3, colliding, settings);
   EXPECT_NE(moved, natural);
   EXPECT_FALSE(is_evaluation_seed(moved, settings));

@@ -230,7 +230,8 @@ TEST(UavbsEval, CompareAndTheMarlEvalExportAggregateOverTrainingSeeds) {
       EXPECT_EQ(here, names) << run << " " << step;
       for (const char* slot : {"served_cumulative_slot_1", "served_cumulative_slot_60"}) {
         ASSERT_TRUE(metrics.contains(slot)) << run << " " << step;
-        EXPECT_EQ(metrics[slot].size(), 2u) << run << " " << step;  // two evaluation episodes
+        // Two evaluation episodes; the absolute metric's re-evaluation has 10 x 2.
+        EXPECT_EQ(metrics[slot].size(), step == "absolute_metrics" ? 20u : 2u) << run << " " << step;
       }
     }
   }
