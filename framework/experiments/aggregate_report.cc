@@ -316,13 +316,8 @@ void write_aggregate_files(const std::vector<ScoreAggregates>& aggregates, const
   std::string improvement = "score,method_x,method_y,probability,low,high\n";
   std::string profile = "score,method,tau,fraction,low,high\n";
   std::string curve = "score,method,train_episode,iqm,low,high,runs_x_tasks\n";
-  // Names and titles may hold commas: quoted (RFC 4180).
-  auto q = [](const std::string& text) {
-    if (text.find_first_of(",\"") == std::string::npos) return text;
-    std::string quoted = "\"";
-    for (char c : text) quoted += c == '"' ? std::string("\"\"") : std::string(1, c);
-    return quoted + "\"";
-  };
+  // Names and titles may hold commas.
+  const auto& q = csv_field;
   for (const auto& a : aggregates) {
     const ScoreRuns& runs = a.runs;
     const std::string score = q(runs.score.name);

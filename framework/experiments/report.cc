@@ -87,17 +87,19 @@ std::string render_inference_table(const ReportSpec& spec, const std::vector<Sto
 
 }  // namespace
 
+std::string csv_field(const std::string& text) {
+  if (text.find_first_of(",\"\n") == std::string::npos) return text;
+  std::string quoted = "\"";
+  for (char c : text) quoted += c == '"' ? std::string("\"\"") : std::string(1, c);
+  return quoted + "\"";
+}
+
 std::string render_table(const std::string& title, const std::vector<std::string>& header,
                          const std::vector<std::vector<std::string>>& rows, ReportFormat format) {
   std::string out;
   if (format == ReportFormat::Csv) {
-    // Cells such as "0.93 [0.88, 0.97] (n=5)" hold commas: quote them (RFC 4180).
-    auto csv_cell = [](const std::string& cell) {
-      if (cell.find_first_of(",\"") == std::string::npos) return cell;
-      std::string quoted = "\"";
-      for (char c : cell) quoted += c == '"' ? std::string("\"\"") : std::string(1, c);
-      return quoted + "\"";
-    };
+    // Cells such as "0.93 [0.88, 0.97] (n=5)" hold commas: quoted.
+    const auto& csv_cell = csv_field;
     out += "# " + title + "\n";
     for (std::size_t i = 0; i < header.size(); ++i) out += (i ? "," : "") + csv_cell(header[i]);
     out += "\n";

@@ -22,6 +22,10 @@ namespace marl {
 
 enum class ReportFormat { Text, Markdown, Csv, Latex };
 
+// A CSV field as RFC 4180 writes it: quoted (inner quotes doubled) where it holds a comma, a quote
+// or a newline.
+std::string csv_field(const std::string& text);
+
 // One table: aligned text, Markdown ("### title"), CSV ("# title" then RFC 4180 rows) or a
 // LaTeX booktabs tabular ("% title" above it).
 std::string render_table(const std::string& title, const std::vector<std::string>& header,
