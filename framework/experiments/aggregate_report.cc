@@ -249,8 +249,9 @@ std::string render_aggregates(const std::vector<ScoreAggregates>& aggregates, co
         as_it_is ? "as it is"
                  : fmt::format("{} = 0, {} = 1{}", reference(score.zero_method, score.zero_value),
                                reference(score.one_method, score.one_value), score.pair_by_seed ? ", on each run's seed" : "");
-    const std::string title = fmt::format("Aggregate {} ({}), {} tasks, {}, {} resamples", score.name, normalisation,
-                                          runs.tasks.size(), interval, settings.resamples);
+    const std::string title = fmt::format("Aggregate {} ({}), {} task{}, {}, {} resamples", score.name, normalisation,
+                                          runs.tasks.size(), runs.tasks.size() == 1 ? "" : "s", interval,
+                                          settings.resamples);
     std::vector<std::vector<std::string>> rows;
     for (std::size_t m = 0; m < runs.methods.size(); ++m) {
       std::vector<std::string> row = {runs.methods[m]};

@@ -267,24 +267,32 @@ std::vector<StoredCurve> read_evaluation_curves(const fs::path& path, const std:
 ReportSpec read_report_spec(const fs::path& path) {
   if (!fs::exists(path)) throw Error(path.string() + ": no results store (run marl sweep first)");
   Database db(path, SQLITE_OPEN_READONLY);
+  // The declaration of the scenario the runs share (registered), else the default report.
+  const ReportSpec declared = [&] {
+    std::vector<std::string> scenarios;
+    sqlite3_stmt* s = db.prepare("SELECT DISTINCT scenario FROM runs");
+    while (sqlite3_step(s) == SQLITE_ROW) scenarios.push_back(text_column(s, 0));
+    if (scenarios.size() == 1 && registries().scenarios.contains(scenarios.front()))
+      return registries().scenarios.get(scenarios.front()).report;
+    return ReportSpec{};
+  }();
   sqlite3_stmt* present = db.prepare("SELECT COUNT(*) FROM sqlite_master WHERE type = 'table' AND name = 'report'");
   if (sqlite3_step(present) == SQLITE_ROW && sqlite3_column_int64(present, 0) > 0) {
     sqlite3_stmt* s = db.prepare("SELECT spec FROM report");
     if (sqlite3_step(s) == SQLITE_ROW) {
       try {
-        return report_spec_from_json(nlohmann::json::parse(text_column(s, 0)));
+        const nlohmann::json stored = nlohmann::json::parse(text_column(s, 0));
+        ReportSpec spec = report_spec_from_json(stored);
+        // A store written before --aggregate existed: the scenario's scores.
+        if (!stored.contains("scores")) spec.scores = declared.scores;
+        return spec;
       } catch (const nlohmann::json::exception& error) {
         throw Error(path.string() + ": the report table holds no report declaration: " + error.what());
       }
     }
   }
-  // A store from before the report table: the scenario's declaration, when its runs share one.
-  std::vector<std::string> scenarios;
-  sqlite3_stmt* s = db.prepare("SELECT DISTINCT scenario FROM runs");
-  while (sqlite3_step(s) == SQLITE_ROW) scenarios.push_back(text_column(s, 0));
-  if (scenarios.size() == 1 && registries().scenarios.contains(scenarios.front()))
-    return registries().scenarios.get(scenarios.front()).report;
-  return ReportSpec{};
+  // A store from before the report table.
+  return declared;
 }
 
 std::vector<StoredInference> read_inference_costs(const fs::path& path) {

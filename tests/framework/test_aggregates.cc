@@ -6,8 +6,10 @@
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+#include <sqlite3.h>
 
 #include <cmath>
+#include <nlohmann/json.hpp>
 #include <set>
 
 #include "framework/core/error.h"
@@ -238,7 +240,7 @@ TEST(AggregateReport, TablesHoldEveryEstimateInEveryFormat) {
   EXPECT_DOUBLE_EQ(a.probability[0][2].estimate, 1.0);  // the planner beats x on every pair
   EXPECT_TRUE(std::isnan(a.probability[1][1].estimate));
   const std::string markdown = render_aggregates(aggregates, settings, ReportFormat::Markdown);
-  EXPECT_THAT(markdown, HasSubstr("### Aggregate slots (random = 0, planner = 1, on each run's seed), 1 tasks"));
+  EXPECT_THAT(markdown, HasSubstr("### Aggregate slots (random = 0, planner = 1, on each run's seed), 1 task,"));
   EXPECT_THAT(markdown, HasSubstr("| x "));
   EXPECT_THAT(markdown, HasSubstr("0.58 ["));
   EXPECT_THAT(markdown, HasSubstr("P(row > column)"));
@@ -325,6 +327,23 @@ TEST(AggregateReport, TheCommandPrintsAndWritesTheAggregatesOfASweep) {
   const auto stray = marl::testing::run_command(std::string(MARL_BINARY_PATH) + " report " + folder.string() + " --resamples 3");
   EXPECT_NE(stray.exit_code, 0);
   EXPECT_THAT(stray.output, HasSubstr("go with --aggregate"));
+
+  // A store written before --aggregate existed (its report declaration has no scores) is scored
+  // as its scenario declares.
+  {
+    const fs::path store = folder / "results.sqlite";
+    nlohmann::json spec = report_spec_json(read_report_spec(store));
+    spec.erase("scores");
+    spec.erase("aggregate");
+    sqlite3* db = nullptr;
+    ASSERT_EQ(sqlite3_open_v2(store.c_str(), &db, SQLITE_OPEN_READWRITE, nullptr), SQLITE_OK);
+    const std::string update = "UPDATE report SET spec = '" + spec.dump() + "'";
+    ASSERT_EQ(sqlite3_exec(db, update.c_str(), nullptr, nullptr, nullptr), SQLITE_OK);
+    sqlite3_close(db);
+    const ReportSpec old = read_report_spec(store);
+    ASSERT_EQ(old.scores.size(), 1u);
+    EXPECT_EQ(old.scores[0].metric, "optimal_rate");
+  }
 
   // A sweep's own score whose reference method it never ran is refused by name.
   const auto declared = dir.write("t.toml", head + "[[report.scores]]\nname = \"return\"\nmetric = \"return\"\n"
