@@ -1,5 +1,6 @@
 #include "framework/core/compute_threads.h"
 
+#include <dlfcn.h>
 #include <malloc.h>
 #include <sched.h>
 
@@ -41,6 +42,18 @@ void set_compute_threads(int threads) {
 int compute_threads() {
   std::lock_guard lock(state().mutex);
   return state().backend.get ? state().backend.get() : state().threads;
+}
+
+BlasKernels blas_kernels() {
+  // Looked up in the loaded libraries: the core does not link a BLAS, libtorch and the native
+  // kernels load OpenBLAS as libblas.so.3.
+  using Text = char* (*)();
+  BlasKernels kernels;
+  if (auto config = reinterpret_cast<Text>(dlsym(RTLD_DEFAULT, "openblas_get_config")))
+    if (const char* text = config()) kernels.library = text;
+  if (auto core = reinterpret_cast<Text>(dlsym(RTLD_DEFAULT, "openblas_get_corename")))
+    if (const char* text = core()) kernels.core = text;
+  return kernels;
 }
 
 int usable_cores() {

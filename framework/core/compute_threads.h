@@ -5,6 +5,7 @@
 // libtorch's component (framework/nn/nn.cc) installs the thread backend when libmarl.so loads.
 
 #include <functional>
+#include <string>
 
 namespace marl {
 
@@ -25,6 +26,18 @@ void install_compute_threads_backend(ComputeThreadsBackend backend);
 
 // The cores this process may run on (its CPU affinity; the hardware's threads if unknown).
 int usable_cores();
+
+// The BLAS the process runs its products with, as OpenBLAS names it: openblas_get_config()
+// ("OpenBLAS 0.3.21 DYNAMIC_ARCH ...") and openblas_get_corename(), the kernels it chose for this
+// CPU at load time ("Haswell", "SkylakeX"; OPENBLAS_CORETYPE overrides the choice). Training
+// results depend on them: two kernel sets sum in other orders, and the rounding grows into other
+// policies over a run (docs/reproducing.md, "Which BLAS kernels"). Empty strings when no
+// OpenBLAS is loaded (another BLAS, or no learner library).
+struct BlasKernels {
+  std::string library;
+  std::string core;
+};
+BlasKernels blas_kernels();
 
 // Makes glibc's malloc keep freed tensor memory for reuse instead of returning it to the OS.
 // By default glibc serves blocks above its mmap threshold (128 KiB at start) with mmap and

@@ -207,6 +207,8 @@ struct Trainer::State {
     summary["final_eval_series"] = evaluations->last_series();
     summary["evaluation"] = evaluations->protocol(eval_env->spec(), experiment.trainer);
     summary["inference"] = inference.block(*learner);
+    const BlasKernels blas = blas_kernels();
+    summary["blas"] = {{"library", blas.library}, {"core", blas.core}};
     if (!absolute_metric.is_null()) summary["absolute_metric"] = absolute_metric;
     // Training returns over the last tenth of the episodes (at least one).
     const auto& rows = train_table.rows();

@@ -414,6 +414,20 @@ TEST(AbsoluteMetric, ARunFromBeforeTheKeyResumes) {
   EXPECT_EQ(summary.at("absolute_metric").at("train_episode").get<std::int64_t>(), 60);
 }
 
+// summary.json names the BLAS kernels the run's products used (OpenBLAS chooses them per CPU
+// at load time; OPENBLAS_CORETYPE overrides the choice), since results depend on them.
+TEST(Trainer, TheSummaryNamesTheBlasKernels) {
+  TempDir dir;
+  const auto config = dir.write("dqn.toml", "extends = \"" + fs::absolute("configs/tests/penalty_dqn.toml").string() +
+                                                "\"\n[trainer]\nepisodes = 20\n");
+  const auto ran = marl::testing::run_command("OPENBLAS_CORETYPE=Sandybridge " + std::string(MARL_BINARY_PATH) + " train " +
+                                              config.string() + " --out " + (dir.path() / "run").string());
+  ASSERT_EQ(ran.exit_code, 0) << ran.output;
+  const auto summary = nlohmann::json::parse(read_text_file(dir.path() / "run" / "summary.json"));
+  EXPECT_EQ(summary.at("blas").at("core").get<std::string>(), "Sandybridge");
+  EXPECT_THAT(summary.at("blas").at("library").get<std::string>(), HasSubstr("OpenBLAS"));
+}
+
 TEST(AbsoluteMetric, AFactorOfZeroMeasuresNothing) {
   TempDir dir;
   const auto config = dir.write("noisy.toml", noisy_config(40));
