@@ -12,12 +12,15 @@
 //   "scenario.channel.sinr_threshold_db" = [-4.4, 4.2, 10.0]
 //   "run.seed" = [1, 2, 3]
 //
-//   [report]                                       # optional: the tables of `marl report`
-//   columns = ["scenario.channel.sinr_threshold_db"]   # (default: the scenario's declaration,
-//   [[report.tables]]                                  #  framework/core/report_spec.h)
+//   [report]                                       # optional: the keys written replace those of
+//   columns = ["scenario.channel.sinr_threshold_db"]   # the scenario's declaration
+//   [[report.tables]]                                  # (framework/core/report_spec.h)
 //   title = "Connection percentage"
 //   metrics = ["connection_ratio"]
 //   scale = 100.0
+//   [[report.scores]]                                  # marl report --aggregate (docs/statistics.md)
+//   name = "return"
+//   metric = "return"
 //
 // Every run is validated before any starts. Each run is an ordinary run folder under
 // <sweep>/runs/, trained by a child `marl train` process: finished runs are skipped, started

@@ -26,6 +26,7 @@ namespace {
 namespace fs = std::filesystem;
 using ::testing::HasSubstr;
 using ::testing::Not;
+using marl::testing::error_of;
 using marl::testing::TempDir;
 
 TEST(Aggregates, InterquartileMeanCutsAQuarterAtEachEnd) {
@@ -293,6 +294,32 @@ TEST(AggregateReport, CurvesNormaliseEachEvaluationByTheFinalReferences) {
 
 namespace marl {
 namespace {
+
+// A sweep's [report] replaces the keys it writes and keeps the scenario's others: uavbs's tables
+// and columns stay beside the sweep's own score. A score without a metric is refused by entry.
+TEST(AggregateReport, ASweepsScoresReplaceTheScenariosAndKeepItsTables) {
+  TempDir dir;
+  const std::string random = fs::absolute("configs/uavbs/random.toml").string();
+  const std::string head = "[sweep]\nname = \"u\"\nout_dir = \"" + (dir.path() / "out").string() + "\"\nconfigs = [\"" +
+                           random + "\"]\n[grid]\n\"run.seed\" = [1, 2]\n";
+  const Sweep plain = load_sweep(dir.write("plain.toml", head).string());
+  ASSERT_EQ(plain.report.scores.size(), 2u);
+  EXPECT_EQ(plain.report.scores[0].one_method, "planner");
+  const Sweep own = load_sweep(
+      dir.write("own.toml", head + "[[report.scores]]\nname = \"power\"\nmetric = \"avg_power_w\"\n"
+                                   "[report.aggregate]\nresamples = 900\n")
+          .string());
+  ASSERT_EQ(own.report.scores.size(), 1u);
+  EXPECT_EQ(own.report.scores[0].metric, "avg_power_w");
+  EXPECT_EQ(own.report.aggregate.resamples, 900);
+  EXPECT_EQ(own.report.aggregate.curve_resamples, AggregateSettings{}.curve_resamples);
+  EXPECT_EQ(own.report.tables.size(), plain.report.tables.size());
+  EXPECT_EQ(own.report.column_axes, plain.report.column_axes);
+  EXPECT_THAT(error_of([&] {
+                load_sweep(dir.write("bad.toml", head + "[[report.scores]]\nname = \"power\"\n").string());
+              }),
+              HasSubstr("[[report.scores]] entry 1 needs a name and a metric"));
+}
 
 // `marl report --aggregate` on a sweep it trained: DQN and random on the penalty game at two
 // noise levels (the tasks), 2 seeds each, scored by the matrix game's declaration (plays at the
