@@ -5,6 +5,7 @@
 #include <fmt/format.h>
 #include <map>
 #include <set>
+#include <type_traits>
 
 #include "framework/core/error.h"
 #include "framework/core/io.h"
@@ -230,6 +231,24 @@ ScoreAggregates compute_aggregates(const std::vector<StoredResult>& results, con
       out.curves[m].push_back({episode, iqm.front(), static_cast<int>(point.score_count())});
     }
   }
+  // Methods in the order of their IQM, the highest first (the ranking), ties by name.
+  std::vector<std::size_t> order(methods);
+  for (std::size_t m = 0; m < methods; ++m) order[m] = m;
+  std::stable_sort(order.begin(), order.end(),
+                   [&](std::size_t a, std::size_t b) { return out.aggregates[a][0].estimate > out.aggregates[b][0].estimate; });
+  auto permuted = [&](const auto& values) {
+    std::remove_cvref_t<decltype(values)> result;
+    for (std::size_t m : order) result.push_back(values[m]);
+    return result;
+  };
+  out.runs.methods = permuted(out.runs.methods);
+  out.runs.scores = permuted(out.runs.scores);
+  out.aggregates = permuted(out.aggregates);
+  out.profiles = permuted(out.profiles);
+  out.curves = permuted(out.curves);
+  std::vector<std::vector<IntervalEstimate>> probability = permuted(out.probability);
+  for (auto& row : probability) row = permuted(row);
+  out.probability = std::move(probability);
   return out;
 }
 

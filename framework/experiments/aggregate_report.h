@@ -49,6 +49,8 @@ struct CurvePoint {
   int runs = 0;
 };
 
+// Every vector below (and runs.methods, runs.scores) lists the methods in the order of their IQM,
+// the highest first, ties by name.
 struct ScoreAggregates {
   ScoreRuns runs;
   // Per method (runs.methods' order): IQM, median, mean, optimality gap.

@@ -235,11 +235,15 @@ TEST(AggregateReport, TablesHoldEveryEstimateInEveryFormat) {
   settings.curve_resamples = 100;
   const std::vector<ScoreAggregates> aggregates = {compute_aggregates(results, {}, kSlots, settings)};
   const ScoreAggregates& a = aggregates.front();
-  ASSERT_EQ(a.runs.methods.size(), 3u);
+  // The ranking: by IQM, the highest first.
+  ASSERT_EQ(a.runs.methods, (std::vector<std::string>{"planner", "x", "random"}));
   // x's IQM: the mean of its middle two scores (0.5 and 2/3).
-  EXPECT_NEAR(a.aggregates[2][0].estimate, (0.5 + 2.0 / 3.0) / 2.0, 1e-12);
-  EXPECT_DOUBLE_EQ(a.probability[0][2].estimate, 1.0);  // the planner beats x on every pair
+  EXPECT_NEAR(a.aggregates[1][0].estimate, (0.5 + 2.0 / 3.0) / 2.0, 1e-12);
+  EXPECT_DOUBLE_EQ(a.probability[0][1].estimate, 1.0);  // the planner beats x on every pair
+  EXPECT_DOUBLE_EQ(a.probability[1][2].estimate, 1.0);  // x beats random on every pair
+  EXPECT_DOUBLE_EQ(a.probability[2][1].estimate, 0.0);
   EXPECT_TRUE(std::isnan(a.probability[1][1].estimate));
+  EXPECT_EQ(a.runs.scores[1].by_task[0].size(), 4u);
   const std::string markdown = render_aggregates(aggregates, settings, ReportFormat::Markdown);
   EXPECT_THAT(markdown, HasSubstr("### Aggregate slots (random = 0, planner = 1, on each run's seed), 1 task,"));
   EXPECT_THAT(markdown, HasSubstr("| x "));
