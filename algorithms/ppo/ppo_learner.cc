@@ -13,6 +13,10 @@
 
 namespace marl::algorithms {
 
+torch::Tensor clipped_surrogate(const torch::Tensor& ratio, const torch::Tensor& advantage, double clip) {
+  return torch::min(ratio * advantage, torch::clamp(ratio, 1.0 - clip, 1.0 + clip) * advantage);
+}
+
 std::vector<float> generalized_advantages(const std::vector<float>& rewards, const std::vector<float>& values,
                                           const std::vector<float>& next_values,
                                           const std::vector<std::uint8_t>& terminated, double gamma, double lambda) {
@@ -226,8 +230,7 @@ Stats PpoLearner::update_rollout() {
       const torch::Tensor entropy = nn::masked_entropy(logits, mask_mb);
       const torch::Tensor advantage = advantages.index_select(1, index);
       const torch::Tensor ratio = torch::exp(log_probabilities - old_log_probabilities.index_select(1, index));
-      const torch::Tensor surrogate =
-          torch::min(ratio * advantage, torch::clamp(ratio, 1.0 - config_.clip, 1.0 + config_.clip) * advantage);
+      const torch::Tensor surrogate = clipped_surrogate(ratio, advantage, config_.clip);
       const torch::Tensor agent_actor_losses = -surrogate.mean(1) - config_.entropy_coef * entropy.mean(1);  // [M]
       const torch::Tensor predicted = values(obs_mb, central ? state.index_select(0, index) : torch::Tensor());
       const torch::Tensor target = targets.index_select(1, index);

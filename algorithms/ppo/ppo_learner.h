@@ -41,6 +41,12 @@ std::vector<float> generalized_advantages(const std::vector<float>& rewards, con
                                           const std::vector<float>& next_values,
                                           const std::vector<std::uint8_t>& terminated, double gamma, double lambda);
 
+// PPO's clipped surrogate objective, elementwise (Schulman et al., 2017, eq. 7):
+// min(r A, clip(r, 1 - clip, 1 + clip) A) for probability ratios r and advantages A. The min
+// keeps the pessimistic term: a ratio outside the range is clipped only where that lowers the
+// objective (r > 1 + clip with A > 0, r < 1 - clip with A < 0).
+torch::Tensor clipped_surrogate(const torch::Tensor& ratio, const torch::Tensor& advantage, double clip);
+
 // Running mean and variance of the value targets (Welford over every target seen), for the
 // critic's normalised targets.
 struct RunningMoments {

@@ -108,6 +108,31 @@ TEST(Ppo, MappoCriticReadsTheStateIppoTheObservation) {
   EXPECT_FALSE(torch::equal(ippo.values(a, states), ippo.values(b, states)));
 }
 
+// The clipped surrogate at ratios inside and outside [1 - clip, 1 + clip], for positive and
+// negative advantages, against values worked by hand (clip = 0.2). One update's test below runs
+// at ratio 1, where neither branch of the clip acts; this one checks both (a max in place of
+// the min, or a clamp on the wrong side, fails it).
+TEST(Ppo, TheClippedSurrogateKeepsThePessimisticTermOnBothSides) {
+  torch::NoGradGuard no_grad;
+  const torch::Tensor ratio = torch::tensor({1.5, 1.5, 0.5, 0.5, 1.1, 0.9, 1.0});
+  const torch::Tensor advantage = torch::tensor({2.0, -2.0, 2.0, -2.0, 3.0, -3.0, 4.0});
+  const torch::Tensor surrogate = clipped_surrogate(ratio, advantage, 0.2);
+  const std::vector<double> expected = {
+      1.2 * 2.0,     // r above the range, A > 0: clipped to 1 + clip (the gain is capped)
+      1.5 * -2.0,    // r above the range, A < 0: unclipped (the loss is not capped)
+      0.5 * 2.0,     // r below the range, A > 0: unclipped
+      0.8 * -2.0,    // r below the range, A < 0: clipped to 1 - clip
+      1.1 * 3.0,     // inside the range: r A
+      0.9 * -3.0,
+      4.0,           // r = 1
+  };
+  ASSERT_EQ(surrogate.numel(), static_cast<std::int64_t>(expected.size()));
+  for (std::size_t i = 0; i < expected.size(); ++i)
+    EXPECT_NEAR(surrogate[static_cast<std::int64_t>(i)].item<double>(), expected[i], 1e-6) << i;
+  // A wider clip leaves r = 1.5 unclipped.
+  EXPECT_NEAR(clipped_surrogate(torch::tensor({1.5}), torch::tensor({2.0}), 0.6).item<double>(), 3.0, 1e-6);
+}
+
 // One rollout fed to a learner and to its twin (the same seed: the same networks), one epoch of
 // one minibatch: the reported losses are those computed by hand from the twin's networks. On the
 // first pass the ratio is exactly 1 and the values are the old ones, so
