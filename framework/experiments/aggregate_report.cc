@@ -129,9 +129,9 @@ BootstrapSettings bootstrap(const AggregateSettings& settings, int resamples, co
 
 }  // namespace
 
-ScoreRuns normalised_score_runs(const std::vector<StoredResult>& results, const NormalisedScore& score) {
-  const FinalMeans means = final_means(results, score.metric);
-  const References references(means, score);
+namespace {
+
+ScoreRuns normalised_score_runs(const FinalMeans& means, const References& references, const NormalisedScore& score) {
   ScoreRuns out;
   out.score = score;
   std::set<std::string> tasks;
@@ -159,10 +159,19 @@ ScoreRuns normalised_score_runs(const std::vector<StoredResult>& results, const 
   return out;
 }
 
+}  // namespace
+
+ScoreRuns normalised_score_runs(const std::vector<StoredResult>& results, const NormalisedScore& score) {
+  const FinalMeans means = final_means(results, score.metric);
+  return normalised_score_runs(means, References(means, score), score);
+}
+
 ScoreAggregates compute_aggregates(const std::vector<StoredResult>& results, const std::vector<StoredCurve>& curves,
                                    const NormalisedScore& score, const AggregateSettings& settings) {
+  const FinalMeans means = final_means(results, score.metric);
+  const References references(means, score);
   ScoreAggregates out;
-  out.runs = normalised_score_runs(results, score);
+  out.runs = normalised_score_runs(means, references, score);
   const ScoreRuns& runs = out.runs;
   const std::size_t methods = runs.methods.size();
   for (std::size_t m = 0; m < methods; ++m)
@@ -203,8 +212,6 @@ ScoreAggregates compute_aggregates(const std::vector<StoredResult>& results, con
                                                 bootstrap(settings, settings.curve_resamples, score.name + "/profile/" + runs.methods[m])));
   // Sample efficiency: each run's evaluation means, normalised as its final one is (the
   // references' final means), at the evaluation points every task of the method holds.
-  const FinalMeans means = final_means(results, score.metric);
-  const References references(means, score);
   const std::map<std::string, std::size_t> task_index = [&] {
     std::map<std::string, std::size_t> index;
     for (std::size_t t = 0; t < runs.tasks.size(); ++t) index[runs.tasks[t]] = t;

@@ -23,6 +23,8 @@ namespace {
 // An open SQLite database; the statements it prepares are finalized when it closes.
 class Database {
  public:
+  Database(const Database&) = delete;
+  Database& operator=(const Database&) = delete;
   Database(const fs::path& path, int flags) : path_(path) {
     if (sqlite3_open_v2(path.c_str(), &db_, flags, nullptr) != SQLITE_OK)
       throw Error(path.string() + ": cannot open the results store: " + sqlite3_errmsg(db_));
@@ -57,6 +59,12 @@ class Database {
   sqlite3* db_ = nullptr;
   std::vector<sqlite3_stmt*> statements_;
 };
+
+// A results store that must exist, opened for reading (C++17 elides the copy of the return).
+Database open_store_for_reading(const fs::path& path) {
+  if (!fs::exists(path)) throw Error(path.string() + ": no results store (run marl sweep first)");
+  return Database(path, SQLITE_OPEN_READONLY);
+}
 
 void bind_value(sqlite3_stmt* s, int i, const std::string& v) { sqlite3_bind_text(s, i, v.c_str(), -1, SQLITE_TRANSIENT); }
 void bind_value(sqlite3_stmt* s, int i, double v) {
@@ -214,8 +222,7 @@ std::string text_column(sqlite3_stmt* s, int i) {
 }  // namespace
 
 std::vector<StoredResult> read_results_store(const fs::path& path) {
-  if (!fs::exists(path)) throw Error(path.string() + ": no results store (run marl sweep first)");
-  Database db(path, SQLITE_OPEN_READONLY);
+  Database db = open_store_for_reading(path);
   Grids grids = read_grids(db);
   std::vector<StoredResult> results;
   sqlite3_stmt* s = db.prepare(
@@ -239,8 +246,7 @@ std::vector<StoredResult> read_results_store(const fs::path& path) {
 }
 
 std::vector<StoredCurve> read_evaluation_curves(const fs::path& path, const std::string& metric) {
-  if (!fs::exists(path)) throw Error(path.string() + ": no results store (run marl sweep first)");
-  Database db(path, SQLITE_OPEN_READONLY);
+  Database db = open_store_for_reading(path);
   Grids grids = read_grids(db);
   std::vector<StoredCurve> curves;
   sqlite3_stmt* s = db.prepare(
@@ -265,8 +271,7 @@ std::vector<StoredCurve> read_evaluation_curves(const fs::path& path, const std:
 }
 
 ReportSpec read_report_spec(const fs::path& path) {
-  if (!fs::exists(path)) throw Error(path.string() + ": no results store (run marl sweep first)");
-  Database db(path, SQLITE_OPEN_READONLY);
+  Database db = open_store_for_reading(path);
   // The declaration of the scenario the runs share (registered), else the default report.
   const ReportSpec declared = [&] {
     std::vector<std::string> scenarios;
@@ -296,8 +301,7 @@ ReportSpec read_report_spec(const fs::path& path) {
 }
 
 std::vector<StoredInference> read_inference_costs(const fs::path& path) {
-  if (!fs::exists(path)) throw Error(path.string() + ": no results store (run marl sweep first)");
-  Database db(path, SQLITE_OPEN_READONLY);
+  Database db = open_store_for_reading(path);
   std::vector<StoredInference> costs;
   {
     sqlite3_stmt* s = db.prepare("SELECT COUNT(*) FROM sqlite_master WHERE type = 'table' AND name = 'inference'");
