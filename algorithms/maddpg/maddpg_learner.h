@@ -79,6 +79,8 @@ class MaddpgLearner final : public Learner {
   nn::AgentNetwork& target_actor() { return networks_.target_actor; }
   nn::BatchedMlp& target_critic() { return networks_.target_critic; }
   const UniformReplayBuffer& buffer() const { return buffer_; }
+  // The slots of the latest update's minibatch.
+  const SampledIndices& last_sample() const { return indices_; }
 
  private:
   // The actor, its target, the critic and its target, in checkpoint order.

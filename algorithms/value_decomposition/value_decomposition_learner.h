@@ -69,7 +69,9 @@ class ValueDecompositionLearner final : public Learner {
   // The slots and importance weights of the latest update's minibatch.
   const SampledIndices& last_sample() const { return indices_; }
   nn::AgentNetwork& online() { return online_; }
+  nn::AgentNetwork& target() { return target_; }
   QmixMixer& mixer() { return mixer_; }  // empty for VDN
+  QmixMixer& target_mixer() { return target_mixer_; }  // empty for VDN
 
  private:
   // The mixer inputs [B, mixer_input_dim()] of a gathered batch (its state or its observations).

@@ -14,7 +14,7 @@
 #include "algorithms/maddpg/maddpg_learner.h"
 #include "framework/config/loader.h"
 #include "framework/core/io.h"
-#include "tests/dqn/poisoned_scenario.h"
+#include "tests/learner_checks/poisoned_scenario.h"
 #include "tests/framework/test_helpers.h"
 
 namespace marl {

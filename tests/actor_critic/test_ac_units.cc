@@ -9,10 +9,12 @@
 
 #include "algorithms/iac/iac_learner.h"
 #include "algorithms/maddpg/maddpg_learner.h"
+#include "framework/config/loader.h"
 #include "framework/core/archive.h"
 #include "framework/core/registry.h"
 #include "framework/train/experiment.h"
 #include "framework/train/trainer.h"
+#include "tests/framework/test_helpers.h"
 
 namespace marl {
 namespace {
@@ -209,6 +211,145 @@ TEST(ActorCritic, MaddpgTargetsStartEqualAndFollowBySoftUpdates) {
   }
   EXPECT_TRUE(actor_moved);
   EXPECT_TRUE(critic_moved);
+}
+
+// One update's critic loss worked by hand from the stored transitions and the minibatch the
+// learner drew: y_i = r_i + gamma (1 - terminated) Q'_i(x', a'), a'_j the legal argmax of target
+// actor j on o'_j, and the loss sum_i mean_b (y_i - Q_i(x, a))^2 / N. The target actor and critic
+// are moved away from the online ones first, so an update that bootstrapped from the online
+// networks (or valued the next actions of the online actor) gives another loss.
+TEST(ActorCritic, MaddpgCriticLossIsTheTdErrorOfTheTargetNetworksByHand) {
+  const int M = 2, D = 3, A = 3, S = 4, stored = 12, batch = 6;
+  const EnvSpec spec = marl::testing::learner_test_spec(M, D, A, S);
+  config::Table table;
+  config::apply_overrides(table, {"actor.hidden=[8]", "critic.hidden=[8]", "replay.capacity=32", "replay.warmup=4",
+                                  "batch_size=6", "gamma=0.9", "target_actions=\"greedy\""});
+  algorithms::MaddpgLearner learner(
+      spec, algorithms::MaddpgConfig::from_params(config::validate_section("algo", algorithms::maddpg_schema(), table)),
+      marl::testing::learner_context(5));
+  Rng data(13);
+  for (int t = 0; t < stored; ++t) {
+    std::vector<float> observations(M * D), next_observations(M * D), rewards(M), state(S), next_state(S);
+    for (auto* field : {&observations, &next_observations, &rewards, &state, &next_state})
+      for (auto& x : *field) x = static_cast<float>(data.uniform(-1.0, 1.0));
+    std::vector<std::uint8_t> masks(M * A, 1), next_masks(M * A, 1);
+    next_masks[t % (M * A)] = 0;  // a next action of one agent illegal
+    const std::vector<int> actions{t % A, (t + 1) % A};
+    learner.observe({observations, masks, state, actions, rewards, next_observations, next_masks, next_state,
+                     t % 4 == 3, false});
+  }
+  {
+    torch::NoGradGuard no_grad;
+    for (torch::nn::Module* target : {static_cast<torch::nn::Module*>(&*learner.target_actor()),
+                                      static_cast<torch::nn::Module*>(learner.target_critic().ptr().get())})
+      for (auto& parameter : target->parameters())
+        parameter.add_(torch::cos(torch::arange(parameter.numel(), torch::kFloat).reshape(parameter.sizes())) * 0.4);
+  }
+  // Every stored transition's values under the networks before the update changes them.
+  const ReplayStorage& storage = learner.buffer().storage();
+  const auto one_hot = [&](int action) { return torch::one_hot(torch::tensor(action), A).to(torch::kFloat); };
+  std::vector<std::array<double, M>> q(stored), y(stored);
+  int next_actions_differ = 0;
+  {
+    torch::NoGradGuard no_grad;
+    for (int slot = 0; slot < stored; ++slot) {
+      const TransitionView t = storage.at(slot);
+      std::vector<torch::Tensor> taken{torch::tensor(std::vector<float>(t.state.begin(), t.state.end()))};
+      std::vector<torch::Tensor> next{torch::tensor(std::vector<float>(t.next_state.begin(), t.next_state.end()))};
+      for (int j = 0; j < M; ++j) {
+        const torch::Tensor next_observation =
+            torch::tensor(std::vector<float>(t.next_observations.begin() + j * D, t.next_observations.begin() + (j + 1) * D));
+        const torch::Tensor target_logits = learner.target_actor().forward(next_observation.view({1, 1, D}).expand({M, 1, D}))[j][0];
+        const torch::Tensor online_logits = learner.actor().forward(next_observation.view({1, 1, D}).expand({M, 1, D}))[j][0];
+        int best = -1, online_best = -1;
+        for (int a = 0; a < A; ++a) {
+          if (!t.next_masks[j * A + a]) continue;
+          if (best < 0 || target_logits[a].item<float>() > target_logits[best].item<float>()) best = a;
+          if (online_best < 0 || online_logits[a].item<float>() > online_logits[online_best].item<float>()) online_best = a;
+        }
+        next_actions_differ += best != online_best;
+        taken.push_back(one_hot(t.actions[j]));
+        next.push_back(one_hot(best));
+      }
+      const torch::Tensor online_q = learner.critic()->forward(torch::cat(taken).unsqueeze(0)).squeeze(-1);   // [M, 1]
+      const torch::Tensor target_q = learner.target_critic()->forward(torch::cat(next).unsqueeze(0)).squeeze(-1);
+      for (int i = 0; i < M; ++i) {
+        q[slot][i] = online_q[i][0].item<double>();
+        y[slot][i] = t.rewards[i] + 0.9 * (t.terminated ? 0.0 : target_q[i][0].item<double>());
+      }
+    }
+  }
+  ASSERT_GT(next_actions_differ, 0) << "target and online actors agree on every next action";
+  const Stats stats = learner.update();
+  const SampledIndices& sample = learner.last_sample();
+  ASSERT_EQ(sample.batch, static_cast<std::size_t>(batch));
+  double loss = 0.0;
+  for (int i = 0; i < M; ++i)
+    for (int b = 0; b < batch; ++b) {
+      const std::size_t slot = sample.slots[b];
+      loss += std::pow(y[slot][i] - q[slot][i], 2) / batch;
+    }
+  EXPECT_NEAR(stats.at("critic_loss"), loss / M, 1e-5 * std::max(1.0, loss));
+}
+
+// One IAC update's losses worked by hand from a twin that did not update: 2-step returns
+// bootstrapped by the critic on the next observations, each agent's advantages standardised over
+// its own steps (unbiased std), the policy-gradient loss with its entropy bonus and the weighted
+// value loss, each a sum over agents of per-agent means, reported per agent.
+TEST(ActorCritic, IacUpdatesLossesAreThoseComputedByHand) {
+  const int M = 2, D = 3, A = 3, T = 6;
+  const double gamma = 0.9, entropy_coef = 0.05, value_coef = 0.5;
+  const EnvSpec spec = marl::testing::learner_test_spec(M, D, A, 0);
+  config::Table table;
+  config::apply_overrides(table, {"actor.hidden=[8]", "critic.hidden=[8]", "gamma=0.9", "returns=\"nstep\"",
+                                  "n_steps=2", "entropy_coef=0.05", "value_coef=0.5", "normalize_advantage=true"});
+  const auto config = algorithms::IacConfig::from_params(config::validate_section("algo", algorithms::iac_schema(), table));
+  algorithms::IacLearner learner(spec, config, marl::testing::learner_context(6)), twin(spec, config, marl::testing::learner_context(6));
+  Rng data(17);
+  std::vector<float> obs(T * M * D), next(T * M * D), rewards(T * M);
+  for (auto* field : {&obs, &next, &rewards})
+    for (auto& x : *field) x = static_cast<float>(data.uniform(-1.0, 1.0));
+  std::vector<std::uint8_t> masks(T * M * A, 1);
+  masks[4] = 0;  // agent 1 at t = 0 may not take action 1
+  std::vector<int> actions(T * M);
+  for (int i = 0; i < T * M; ++i) actions[i] = (i * 2) % A;
+  for (int t = 0; t < T; ++t) {
+    const auto slice = [&](auto& v, int width) { return std::span(v).subspan(static_cast<std::size_t>(t) * width, width); };
+    learner.observe({slice(obs, M * D), slice(masks, M * A), {}, slice(actions, M), slice(rewards, M),
+                     slice(next, M * D), slice(masks, M * A), {}, false, t == T - 1});
+  }
+  const Stats stats = learner.end_episode();
+
+  torch::NoGradGuard no_grad;
+  const auto agent_major = [&](std::vector<float>& v) { return torch::from_blob(v.data(), {T, M, D}).transpose(0, 1).contiguous(); };
+  const torch::Tensor values = twin.critic()->forward(agent_major(obs)).squeeze(-1);        // [M, T]
+  const torch::Tensor next_values = twin.critic()->forward(agent_major(next)).squeeze(-1);  // [M, T]
+  const torch::Tensor logits = twin.actor().forward(agent_major(obs));                      // [M, T, A]
+  const torch::Tensor mask = torch::from_blob(masks.data(), {T, M, A}, torch::kUInt8).transpose(0, 1).contiguous();
+  const torch::Tensor log_policy = nn::masked_log_softmax(logits, mask), entropy = nn::masked_entropy(logits, mask);
+  double actor_loss = 0, critic_loss = 0;
+  for (int i = 0; i < M; ++i) {
+    std::vector<double> advantage(T), log_probability(T);
+    double value_error = 0;
+    for (int t = 0; t < T; ++t) {
+      // G_t = r_t + gamma r_{t+1} + gamma^2 V(o_{t+2}); the last step bootstraps at once.
+      const double r = rewards[t * M + i];
+      const double g = t + 1 < T ? r + gamma * rewards[(t + 1) * M + i] + gamma * gamma * next_values[i][t + 1].item<double>()
+                                 : r + gamma * next_values[i][t].item<double>();
+      advantage[t] = g - values[i][t].item<double>();
+      value_error += advantage[t] * advantage[t] / T;
+      log_probability[t] = log_policy[i][t][actions[t * M + i]].item<double>();
+    }
+    double mean = 0, variance = 0;
+    for (double a : advantage) mean += a / T;
+    for (double a : advantage) variance += (a - mean) * (a - mean) / (T - 1);
+    double policy_term = 0;
+    for (int t = 0; t < T; ++t) policy_term += (advantage[t] - mean) / (std::sqrt(variance) + 1e-8) * log_probability[t] / T;
+    actor_loss += -policy_term - entropy_coef * entropy[i].mean().item<double>();
+    critic_loss += value_coef * value_error;
+  }
+  EXPECT_NEAR(stats.at("actor_loss"), actor_loss / M, 1e-5);
+  EXPECT_NEAR(stats.at("critic_loss"), critic_loss / M, 1e-5);
 }
 
 // Trains a learner for a few episodes, checkpoints it into a second learner, then runs both on

@@ -12,7 +12,8 @@
 #include "framework/core/archive.h"
 #include "framework/core/registry.h"
 #include "framework/train/experiment.h"
-#include "tests/dqn/native_backend_agreement.h"
+#include "tests/learner_checks/native_backend_agreement.h"
+#include "tests/learner_checks/target_updates.h"
 
 namespace marl::algorithms {
 namespace {
@@ -321,6 +322,55 @@ TEST(DqnLearner, CheckpointRoundTripRestoresEverything) {
     auto wrong = make_dqn_learner(env->spec(), DqnConfig::from_params(other), context_with_seed(3));
     BinaryReader in_wrong(saved.bytes(), "memory");
     EXPECT_THROW(wrong->load(in_wrong), Error);
+  }
+}
+
+// The target network follows the online one at its rate on both backends: soft updates by
+// tau = 0.3 after every update (the expected target worked from snapshots, target_updates.h), and
+// hard copies at every third update with the target untouched in between.
+TEST(DqnLearner, TheTargetNetworkFollowsTheOnlineOneAtItsRate) {
+  using marl::testing::parameter_snapshot;
+  const EnvSpec spec = spec_of(2, 3, 4);
+  for (const char* backend : {"torch", "native"}) {
+    SCOPED_TRACE(backend);
+    const std::vector<std::string> common{"network.hidden=[8]", "replay.capacity=64", "replay.warmup=8",
+                                          "batch_size=8", "learning_rate=0.01", "replay.kind=\"uniform\"",
+                                          std::string("network.backend=\"") + backend + "\""};
+    {
+      std::vector<std::string> sets = common;
+      sets.insert(sets.end(), {"target_update=\"soft\"", "tau=0.3"});
+      DqnLearner<DqnTarget, UniformSampler> learner(spec, DqnConfig::from_params(dqn_params(sets)), context_with_seed(3));
+      fill_with_transitions(learner, spec, 40, 12);
+      learner.update();  // from here on the online and target networks differ
+      for (int update = 0; update < 3; ++update) {
+        const auto online_before = parameter_snapshot(*learner.online()), target_before = parameter_snapshot(*learner.target());
+        learner.update();
+        marl::testing::expect_soft_update("Q-networks, update " + std::to_string(update), online_before, target_before,
+                                          parameter_snapshot(*learner.online()), parameter_snapshot(*learner.target()),
+                                          0.3);
+      }
+    }
+    {
+      std::vector<std::string> sets = common;
+      sets.insert(sets.end(), {"target_update=\"hard\"", "hard_update_every=3"});
+      DqnLearner<DqnTarget, UniformSampler> learner(spec, DqnConfig::from_params(dqn_params(sets)), context_with_seed(3));
+      fill_with_transitions(learner, spec, 40, 12);
+      marl::testing::expect_identical("at the start", parameter_snapshot(*learner.online()),
+                                      parameter_snapshot(*learner.target()));
+      auto copied = parameter_snapshot(*learner.target());
+      for (int update = 1; update <= 7; ++update) {
+        learner.update();
+        SCOPED_TRACE("update " + std::to_string(update));
+        if (update % 3 == 0) {
+          marl::testing::expect_identical("a copy update", parameter_snapshot(*learner.online()),
+                                          parameter_snapshot(*learner.target()));
+          copied = parameter_snapshot(*learner.target());
+        } else {
+          marl::testing::expect_unchanged("the target between copies", copied, parameter_snapshot(*learner.target()));
+          EXPECT_GT(marl::testing::largest_difference(copied, parameter_snapshot(*learner.online())), 0.0);
+        }
+      }
+    }
   }
 }
 

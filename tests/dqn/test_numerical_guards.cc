@@ -17,7 +17,7 @@
 #include "framework/config/loader.h"
 #include "framework/core/io.h"
 #include "framework/train/table_file.h"
-#include "tests/dqn/poisoned_scenario.h"
+#include "tests/learner_checks/poisoned_scenario.h"
 #include "tests/framework/test_helpers.h"
 
 namespace marl {

@@ -139,63 +139,176 @@ TEST(Ppo, TheClippedSurrogateKeepsThePessimisticTermOnBothSides) {
 //   actor  = sum_m (-mean_t A_mt - c mean_t H_mt) / M, A standardised over the whole rollout,
 //   critic = sum_m mean_t huber(V_mt - (R_mt - mu) / sigma) / M, R = GAE + V, mu and sigma the
 //            running moments after this rollout's returns.
+// A rollout of T steps of M agents with random observations, states and rewards (one episode,
+// truncated at its end), the update's targets worked by hand from a twin's critic before the
+// update: GAE per agent, the returns, their running moments and the standardised advantages.
+struct HandRollout {
+  static constexpr int M = 2, D = 3, A = 3, S = 4, T = 6;
+  static constexpr double kGamma = 0.9, kLambda = 0.8;
+  std::vector<float> obs = std::vector<float>(T * M * D), next = obs, states = std::vector<float>(T * S),
+                     next_states = states, rewards = std::vector<float>(T * M);
+  std::vector<std::uint8_t> masks = std::vector<std::uint8_t>(T * M * A, 1);
+  std::vector<int> actions = std::vector<int>(T * M);
+
+  HandRollout() {
+    Rng data(9);
+    for (auto* field : {&obs, &next, &states, &next_states, &rewards})
+      for (auto& x : *field) x = static_cast<float>(data.uniform(-1.0, 1.0));
+    for (int i = 0; i < T * M; ++i) actions[i] = i % A;
+    masks[2] = 0;  // agent 0 at t = 0 may not take action 2 (it takes action 0)
+  }
+  void feed(PpoLearner& learner) {
+    for (int t = 0; t < T; ++t) {
+      const auto slice = [&](auto& v, int width) { return std::span(v).subspan(static_cast<std::size_t>(t) * width, width); };
+      learner.observe({slice(obs, M * D), slice(masks, M * A), slice(states, S), slice(actions, M), slice(rewards, M),
+                       slice(next, M * D), slice(masks, M * A), slice(next_states, S), false, t == T - 1});
+    }
+  }
+  // Agent-major tensors [M, T, ...] of the rollout.
+  torch::Tensor observations() { return torch::from_blob(obs.data(), {T, M, D}).transpose(0, 1).contiguous(); }
+  torch::Tensor state() { return torch::from_blob(states.data(), {T, S}).clone(); }
+  torch::Tensor mask() { return torch::from_blob(masks.data(), {T, M, A}, torch::kUInt8).transpose(0, 1).contiguous(); }
+  torch::Tensor taken() {
+    return torch::from_blob(actions.data(), {T, M}, torch::kInt).transpose(0, 1).to(torch::kLong).contiguous();
+  }
+
+  // What the update learns from, by hand from `before`, a twin that has not updated (its value
+  // moments empty: its values are the critic's outputs, sigma 1 and mu 0).
+  struct Targets {
+    torch::Tensor old_values, standardised_advantages, value_targets;  // [M, T]
+    RunningMoments moments;
+  };
+  Targets targets(PpoLearner& before) {
+    torch::NoGradGuard no_grad;
+    const torch::Tensor o = observations();
+    const torch::Tensor no = torch::from_blob(next.data(), {T, M, D}).transpose(0, 1).contiguous();
+    const torch::Tensor ns = torch::from_blob(next_states.data(), {T, S}).clone();
+    const torch::Tensor v = before.values(o, state()), nv = before.values(no, ns);
+    std::vector<float> all_returns, all_advantages;
+    for (int agent = 0; agent < M; ++agent) {
+      std::vector<float> r(T), values(T), next_values(T);
+      for (int t = 0; t < T; ++t) {
+        r[t] = rewards[t * M + agent];
+        values[t] = v[agent][t].item<float>();
+        next_values[t] = nv[agent][t].item<float>();
+      }
+      const auto advantages =
+          generalized_advantages(r, values, next_values, std::vector<std::uint8_t>(T, 0), kGamma, kLambda);
+      for (int t = 0; t < T; ++t) {
+        all_advantages.push_back(advantages[t]);
+        all_returns.push_back(advantages[t] + values[t]);
+      }
+    }
+    Targets out;
+    out.old_values = v;
+    out.moments.add(all_returns.data(), all_returns.size());
+    const torch::Tensor adv = torch::from_blob(all_advantages.data(), {M, T}).clone();
+    out.standardised_advantages = (adv - adv.mean()) / (adv.std() + 1e-8);
+    out.value_targets = (torch::from_blob(all_returns.data(), {M, T}).clone() - out.moments.mean) / out.moments.stddev();
+    return out;
+  }
+};
+
 TEST(Ppo, OneUpdatesLossesAreThoseComputedByHand) {
-  const int M = 2, D = 3, A = 3, S = 4, T = 6;
-  const EnvSpec spec = learner_test_spec(M, D, A, S);
+  using R = HandRollout;
+  const EnvSpec spec = learner_test_spec(R::M, R::D, R::A, R::S);
   const auto config = config_of(CriticInput::State, {"actor.hidden=[8]", "critic.hidden=[8]", "epochs=1", "minibatches=1",
                                                      "num_envs=1", "gamma=0.9", "gae_lambda=0.8", "entropy_coef=0.05"});
   PpoLearner learner(spec, config, learner_context(4)), twin(spec, config, learner_context(4));
-  Rng data(9);
-  std::vector<float> obs(T * M * D), next(T * M * D), states(T * S), next_states(T * S), rewards(T * M);
-  std::vector<std::uint8_t> masks(T * M * A, 1);
-  std::vector<int> actions(T * M);
-  for (auto* field : {&obs, &next, &states, &next_states, &rewards})
-    for (auto& x : *field) x = static_cast<float>(data.uniform(-1.0, 1.0));
-  for (int i = 0; i < T * M; ++i) actions[i] = i % A;
-  masks[2] = 0;  // agent 0 at t = 0 may not take action 2 (it takes action 0)
-  for (int t = 0; t < T; ++t) {
-    const auto slice = [&](auto& v, int width) { return std::span(v).subspan(static_cast<std::size_t>(t) * width, width); };
-    learner.observe({slice(obs, M * D), slice(masks, M * A), slice(states, S), slice(actions, M), slice(rewards, M),
-                     slice(next, M * D), slice(masks, M * A), slice(next_states, S), false, t == T - 1});
-  }
+  HandRollout rollout;
+  rollout.feed(learner);
   const Stats stats = learner.end_episode();
-  ASSERT_EQ(stats.at("rollout_steps"), T);
+  ASSERT_EQ(stats.at("rollout_steps"), R::T);
 
+  const HandRollout::Targets expected = rollout.targets(twin);
   torch::NoGradGuard no_grad;
-  const torch::Tensor o = torch::from_blob(obs.data(), {T, M, D}).transpose(0, 1).contiguous();
-  const torch::Tensor no = torch::from_blob(next.data(), {T, M, D}).transpose(0, 1).contiguous();
-  const torch::Tensor s = torch::from_blob(states.data(), {T, S}).clone();
-  const torch::Tensor ns = torch::from_blob(next_states.data(), {T, S}).clone();
-  const torch::Tensor m = torch::from_blob(masks.data(), {T, M, A}, torch::kUInt8).transpose(0, 1).contiguous();
-  const torch::Tensor v = twin.values(o, s), nv = twin.values(no, ns);  // moments empty: sigma 1, mu 0
-  std::vector<float> all_returns, all_advantages;
-  for (int agent = 0; agent < M; ++agent) {
-    std::vector<float> r(T), values(T), next_values(T);
-    for (int t = 0; t < T; ++t) {
-      r[t] = rewards[t * M + agent];
-      values[t] = v[agent][t].item<float>();
-      next_values[t] = nv[agent][t].item<float>();
-    }
-    const auto advantages = generalized_advantages(r, values, next_values, std::vector<std::uint8_t>(T, 0), 0.9, 0.8);
-    for (int t = 0; t < T; ++t) {
-      all_advantages.push_back(advantages[t]);
-      all_returns.push_back(advantages[t] + values[t]);
-    }
-  }
-  RunningMoments moments;
-  moments.add(all_returns.data(), all_returns.size());
-  const torch::Tensor adv = torch::from_blob(all_advantages.data(), {M, T}).clone();
-  const torch::Tensor standardised = (adv - adv.mean()) / (adv.std() + 1e-8);
-  const torch::Tensor logits = twin.actor().forward(o);
-  const torch::Tensor entropy = nn::masked_entropy(logits, m);
-  const double actor = (-standardised.mean(1) - 0.05 * entropy.mean(1)).sum().item<double>() / M;
-  const torch::Tensor targets = (torch::from_blob(all_returns.data(), {M, T}).clone() - moments.mean) / moments.stddev();
-  const double critic = (0.5 * (v - targets).pow(2)).mean(1).sum().item<double>() / M;  // |error| < 10: Huber's square
+  const torch::Tensor logits = twin.actor().forward(rollout.observations());
+  const torch::Tensor entropy = nn::masked_entropy(logits, rollout.mask());
+  // Ratio 1 everywhere: the surrogate is the advantage itself.
+  const double actor = (-expected.standardised_advantages.mean(1) - 0.05 * entropy.mean(1)).sum().item<double>() / R::M;
+  const double critic = (0.5 * (expected.old_values - expected.value_targets).pow(2)).mean(1).sum().item<double>() /
+                        R::M;  // |error| < 10: Huber's square
   EXPECT_NEAR(stats.at("actor_loss"), actor, 1e-5);
   EXPECT_NEAR(stats.at("critic_loss"), critic, 1e-5);
   EXPECT_EQ(stats.at("clip_fraction"), 0.0);
   EXPECT_NEAR(stats.at("approx_kl"), 0.0, 1e-7);
-  EXPECT_EQ(learner.value_moments().count, M * T);
+  EXPECT_EQ(learner.value_moments().count, R::M * R::T);
+}
+
+// Three epochs with every branch of the losses active: from the second epoch on the probability
+// ratios leave [1 - clip, 1 + clip] on both sides, the values move by more than value_clip, and
+// value errors fall on both sides of the Huber threshold. The learner's reported losses are the
+// means over its epochs; each epoch's is worked by hand from the networks it started from (a
+// twin trained for that many epochs on the same rollout: the same Adam steps and minibatch
+// order) against the log-probabilities and values the rollout was collected with.
+TEST(Ppo, SeveralEpochsLossesAreThoseComputedByHandWithEveryClipActive) {
+  using R = HandRollout;
+  const EnvSpec spec = learner_test_spec(R::M, R::D, R::A, R::S);
+  constexpr int kEpochs = 3;
+  constexpr double kClip = 0.1, kValueClip = 0.05, kHuberDelta = 0.3, kEntropy = 0.05;
+  const auto config_for = [&](int epochs) {
+    return config_of(CriticInput::State,
+                     {"actor.hidden=[8]", "critic.hidden=[8]", "epochs=" + std::to_string(epochs), "minibatches=1",
+                      "num_envs=1", "gamma=0.9", "gae_lambda=0.8", "entropy_coef=0.05", "clip=0.1", "value_clip=0.05",
+                      "value_loss=\"huber\"", "huber_delta=0.3", "actor.learning_rate=0.05",
+                      "critic.learning_rate=0.05", "grad_clip_norm=0"});
+  };
+  HandRollout rollout;
+  PpoLearner learner(spec, config_for(kEpochs), learner_context(4));
+  rollout.feed(learner);
+  const Stats stats = learner.end_episode();
+
+  // started_from[k]: the networks epoch k starts from.
+  std::vector<std::unique_ptr<PpoLearner>> started_from;
+  for (int k = 0; k < kEpochs; ++k) {
+    started_from.push_back(std::make_unique<PpoLearner>(spec, config_for(std::max(k, 1)), learner_context(4)));
+    if (k > 0) {
+      rollout.feed(*started_from.back());
+      started_from.back()->end_episode();
+    }
+  }
+  const HandRollout::Targets expected = rollout.targets(*started_from[0]);
+  torch::NoGradGuard no_grad;
+  const torch::Tensor o = rollout.observations(), mask = rollout.mask(), taken = rollout.taken().unsqueeze(-1);
+  const torch::Tensor old_log_probabilities =
+      nn::masked_log_softmax(started_from[0]->actor().forward(o), mask).gather(2, taken).squeeze(-1);
+  const auto huber = [&](const torch::Tensor& error) {
+    const torch::Tensor magnitude = error.abs();
+    return torch::where(magnitude <= kHuberDelta, 0.5 * error.pow(2), kHuberDelta * (magnitude - 0.5 * kHuberDelta));
+  };
+  double actor_loss = 0, critic_loss = 0, clip_fraction = 0, approx_kl = 0;
+  bool ratio_above = false, ratio_below = false, value_clipped = false, huber_linear = false, huber_square = false;
+  for (int k = 0; k < kEpochs; ++k) {
+    PpoLearner& start = *started_from[k];
+    const torch::Tensor logits = start.actor().forward(o);
+    const torch::Tensor log_probabilities = nn::masked_log_softmax(logits, mask).gather(2, taken).squeeze(-1);
+    const torch::Tensor ratio = (log_probabilities - old_log_probabilities).exp();
+    const torch::Tensor advantage = expected.standardised_advantages;
+    // eq. 7 of Schulman et al.: the smaller of the plain and the clipped objective
+    const torch::Tensor surrogate = torch::minimum(ratio * advantage, ratio.clamp(1 - kClip, 1 + kClip) * advantage);
+    actor_loss += (-surrogate.mean(1) - kEntropy * nn::masked_entropy(logits, mask).mean(1)).sum().item<double>() / R::M;
+    // The value loss: the larger of the plain and the clipped value's (MAPPO's value clipping).
+    const torch::Tensor predicted = start.values(o, rollout.state());  // normalised units, as the targets
+    const torch::Tensor moved = predicted - expected.old_values;
+    const torch::Tensor clipped_value = expected.old_values + moved.clamp(-kValueClip, kValueClip);
+    const torch::Tensor value_losses =
+        torch::maximum(huber(predicted - expected.value_targets), huber(clipped_value - expected.value_targets));
+    critic_loss += value_losses.mean(1).sum().item<double>() / R::M;
+    clip_fraction += ((ratio - 1).abs() > kClip).to(torch::kDouble).mean().item<double>();
+    approx_kl += (old_log_probabilities - log_probabilities).mean().item<double>();
+    ratio_above |= (ratio > 1 + kClip).any().item<bool>();
+    ratio_below |= (ratio < 1 - kClip).any().item<bool>();
+    value_clipped |= (moved.abs() > kValueClip).any().item<bool>();
+    huber_linear |= ((predicted - expected.value_targets).abs() > kHuberDelta).any().item<bool>();
+    huber_square |= ((predicted - expected.value_targets).abs() < kHuberDelta).any().item<bool>();
+  }
+  ASSERT_TRUE(ratio_above && ratio_below) << "the ratio never left the clip range on both sides";
+  ASSERT_TRUE(value_clipped) << "no value moved by more than value_clip";
+  ASSERT_TRUE(huber_linear && huber_square) << "the value errors do not straddle the Huber threshold";
+  EXPECT_NEAR(stats.at("actor_loss"), actor_loss / kEpochs, 1e-5);
+  EXPECT_NEAR(stats.at("critic_loss"), critic_loss / kEpochs, 1e-5);
+  EXPECT_NEAR(stats.at("clip_fraction"), clip_fraction / kEpochs, 1e-6);
+  EXPECT_NEAR(stats.at("approx_kl"), approx_kl / kEpochs, 1e-6);
 }
 
 // The trainer's rounds: num_envs copies stepped in lockstep fill one stream each, and the

@@ -13,7 +13,8 @@
 #include "framework/config/loader.h"
 #include "framework/core/archive.h"
 #include "framework/core/registry.h"
-#include "tests/dqn/native_backend_agreement.h"
+#include "tests/learner_checks/native_backend_agreement.h"
+#include "tests/learner_checks/target_updates.h"
 #include "tests/framework/test_helpers.h"
 
 namespace marl::algorithms {
@@ -295,7 +296,7 @@ std::vector<torch::Tensor> online_parameters(Learner& learner) {
 }
 
 // VDN's network.backend = "native" computes what the torch backend computes
-// (tests/dqn/native_backend_agreement.h) for both target rules, samplers, losses and team
+// (tests/learner_checks/native_backend_agreement.h) for both target rules, samplers, losses and team
 // rewards, parameter sharing, clipping and hard target updates.
 TEST(Vdn, NativeBackendUpdatesAndActsAsTheTorchBackend) {
   const int M = 3, D = 5, A = 4, S = 6;
@@ -334,6 +335,96 @@ TEST(Vdn, NativeBackendUpdatesAndActsAsTheTorchBackend) {
           return make_value_decomposition_learner(spec, config_of(MixerKind::Vdn, with), learner_context(seed));
         },
         online_parameters, fill, {"loss", "q_total_mean", "q_mean", "td_abs_mean", "grad_norm"});
+  }
+}
+
+// Every target network follows its online network at its rate: the agents' Q-networks (VDN on
+// both backends, QMIX) and QMIX's mixer; soft updates by tau = 0.3 after every update (the
+// expected target worked from snapshots, target_updates.h), hard copies at every third update.
+TEST(ValueDecomposition, EveryTargetNetworkFollowsItsOnlineNetworkAtItsRate) {
+  using marl::testing::parameter_snapshot;
+  const int M = 3, D = 4, A = 3, S = 5;
+  const EnvSpec spec = learner_test_spec(M, D, A, S);
+  const auto fill = [&](Learner& learner) {
+    Rng data(21);
+    for (int t = 0; t < 30; ++t) {
+      std::vector<float> observations(M * D), next_observations(M * D), rewards(M), state(S), next_state(S);
+      for (auto* field : {&observations, &next_observations, &rewards, &state, &next_state})
+        for (auto& x : *field) x = static_cast<float>(data.uniform(-1.0, 1.0));
+      std::vector<std::uint8_t> masks(M * A, 1), next_masks(M * A, 1);
+      std::vector<int> actions(M);
+      for (auto& a : actions) a = static_cast<int>(data.uniform_int(A));
+      learner.observe({observations, masks, state, actions, rewards, next_observations, next_masks, next_state,
+                       t % 6 == 5, false});
+    }
+  };
+  struct Variant {
+    MixerKind mixer;
+    const char* backend;
+  };
+  for (const Variant variant : {Variant{MixerKind::Vdn, "torch"}, Variant{MixerKind::Vdn, "native"},
+                                Variant{MixerKind::Qmix, "torch"}}) {
+    const bool qmix = variant.mixer == MixerKind::Qmix;
+    SCOPED_TRACE(std::string(qmix ? "qmix" : "vdn") + " on " + variant.backend);
+    const std::vector<std::string> common{"network.hidden=[8]", "replay.capacity=64", "replay.warmup=8",
+                                          "batch_size=8", "learning_rate=0.01", "replay.kind=\"uniform\""};
+    std::vector<std::string> common_sets = common;
+    if (!qmix) common_sets.push_back(std::string("network.backend=\"") + variant.backend + "\"");  // QMIX: torch only
+    {
+      std::vector<std::string> sets = common_sets;
+      sets.insert(sets.end(), {"target_update=\"soft\"", "tau=0.3"});
+      ValueDecompositionLearner<UniformSampler> learner(spec, config_of(variant.mixer, sets), learner_context(3));
+      fill(learner);
+      learner.update();  // from here on the online and target networks differ
+      for (int update = 0; update < 3; ++update) {
+        const auto online_before = parameter_snapshot(*learner.online()), target_before = parameter_snapshot(*learner.target());
+        std::vector<torch::Tensor> mixer_before, target_mixer_before;
+        if (qmix) {
+          mixer_before = parameter_snapshot(*learner.mixer());
+          target_mixer_before = parameter_snapshot(*learner.target_mixer());
+        }
+        learner.update();
+        const std::string when = ", update " + std::to_string(update);
+        marl::testing::expect_soft_update("agent Q-networks" + when, online_before, target_before,
+                                          parameter_snapshot(*learner.online()), parameter_snapshot(*learner.target()),
+                                          0.3);
+        if (qmix)
+          marl::testing::expect_soft_update("mixer" + when, mixer_before, target_mixer_before,
+                                            parameter_snapshot(*learner.mixer()),
+                                            parameter_snapshot(*learner.target_mixer()), 0.3);
+      }
+    }
+    {
+      std::vector<std::string> sets = common_sets;
+      sets.insert(sets.end(), {"target_update=\"hard\"", "hard_update_every=3"});
+      ValueDecompositionLearner<UniformSampler> learner(spec, config_of(variant.mixer, sets), learner_context(3));
+      fill(learner);
+      // The online and target networks of each pair, as snapshots.
+      const auto pairs = [&] {
+        std::vector<std::pair<std::vector<torch::Tensor>, std::vector<torch::Tensor>>> out{
+            {parameter_snapshot(*learner.online()), parameter_snapshot(*learner.target())}};
+        if (qmix) out.emplace_back(parameter_snapshot(*learner.mixer()), parameter_snapshot(*learner.target_mixer()));
+        return out;
+      };
+      auto copied = pairs();
+      for (const auto& [online, target] : copied) marl::testing::expect_identical("at the start", online, target);
+      for (int update = 1; update <= 7; ++update) {
+        learner.update();
+        SCOPED_TRACE("update " + std::to_string(update));
+        const auto now = pairs();
+        for (std::size_t network = 0; network < now.size(); ++network) {
+          const std::string name = network == 0 ? "agent Q-networks" : "mixer";
+          if (update % 3 == 0) {
+            marl::testing::expect_identical(name + ", a copy update", now[network].first, now[network].second);
+          } else {
+            marl::testing::expect_unchanged(name + ", the target between copies", copied[network].second,
+                                            now[network].second);
+            EXPECT_GT(marl::testing::largest_difference(copied[network].second, now[network].first), 0.0) << name;
+          }
+        }
+        if (update % 3 == 0) copied = now;
+      }
+    }
   }
 }
 
