@@ -18,7 +18,7 @@ int stop_requested();
 // terms); 0 clears it.
 void request_stop(int signal_number);
 
-// "SIGINT", "SIGTERM", or "signal N".
+// "SIGINT", "SIGTERM", or "a signal" (the handler is installed for those two only).
 const char* stop_signal_name(int signal_number);
 
 }  // namespace marl

@@ -94,6 +94,15 @@ TEST(InferenceCost, StoreAndReportCarryTableEight) {
     EXPECT_GT(cost.latency_us_median, 0.0) << cost.run;
     EXPECT_GE(cost.latency_us_p90, cost.latency_us_median) << cost.run;
     EXPECT_EQ(cost.threads, 1);
+    // The latencies are measured, so their values come from the source the store copies: the
+    // run's own summary.json, each into its own column (median and p90 of 12 acts differ at
+    // nanosecond resolution, so a swapped or duplicated column shows).
+    const auto run = std::find_if(sweep.runs.begin(), sweep.runs.end(), [&](const auto& r) { return r.name == cost.run; });
+    ASSERT_NE(run, sweep.runs.end()) << cost.run;
+    const auto measured = nlohmann::json::parse(read_text_file(run->run_dir / "summary.json")).at("inference");
+    EXPECT_EQ(cost.latency_us_median, measured.at("latency_us_median").get<double>()) << cost.run;
+    EXPECT_EQ(cost.latency_us_p90, measured.at("latency_us_p90").get<double>()) << cost.run;
+    EXPECT_EQ(cost.networks, measured.at("networks").get<std::string>()) << cost.run;
   }
 
   const auto results = read_results_store(store);

@@ -443,6 +443,52 @@ TEST(Report, CellsOfSeveralSeedsCarryTheirBootstrapInterval) {
   EXPECT_THAT(render_report({result("a", "1", 0.8)}, ReportFormat::Text, spec), ::testing::HasSubstr("80.0 (n=1)"));
 }
 
+// The results store keeps the report declaration as report_spec_json and reads it back with
+// report_spec_from_json. Every field is set to a literal unlike its default and unlike the other
+// fields of its kind (two tables, two scores, five distinct aggregate numbers), and each is
+// compared with that literal: comparing the JSON of the read spec with the JSON of the written
+// one would pass when the writer puts one field's value under another's name.
+TEST(Report, ADeclarationRoundTripsThroughItsJsonFieldByField) {
+  ReportSpec spec;
+  spec.tables = {{"Mean return", {"return", "score"}, 1.0, 3}, {"Served, %", {"connection_ratio"}, 100.0, 1}};
+  spec.column_axes = {"scenario.noise_std", "scenario.users.count"};
+  spec.column_unit = "sd";
+  spec.inference_title = "Cost per act";
+  spec.scores = {{"slots", "steps", "random", 0.0, "planner", 1.0, true},
+                 {"ratio", "connection_ratio", "", 0.25, "", 0.75, false}};
+  spec.aggregate = {1234, 567, 0.9, 42, 11};
+  const nlohmann::json json = nlohmann::json::parse(report_spec_json(spec).dump());
+  const ReportSpec back = report_spec_from_json(json);
+  ASSERT_EQ(back.tables.size(), 2u);
+  EXPECT_EQ(back.tables[0].title, "Mean return");
+  EXPECT_EQ(back.tables[0].metrics, (std::vector<std::string>{"return", "score"}));
+  EXPECT_EQ(back.tables[0].scale, 1.0);
+  EXPECT_EQ(back.tables[0].decimals, 3);
+  EXPECT_EQ(back.tables[1].title, "Served, %");
+  EXPECT_EQ(back.tables[1].metrics, std::vector<std::string>{"connection_ratio"});
+  EXPECT_EQ(back.tables[1].scale, 100.0);
+  EXPECT_EQ(back.tables[1].decimals, 1);
+  EXPECT_EQ(back.column_axes, (std::vector<std::string>{"scenario.noise_std", "scenario.users.count"}));
+  EXPECT_EQ(back.column_unit, "sd");
+  EXPECT_EQ(back.inference_title, "Cost per act");
+  ASSERT_EQ(back.scores.size(), 2u);
+  EXPECT_EQ(back.scores[0].name, "slots");
+  EXPECT_EQ(back.scores[0].metric, "steps");
+  EXPECT_EQ(back.scores[0].zero_method, "random");
+  EXPECT_EQ(back.scores[0].one_method, "planner");
+  EXPECT_TRUE(back.scores[0].pair_by_seed);
+  EXPECT_EQ(back.scores[1].name, "ratio");
+  EXPECT_EQ(back.scores[1].zero_method, "");
+  EXPECT_EQ(back.scores[1].zero_value, 0.25);
+  EXPECT_EQ(back.scores[1].one_value, 0.75);
+  EXPECT_FALSE(back.scores[1].pair_by_seed);
+  EXPECT_EQ(back.aggregate.resamples, 1234);
+  EXPECT_EQ(back.aggregate.curve_resamples, 567);
+  EXPECT_EQ(back.aggregate.confidence, 0.9);
+  EXPECT_EQ(back.aggregate.seed, 42);
+  EXPECT_EQ(back.aggregate.profile_points, 11);
+}
+
 // What `marl report` renders is declared, not built in: by the scenario (uavbs: the paper's
 // tables over the SINR thresholds) or by the sweep file's [report] table, which the results
 // store keeps; its keys are validated like any other.

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <csignal>
 #include <cstring>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -13,6 +14,7 @@
 #include "framework/core/io.h"
 #include "framework/core/learner.h"
 #include "framework/core/registry.h"
+#include "framework/core/stop_signal.h"
 #include "framework/train/run_folder.h"
 #include "framework/train/statistics.h"
 #include "framework/train/table_file.h"
@@ -187,6 +189,116 @@ TEST(Trainer, ReadsCheckpointsOfTheOlderFormatVersion) {
   EXPECT_THAT(error_of([&] { load_latest_checkpoint(dir.path() / "run", *learner); }),
               HasSubstr("format version " + std::to_string(unknown) + " is not supported (this build reads versions 2 to " +
                         std::to_string(kArchiveFormatVersion) + ")"));
+}
+
+// The random learner of the climbing game, for checkpoints whose learner section is not under test.
+std::unique_ptr<Learner> climbing_random_learner() {
+  const Experiment experiment = load_experiment("configs/matrix_game/climbing.toml", {});
+  auto env = experiment.scenario->make(experiment.scenario_params, experiment.seed);
+  return make_learner(*experiment.algorithm, env->spec(), experiment.algo_params, LearnerContext{});
+}
+
+// Every field of the trainer's progress comes back from a checkpoint as it was written: each is
+// set to a distinct literal here, so a field written but not read (or read into another) shows.
+// The resume tests cannot see all of them: they compare train.csv without its wall clock, and
+// last_eval only feeds the progress display.
+TEST(RunFolder, ACheckpointRestoresEveryProgressFieldItWrote) {
+  TempDir dir;
+  const fs::path run = dir.path() / "run";
+  fs::create_directories(run / "checkpoints");
+  Rng explore(99);
+  explore.uniform();
+  explore.normal();  // leaves a spare normal deviate in the state
+  TrainerCheckpoint written;
+  written.episodes_done = 12;
+  written.total_steps = 61;
+  written.explore_rng = explore.state();
+  written.train_rows = 13;
+  written.eval_rows = 8;
+  written.wall_s = 41.25;
+  written.last_eval = "eval return 7.000";
+  written.last_eval_summary = R"({"return":{"mean":7.0}})";
+  written.inference_latency = R"({"acts_timed":12,"latency_us_median":3.5,"latency_us_p90":4.0,"threads":1})";
+  const auto learner = climbing_random_learner();
+  write_checkpoint(run, written, *learner, 3);
+  const fs::path path = run / "checkpoints" / "episode_000000012.ckpt";
+  ASSERT_TRUE(fs::exists(path));
+  const TrainerCheckpoint read = read_checkpoint(path, *climbing_random_learner());
+  EXPECT_EQ(read.episodes_done, 12);
+  EXPECT_EQ(read.total_steps, 61);
+  EXPECT_TRUE(read.explore_rng == explore.state());
+  EXPECT_TRUE(read.explore_rng.has_spare_normal);
+  EXPECT_EQ(read.train_rows, 13u);
+  EXPECT_EQ(read.eval_rows, 8u);
+  EXPECT_EQ(read.wall_s, 41.25);
+  EXPECT_EQ(read.last_eval, "eval return 7.000");
+  EXPECT_EQ(read.last_eval_summary, R"({"return":{"mean":7.0}})");
+  EXPECT_EQ(read.inference_latency, R"({"acts_timed":12,"latency_us_median":3.5,"latency_us_p90":4.0,"threads":1})");
+  // The restored generator continues the original's stream (the spare normal first).
+  Rng continued(0);
+  continued.set_state(read.explore_rng);
+  EXPECT_EQ(continued.normal(), explore.normal());
+  EXPECT_EQ(continued.uniform(), explore.uniform());
+}
+
+// write_checkpoint keeps exactly the newest `keep` checkpoints: after episodes 1 to 5 with keep 2,
+// only 5 and 4 are left, newest first.
+TEST(RunFolder, WritingACheckpointKeepsExactlyTheNewestFew) {
+  TempDir dir;
+  const fs::path run = dir.path() / "run";
+  fs::create_directories(run / "checkpoints");
+  const auto learner = climbing_random_learner();
+  for (std::int64_t episode = 1; episode <= 5; ++episode) {
+    TrainerCheckpoint progress;
+    progress.episodes_done = episode;
+    progress.total_steps = episode;
+    write_checkpoint(run, progress, *learner, 2);
+  }
+  const auto kept = list_checkpoints(run);
+  ASSERT_EQ(kept.size(), 2u);
+  EXPECT_EQ(kept[0].first, 5);
+  EXPECT_EQ(kept[1].first, 4);
+  EXPECT_EQ(kept[0].second.filename(), "episode_000000005.ckpt");
+}
+
+// A stop request (SIGINT or SIGTERM: stop_signal.h) ends the run between episodes with the
+// episodes so far checkpointed and written; the outcome names the signal, and --resume, once the
+// request is cleared, ends like a run that was never stopped.
+TEST(Trainer, AStopRequestCheckpointsTheEpisodesSoFarAndResumesToTheUninterruptedResult) {
+  TempDir dir;
+  const auto config = dir.write("noisy.toml", noisy_config(60));
+  TrainOptions straight;
+  straight.run_dir = dir.path() / "straight";
+  Trainer(load_experiment(config.string(), {}), straight).run();
+
+  TrainOptions stopped;
+  stopped.run_dir = dir.path() / "stopped";
+  stopped.stop_after_episodes = 7;
+  Trainer(load_experiment(config.string(), {}), stopped).run();  // 7 episodes, checkpointed at 7
+  stopped.resume = true;
+  stopped.stop_after_episodes = -1;
+  // Cleared however the block is left, so that no later test inherits the request.
+  struct ClearStopRequest {
+    ~ClearStopRequest() { request_stop(0); }
+  };
+  TrainOutcome outcome;
+  {
+    const ClearStopRequest clear;
+    request_stop(SIGTERM);
+    outcome = Trainer(load_experiment(config.string(), {}), stopped).run();
+  }
+  ASSERT_EQ(stop_requested(), 0);
+  EXPECT_FALSE(outcome.finished);
+  EXPECT_EQ(outcome.stop_signal, SIGTERM);
+  EXPECT_EQ(outcome.episodes_done, 7);  // the request is seen before the next episode starts
+  EXPECT_EQ(list_checkpoints(stopped.run_dir).front().first, 7);
+  const auto summary = nlohmann::json::parse(read_text_file(stopped.run_dir / "summary.json"));
+  EXPECT_FALSE(summary["finished"].get<bool>());
+  EXPECT_EQ(summary["episodes"], 7);
+  EXPECT_EQ(TableFile::read(stopped.run_dir / "train.csv", 7).size(), 7u);
+  EXPECT_TRUE(Trainer(load_experiment(config.string(), {}), stopped).run().finished);
+  EXPECT_EQ(without_wall_clock(straight.run_dir / "train.csv"), without_wall_clock(stopped.run_dir / "train.csv"));
+  EXPECT_EQ(read_text_file(straight.run_dir / "eval.csv"), read_text_file(stopped.run_dir / "eval.csv"));
 }
 
 TEST(Trainer, ResumeSkipsACorruptedNewestCheckpoint) {

@@ -396,6 +396,67 @@ TEST(PrioritizedSampler, StratificationCoversEqualPrioritiesOncePerSegment) {
   EXPECT_EQ(out.slots, (std::vector<std::size_t>{0, 1, 2, 3, 4, 5, 6, 7}));
 }
 
+// Per agent, each group's weights are normalised by that group's own smallest priority
+// (w_i = (p_i^alpha / min_k p_k^alpha)^-beta within the group). The two agents' minima differ
+// (1 and 0.25), so a weight normalised by another group's minimum shows. alpha 0.5, beta 0.5:
+// w_i = (p_i / p_min)^-0.25, worked by hand:
+//   agent 0, p = {1, 16, 81}:  ratios {1, 16, 81}  -> w = {1, 1/2, 1/3}
+//   agent 1, p = {4, 1, 0.25}: ratios {16, 4, 1}   -> w = {1/2, 1/sqrt(2), 1}
+// and P(i) = sqrt(p_i) / sum: agent 0 {1, 4, 9} / 14, agent 1 {2, 1, 0.5} / 3.5.
+TEST(PrioritizedSampler, PerAgentWeightsAreNormalisedByEachAgentsOwnMinimum) {
+  PrioritizedSampler sampler(3, 2, config_with(PriorityMode::kPerAgent, 0.5, 0.0));
+  for (std::size_t slot = 0; slot < 3; ++slot) sampler.on_add(slot);
+  const std::vector<std::size_t> slots = {0, 1, 2};
+  const std::vector<float> agent0_td = {1.0f, -16.0f, 81.0f};
+  const std::vector<float> agent1_td = {-4.0f, 1.0f, 0.25f};
+  sampler.update_priorities(0, slots, agent0_td);
+  sampler.update_priorities(1, slots, agent1_td);
+
+  const double expected_probability[2][3] = {{1.0 / 14, 4.0 / 14, 9.0 / 14}, {2.0 / 3.5, 1.0 / 3.5, 0.5 / 3.5}};
+  const double expected_weight[2][3] = {{1.0, 0.5, 1.0 / 3.0}, {0.5, 1.0 / std::sqrt(2.0), 1.0}};
+  for (std::size_t g = 0; g < 2; ++g)
+    for (std::size_t slot = 0; slot < 3; ++slot)
+      EXPECT_NEAR(sampler.probability(g, slot), expected_probability[g][slot], 1e-12) << g << " " << slot;
+
+  Rng rng(21);
+  SampledIndices out;
+  sampler.sample(3, 300, rng, 0.5, out);
+  ASSERT_EQ(out.groups, 2u);
+  for (std::size_t g = 0; g < 2; ++g) {
+    std::vector<int> seen(3, 0);
+    const auto group_slots = out.group_slots(g);
+    const auto group_weights = out.group_weights(g);
+    for (std::size_t i = 0; i < group_slots.size(); ++i) {
+      ++seen[group_slots[i]];
+      EXPECT_NEAR(group_weights[i], expected_weight[g][group_slots[i]], 1e-6) << "agent " << g << " slot " << group_slots[i];
+    }
+    for (std::size_t slot = 0; slot < 3; ++slot) EXPECT_GT(seen[slot], 0) << "agent " << g << " never drew slot " << slot;
+  }
+}
+
+// initial_max_priority is what the first transitions get, and stays the floor of the maximum
+// until a larger |TD error| + epsilon is seen (alpha 1, epsilon 0: P(i) = p_i / sum p).
+TEST(PrioritizedSampler, TheFirstTransitionsGetTheInitialMaximumPriority) {
+  PrioritizedConfig config = config_with(PriorityMode::kSharedMax, 1.0, 0.0);
+  config.initial_max_priority = 2.5;
+  PrioritizedSampler sampler(4, 1, config);
+  sampler.on_add(0);
+  sampler.on_add(1);
+  EXPECT_DOUBLE_EQ(sampler.priority(0, 0), 2.5);
+  EXPECT_DOUBLE_EQ(sampler.priority(0, 1), 2.5);
+  EXPECT_DOUBLE_EQ(sampler.max_priority(0), 2.5);
+  // A smaller TD error lowers the slot's priority but not the maximum.
+  sampler.update_priorities(0, std::vector<std::size_t>{0}, std::vector<float>{1.0f});
+  sampler.on_add(2);
+  EXPECT_DOUBLE_EQ(sampler.priority(0, 2), 2.5);
+  EXPECT_DOUBLE_EQ(sampler.probability(0, 2), 2.5 / (1.0 + 2.5 + 2.5));
+  // A larger one raises it: the next transition gets 4.
+  sampler.update_priorities(0, std::vector<std::size_t>{1}, std::vector<float>{-4.0f});
+  sampler.on_add(3);
+  EXPECT_DOUBLE_EQ(sampler.priority(0, 3), 4.0);
+  EXPECT_DOUBLE_EQ(sampler.sum_tree(0).total(), 1.0 + 4.0 + 2.5 + 4.0);
+}
+
 TEST(PrioritizedSampler, NewTransitionsGetMaximumPriority) {
   PrioritizedSampler sampler(4, 1, config_with(PriorityMode::kSharedMax, 0.6, 0.01));
   sampler.on_add(0);

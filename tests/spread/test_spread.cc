@@ -59,6 +59,35 @@ TEST(Spread, OverlappingAgentsArePushedApart) {
   EXPECT_EQ(f.agent_vel[0].x, 0.0);
 }
 
+// MPE's soft contact by hand (k = contact_margin 1e-3, dist_min = 2 * agent_radius = 0.3, force
+// 100, dt 0.1, from rest): the force on each agent is 100 * k * softplus(-(dist - dist_min) / k)
+// along the line between the centres, and v = force * dt.
+//   dist 0.1:    z = 200 (> 30: softplus(z) = z), penetration 0.2, force 20, v = 2.0, dx = 0.2;
+//   dist 0.2999: z = 0.1, penetration 1e-3 * ln(1 + e^0.1) = 7.443967e-4, force 0.07443967,
+//                v = 0.007443967.
+TEST(Spread, ContactForceIsMpesSoftPenetrationWorkedByHand) {
+  SpreadConfig c;
+  SpreadState deep = two_agents({0.0, 0.0}, {0.1, 0.0});
+  SpreadState n = scenarios::spread_physics_step(deep, {0, 0}, c);
+  EXPECT_NEAR(n.agent_vel[0].x, -2.0, 1e-9);
+  EXPECT_NEAR(n.agent_vel[1].x, 2.0, 1e-9);
+  EXPECT_NEAR(n.agent_pos[0].x, -0.2, 1e-9);
+  EXPECT_NEAR(n.agent_pos[1].x, 0.3, 1e-9);
+  EXPECT_EQ(n.agent_vel[0].y, 0.0);
+  // Along a diagonal the same magnitude splits over the axes: 3-4-5 offset of length 0.1.
+  SpreadState diagonal = two_agents({0.0, 0.0}, {0.06, 0.08});
+  SpreadState d = scenarios::spread_physics_step(diagonal, {0, 0}, c);
+  EXPECT_NEAR(d.agent_vel[0].x, -2.0 * 0.6, 1e-9);
+  EXPECT_NEAR(d.agent_vel[0].y, -2.0 * 0.8, 1e-9);
+  SpreadState grazing = two_agents({0.0, 0.0}, {0.2999, 0.0});
+  SpreadState g = scenarios::spread_physics_step(grazing, {0, 0}, c);
+  EXPECT_NEAR(g.agent_vel[0].x, -0.007443967, 1e-9);
+  EXPECT_NEAR(g.agent_vel[1].x, 0.007443967, 1e-9);
+  // The contact adds to the action's force: "right" (5 * 0.1 = 0.5) against the push (-2.0).
+  SpreadState pushed = scenarios::spread_physics_step(deep, {2, 0}, c);
+  EXPECT_NEAR(pushed.agent_vel[0].x, 0.5 - 2.0, 1e-9);
+}
+
 TEST(Spread, RewardIsMinusCoverageDistanceMinusOnePerCollidingPair) {
   SpreadConfig c;
   // Each agent on a landmark, far apart: reward 0.

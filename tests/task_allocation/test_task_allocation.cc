@@ -30,6 +30,41 @@ TEST(TaskAllocation, PassesTheEnvironmentContract) {
   for (const auto& check : checks) EXPECT_NE(check.outcome, EnvCheck::Outcome::Fail) << check.name << ": " << check.detail;
 }
 
+// The scores by their formulas (task_allocation.h): c_ij = v_j exp(-d_ij / length_scale),
+// recomputed here from the instance's own positions and values; then S_i(p) = sum_n discount^n
+// c_{i,p_n} on base scores set by hand.
+TEST(TaskAllocation, BaseAndPathScoresFollowTheirFormulasByHand) {
+  TaskAllocationConfig config;
+  config.agents = 2;
+  config.tasks = 3;
+  config.length_scale = 0.4;
+  config.value_min = 2.0;
+  config.value_max = 5.0;
+  TaskAllocationInstance instance = TaskAllocationInstance::generate(config, 17);
+  for (int j = 0; j < 3; ++j) {
+    EXPECT_GE(instance.values[j], 2.0);
+    EXPECT_LE(instance.values[j], 5.0);
+    for (int i = 0; i < 2; ++i) {
+      const double distance = std::hypot(instance.agent_xy[2 * i] - instance.task_xy[2 * j],
+                                         instance.agent_xy[2 * i + 1] - instance.task_xy[2 * j + 1]);
+      EXPECT_NEAR(instance.base_score(i, j), instance.values[j] * std::exp(-distance / 0.4), 1e-12) << i << " " << j;
+    }
+  }
+  // Hand-set base scores: agent 0 {4, 2, 1}, agent 1 {3, 6, 0.5}; discount 0.5.
+  instance.base = {4.0, 2.0, 1.0, 3.0, 6.0, 0.5};
+  instance.discount = 0.5;
+  // The path in its given order: 1 + 0.5 * 4 = 3.
+  EXPECT_DOUBLE_EQ(instance.path_score(0, std::vector<int>{2, 0}), 3.0);
+  // The bundle in its best order (decreasing c): 4 + 0.5 * 1 = 4.5, and 4 + 0.5 * 2 + 0.25 * 1 = 5.25.
+  EXPECT_DOUBLE_EQ(instance.bundle_score(0, std::vector<int>{2, 0}), 4.5);
+  EXPECT_DOUBLE_EQ(instance.bundle_score(0, std::vector<int>{2, 0, 1}), 5.25);
+  EXPECT_DOUBLE_EQ(instance.path_score(0, std::vector<int>{2, 1, 0}), 1.0 + 0.5 * 2.0 + 0.25 * 4.0);
+  // Tasks 0 and 2 to agent 0 (4.5), task 1 to agent 1 (6): 10.5; an unowned task counts nothing.
+  EXPECT_DOUBLE_EQ(instance.assignment_score(std::vector<int>{0, 1, 0}), 10.5);
+  EXPECT_DOUBLE_EQ(instance.assignment_score(std::vector<int>{-1, 1, -1}), 6.0);
+  EXPECT_DOUBLE_EQ(instance.assignment_score(std::vector<int>{1, 1, 1}), 6.0 + 0.5 * 3.0 + 0.25 * 0.5);
+}
+
 TEST(TaskAllocation, ScoresHaveDiminishingMarginalGains) {
   TaskAllocationConfig config;
   config.agents = 3;

@@ -696,6 +696,176 @@ TEST(UavbsEnv, PhysicalMoveModelChargesFlightTimeOnly) {
   EXPECT_NEAR(scene.env->last_reward_terms()[0].energy, expected / scene.env->hover_energy_j(), 1e-4);
 }
 
+// ---- Reward, association records and energy against numbers worked by hand ------------------
+//
+// The reference pair of MODEL.md section 2.7: user (20, 20, 1), UAV 0 at (50, 20, 2.5):
+// PL = 91.986384 dB, SNR = 140 - PL = 48.013616 dB (section 3.1), D = SNR / 60 = 0.80022693.
+// The same user from (55, 20, 2.5), one +x step farther: exit point (40, 20, 1.857), d = 35.0321
+// m, d_in = 20.0184 m, no floor crossed, PL = 93.319122 dB, SNR 46.680878 dB, D = 0.77801463.
+// A user on floor 3, (20, 20, 16), from (50, 20, 2.5): the second row of section 2.7,
+// PL = 132.276194 dB, SNR 7.723806 dB, D = 0.12873011. (Computed from eqs. 2-11 with an
+// implementation outside the code, as scripts/uavbs_reference_values.py does.)
+constexpr double kReferenceSnrDb = 48.013616;
+constexpr double kReferenceD = kReferenceSnrDb / 60.0;
+constexpr double kOneStepFartherD = 46.680878 / 60.0;
+constexpr double kUpperFloorSnrDb = 7.723806;
+constexpr double kUpperFloorD = kUpperFloorSnrDb / 60.0;
+// Section 4.3 with the Table IV defaults: P_h = 128.920027 W, P_p(20 m/s) = 170.330189 W, 30 s
+// slots, E0 = 5870 mAh * 15.2 V * 3.6 = 321206.4 J.
+constexpr double kHoverSlotJ = 3867.600806;
+constexpr double kMoveSlotJ = 5109.905681;
+constexpr double kBatteryJ = 321206.4;
+
+// Eq. (33) with weights that differ term by term, so that a term's sign or weight slipping onto
+// another term changes the total: r = w1 r_m + w2 r_c - w3 zeta1 - w4 zeta2 - w5 p_e - w6 with
+// w = [0.5, 2, 3, 5, 0.3], zeta1 = 0.7, zeta2 = 1.1, w6 = 0.25. Every expected total is the
+// arithmetic of the comment above it.
+TEST(UavbsEnv, EachSlotsRewardIsEquation33WithDistinctWeights) {
+  const std::vector<std::string> weights = {"reward.w=[0.5, 2.0, 3.0, 5.0, 0.3]", "reward.zeta1=0.7",
+                                            "reward.zeta2=1.1", "reward.time_penalty=0.25"};
+  auto with = [&](std::vector<std::string> extra) {
+    extra.insert(extra.begin(), weights.begin(), weights.end());
+    return extra;
+  };
+  {
+    // Serving the reference user: r_m = D, r_c = 1, p_e = 1 (a request is charged as hovering).
+    // 0.5 * 0.80022693 + 2 * 1 - 0.3 * 1 - 0.25 = 1.85011347.
+    Scene scene("20,20,1\n", "[[50,20,2.5]]", 1, with({}));
+    ASSERT_NEAR(scene.env->snr_db(0, 0), kReferenceSnrDb, 1e-5);
+    const StepView view = scene.env->step(std::vector<int>{7});
+    ASSERT_EQ(scene.env->last_served().size(), 1u);
+    const RewardTerms& terms = scene.env->last_reward_terms()[0];
+    EXPECT_NEAR(terms.individual, kReferenceD, 1e-7);
+    EXPECT_EQ(terms.common, 1.0);
+    EXPECT_EQ(terms.zeta1, 0.0);
+    EXPECT_EQ(terms.zeta2, 0.0);
+    EXPECT_DOUBLE_EQ(terms.energy, 1.0);
+    EXPECT_NEAR(view.rewards[0], 1.85011347, 1e-5);
+  }
+  {
+    // Flat space, hovering while the user is a candidate: the wrong mode, zeta2 = 1.1; the user
+    // stays unserved and observed, so r_m = Phi = D. 0.5 * 0.80022693 - 5 * 1.1 - 0.3 - 0.25
+    // = -5.64988653.
+    Scene scene("20,20,1\n", "[[50,20,2.5]]", 1, with({"action_space=flat"}));
+    const StepView view = scene.env->step(std::vector<int>{kHover});
+    const RewardTerms& terms = scene.env->last_reward_terms()[0];
+    EXPECT_EQ(terms.zeta2, 1.1);
+    EXPECT_EQ(terms.zeta1, 0.0);
+    EXPECT_NEAR(terms.individual, kReferenceD, 1e-7);
+    EXPECT_EQ(terms.common, 0.0);
+    EXPECT_NEAR(view.rewards[0], -5.64988653, 1e-5);
+  }
+  {
+    // No candidate (threshold 60 dB) and a -z move from the lowest height: out of the region, the
+    // UAV stays and pays zeta1 = 0.7, charged as hovering. 0.5 * 0.80022693 - 3 * 0.7 - 0.3 - 0.25
+    // = -2.24988653.
+    Scene scene("20,20,1\n", "[[50,20,2.5]]", 1, with({"channel.sinr_threshold_db=60"}));
+    const StepView view = scene.env->step(std::vector<int>{6});
+    EXPECT_EQ(scene.env->uav_positions_m()[0], Vec3(50, 20, 2.5));
+    const RewardTerms& terms = scene.env->last_reward_terms()[0];
+    EXPECT_EQ(terms.zeta1, 0.7);
+    EXPECT_EQ(terms.zeta2, 0.0);
+    EXPECT_DOUBLE_EQ(terms.energy, 1.0);
+    EXPECT_NEAR(view.rewards[0], -2.24988653, 1e-5);
+    EXPECT_NEAR(scene.env->energy_j()[0], kBatteryJ - kHoverSlotJ, 1e-3);
+  }
+  {
+    // A +x move inside the region: p_e = P_p / P_h = 170.330189 / 128.920027 = 1.32120814, the
+    // slot costs 5109.905681 J, and r_m = Phi after the move = 0.77801463.
+    // 0.5 * 0.77801463 - 0.3 * 1.32120814 - 0.25 = -0.25735513.
+    Scene scene("20,20,1\n", "[[50,20,2.5]]", 1, with({"channel.sinr_threshold_db=60"}));
+    const StepView view = scene.env->step(std::vector<int>{1});
+    EXPECT_EQ(scene.env->uav_positions_m()[0], Vec3(55, 20, 2.5));
+    const RewardTerms& terms = scene.env->last_reward_terms()[0];
+    EXPECT_NEAR(terms.energy, 1.32120814, 1e-7);
+    EXPECT_NEAR(terms.individual, kOneStepFartherD, 1e-7);
+    EXPECT_EQ(terms.zeta1, 0.0);
+    EXPECT_NEAR(view.rewards[0], -0.25735513, 1e-5);
+    EXPECT_NEAR(scene.env->energy_spent_j()[0], kMoveSlotJ, 1e-3);
+    EXPECT_NEAR(scene.env->energy_j()[0], kBatteryJ - kMoveSlotJ, 1e-3);
+    // Observation entry 3 is E_m / E0 = 316096.494319 / 321206.4 = 0.98409152.
+    EXPECT_NEAR(view.observations[3], 0.98409152, 1e-6);
+  }
+}
+
+// Potential shaping (section 7.1) on the reference pair: one step -x from (55, 20, 2.5) to
+// (50, 20, 2.5) gives gamma Phi(after) - Phi(before) = 0.9 * 0.80022693 - 0.77801463 = -0.05781039.
+TEST(UavbsEnv, PotentialShapingOfTheReferencePairByHand) {
+  Scene scene("20,20,1\n", "[[55,20,2.5]]", 1,
+              {"channel.sinr_threshold_db=60", "reward.shaping=potential", "reward.gamma=0.9", "reward.w=[1,0,0,0,0]"});
+  const StepView view = scene.env->step(std::vector<int>{2});
+  EXPECT_NEAR(scene.env->last_reward_terms()[0].individual, -0.05781039, 1e-7);
+  EXPECT_NEAR(view.rewards[0], -0.05781039, 1e-6);
+}
+
+// Every association records its slot, UAV, user, SINR, MCS (Table III) and data rate, and the
+// episode's metrics average them (section 8). One UAV, so each SINR is its SNR: the reference
+// user at 48.013616 dB is MCS 19 (from 17.6 dB), 64QAM at 873/1024: 6 * 873/1024 * 20 MHz =
+// 102.3046875 Mbit/s; the floor-3 user at 7.723806 dB is MCS 8 (7.2 to 8.1 dB), 16QAM at 553/1024:
+// 4 * 553/1024 * 20 MHz = 43.203125 Mbit/s.
+TEST(UavbsEnv, AssociationsRecordTheReferenceLinksSinrMcsAndRate) {
+  Scene scene("20,20,1\n20,20,16\n", "[[50,20,2.5]]", 1);
+  UavbsEnv& env = *scene.env;
+  ASSERT_TRUE(env.is_candidate(0, 0));
+  ASSERT_TRUE(env.is_candidate(0, 1));  // 7.72 dB >= Gamma = -4.4 dB
+  env.step(std::vector<int>{7});
+  env.step(std::vector<int>{8});
+  ASSERT_TRUE(env.terminated());
+  ASSERT_EQ(env.associations().size(), 2u);
+  const Association& first = env.associations()[0];
+  EXPECT_EQ(first.slot, 0);
+  EXPECT_EQ(first.uav, 0);
+  EXPECT_EQ(first.user, 0);
+  EXPECT_NEAR(first.sinr_db, kReferenceSnrDb, 1e-5);
+  EXPECT_EQ(first.mcs, 19);
+  EXPECT_NEAR(first.rate_mbps, 102.3046875, 1e-9);
+  const Association& second = env.associations()[1];
+  EXPECT_EQ(second.slot, 1);
+  EXPECT_EQ(second.user, 1);
+  EXPECT_NEAR(second.sinr_db, kUpperFloorSnrDb, 1e-5);
+  EXPECT_EQ(second.mcs, 8);
+  EXPECT_NEAR(second.rate_mbps, 43.203125, 1e-9);
+
+  const EpisodeMetrics metrics = env.metrics();
+  const auto& s = metrics.scalars;
+  EXPECT_NEAR(s.at("association_sinr_db_mean"), (48.013616 + 7.723806) / 2, 1e-5);
+  EXPECT_NEAR(s.at("association_rate_mbps_mean"), (102.3046875 + 43.203125) / 2, 1e-9);
+  EXPECT_EQ(s.at("served"), 2.0);
+  EXPECT_EQ(s.at("served_by_uav0"), 2.0);
+  EXPECT_EQ(s.at("steps_to_full"), 2.0);
+  // Two requesting slots, each charged as hovering: 2 * 3867.600806 J; over the 60 x 30 s window
+  // 7735.201612 / 1800 = 4.29733423 W; over the 2 active slots P_h = 128.920027 W.
+  EXPECT_NEAR(s.at("energy_j_uav0"), 2 * kHoverSlotJ, 1e-3);
+  EXPECT_NEAR(s.at("avg_power_w"), 4.29733423, 1e-6);
+  EXPECT_NEAR(s.at("avg_power_active_w"), 128.920027, 1e-5);
+  // Default weights [1, 1, 1, 1, 0.1]: (D + 1 - 0.1) per slot, 1.70022693 + 1.02873011.
+  EXPECT_NEAR(s.at("reward_total_agent0"), 2.72895704, 1e-5);
+}
+
+// Eq. (17) in a slot: two UAVs request at once and each user interferes at the other UAV through
+// its own path loss to that UAV (eq. 16). Users u0 = (20, 20, 1), u1 = (20, 20, 16); UAV 0 east at
+// (50, 20, 2.5), UAV 1 north at (20, 50, 17.5). Path losses (dB) by eqs. 2-11: u0 -> UAV 0 91.986384,
+// u1 -> UAV 0 132.276194, u0 -> UAV 1 130.805598, u1 -> UAV 1 91.986384. With P_I = 20 dBm and
+// sigma^2 = -120 dBm: SINR(UAV 0, u0) = 10 log10(10^-7.1986 / (10^-11.2276 + 10^-12)) = 39.612051 dB
+// and SINR(UAV 1, u1) = 38.325554 dB. Reading the interferer's loss at its own UAV instead would
+// swap the two values.
+TEST(UavbsEnv, SimultaneousRequestsInterfereThroughTheInterferersPathLossToTheOtherUav) {
+  Scene scene("20,20,1\n20,20,16\n", "[[50,20,2.5],[20,50,17.5]]", 2, {"association.rule=per_link"});
+  UavbsEnv& env = *scene.env;
+  EXPECT_NEAR(env.path_loss_db()[0 * 2 + 1], 132.276194, 1e-5);
+  EXPECT_NEAR(env.path_loss_db()[1 * 2 + 0], 130.805598, 1e-5);
+  ASSERT_TRUE(env.is_candidate(0, 0));
+  ASSERT_TRUE(env.is_candidate(1, 1));
+  env.step(std::vector<int>{7, 8});
+  ASSERT_EQ(env.last_requests().size(), 2u);
+  EXPECT_EQ(env.last_requests()[0].uav, 0);
+  EXPECT_NEAR(env.last_requests()[0].sinr_db, 39.612051, 1e-5);
+  EXPECT_EQ(env.last_requests()[1].uav, 1);
+  EXPECT_NEAR(env.last_requests()[1].sinr_db, 38.325554, 1e-5);
+  EXPECT_TRUE(env.last_requests()[0].success);
+  EXPECT_TRUE(env.last_requests()[1].success);
+}
+
 TEST(UavbsEnv, StepDoesNotAllocate) {
   const long at_start = heap_allocations();
   make_env({});
