@@ -398,6 +398,12 @@ const CommandRegistrar eval_command({"eval", "evaluate a trained run greedily on
     };
   }});
 
+}  // namespace
+
+bool exported_action_agrees(float chosen, float top) { return !(chosen < top - 1e-4f * (1.0f + std::abs(top))); }
+
+namespace {
+
 // `marl export RUN`: the acting network as safetensors (framework/core/policy_export.h), with a
 // probe of greedy play that checks the exported weights against the learner itself.
 int export_policy(const std::string& run_dir, const std::string& out_path) {
@@ -422,9 +428,7 @@ int export_policy(const std::string& run_dir, const std::string& out_path) {
     for (int agent = 0; agent < spec.num_agents; ++agent) {
       const float* row = outputs.data() + static_cast<std::size_t>(agent) * spec.num_actions;
       const float chosen = row[actions[static_cast<std::size_t>(agent)]], top = row[best[static_cast<std::size_t>(agent)]];
-      // The learner computes in float (libtorch, or the native kernels), the reference in double:
-      // only a near-tie may pick another action.
-      if (chosen < top - 1e-4f * (1.0f + std::abs(top)))
+      if (!exported_action_agrees(chosen, top))
         throw Error(fmt::format("{}: the exported network disagrees with the learner at step {} of the probe episode: agent {} "
                                 "takes action {} (output {}), the exported weights pick {} (output {})",
                                 run_dir, t, agent, actions[static_cast<std::size_t>(agent)], chosen, best[static_cast<std::size_t>(agent)], top));

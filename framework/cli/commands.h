@@ -30,4 +30,10 @@ int main(int argc, char** argv);
 // Scenario-relative overrides: accepts "users.count=3" and "scenario.users.count=3".
 std::vector<std::string> scenario_overrides(const std::vector<std::string>& sets);
 
+// `marl export`'s probe check: whether the learner's greedy action, whose exported output is
+// `chosen`, agrees with the exported network's argmax, whose output is `top`. The learner computes
+// in float (libtorch, or the native kernels), the exported reference in double, so an action at
+// most 1e-4 * (1 + |top|) below the top (a near-tie) agrees.
+bool exported_action_agrees(float chosen, float top);
+
 }  // namespace marl::cli

@@ -5,9 +5,11 @@
 
 #include <nlohmann/json.hpp>
 
+#include <cmath>
 #include <cstring>
 #include <set>
 
+#include "framework/cli/commands.h"
 #include "framework/config/loader.h"
 #include "framework/core/io.h"
 #include "framework/core/policy_export.h"
@@ -154,6 +156,37 @@ TEST(PolicyExport, TheSafetensorsFileHoldsTheWeightsTheProbeAndTheMetadata) {
   layers.widths = {3, 4, 2};
   network.activation = "sigmoid";
   EXPECT_THROW(network.check(2, 3, 2), Error);
+}
+
+// `marl export`'s probe accepts the learner's action when its exported output is at most
+// 1e-4 * (1 + |top|) below the exported argmax's (float learner against double reference), and
+// refuses it just beyond: at the tolerance and 10% either side of it, for tops of either sign and of
+// several sizes (the relative part).
+TEST(PolicyExport, TheProbeAcceptsANearTieAndRefusesAnActionJustBeyondTheTolerance) {
+  for (const float top : {0.0f, 2.0f, -2.0f, 1000.0f, -1000.0f}) {
+    SCOPED_TRACE(top);
+    const float tolerance = 1e-4f * (1.0f + std::abs(top));
+    EXPECT_TRUE(cli::exported_action_agrees(top, top));
+    EXPECT_TRUE(cli::exported_action_agrees(top + 1.0f, top)) << "above the top is no disagreement";
+    EXPECT_TRUE(cli::exported_action_agrees(top - 0.9f * tolerance, top));
+    EXPECT_TRUE(cli::exported_action_agrees(top - tolerance, top)) << "exactly the tolerance below still agrees";
+    EXPECT_FALSE(cli::exported_action_agrees(top - 1.1f * tolerance, top));
+  }
+}
+
+// The exported argmax takes the first of equal outputs and a later one as soon as it is one
+// float step higher; a masked action never wins, however high.
+TEST(PolicyExport, TheMaskedArgmaxBreaksExactTiesOnlyTowardsTheFirstAction) {
+  const float value = 0.75f;
+  const float one_step_higher = std::nextafter(value, 1.0f);
+  EXPECT_EQ(masked_argmax_rows(std::vector<float>{value, value, value}, std::vector<std::uint8_t>{1, 1, 1}, 1, 3),
+            std::vector<int>{0});
+  EXPECT_EQ(masked_argmax_rows(std::vector<float>{value, one_step_higher, value}, std::vector<std::uint8_t>{1, 1, 1}, 1, 3),
+            std::vector<int>{1});
+  // Agent 0: its higher action is masked; agent 1: the tie is between its legal actions 1 and 2.
+  EXPECT_EQ(masked_argmax_rows(std::vector<float>{value, 5.0f, value, -1.0f, value, value},
+                               std::vector<std::uint8_t>{1, 0, 1, 0, 1, 1}, 2, 3),
+            (std::vector<int>{0, 1}));
 }
 
 }  // namespace

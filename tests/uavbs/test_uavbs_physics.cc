@@ -8,6 +8,7 @@
 #include <cmath>
 #include <numbers>
 #include <set>
+#include <string>
 #include <vector>
 
 #include "framework/core/error.h"
@@ -248,6 +249,25 @@ TEST(UavbsGeometry, FloorIndexAndInside) {
   EXPECT_FALSE(strictly_inside(building, Vec3(40, 20, 1)));
   EXPECT_FALSE(strictly_inside(building, Vec3(20, 20, 0)));
   EXPECT_FALSE(strictly_inside(building, Vec3(50, 20, 2.5)));
+}
+
+// kFloorBaseTolerance_m = 1 nm: a height at most that far below a slab is on the slab's floor,
+// one a little farther is on the floor below; on both branches of floor_index (z >= 0 and
+// z < 0) and in the kernel's floor_index_of_height.
+TEST(UavbsGeometry, FloorBaseToleranceIsOneNanometreEitherWay) {
+  EXPECT_EQ(kFloorBaseTolerance_m, 1e-9);
+  const Building building;  // floors of 5 m
+  const double just_within_m = 0.9e-9, just_beyond_m = 1.1e-9;
+  for (const int floor : {1, 3, 10}) {  // a floor's base, and the roof
+    SCOPED_TRACE(floor);
+    const double base_m = 5.0 * floor;
+    EXPECT_EQ(floor_index(building, base_m - just_within_m), floor);
+    EXPECT_EQ(floor_index(building, base_m - just_beyond_m), floor - 1);
+    EXPECT_EQ(floor_index_of_height(base_m - just_within_m, 0.2), floor);
+    EXPECT_EQ(floor_index_of_height(base_m - just_beyond_m, 0.2), floor - 1);
+  }
+  EXPECT_EQ(floor_index(building, -just_within_m), 0);
+  EXPECT_EQ(floor_index(building, -just_beyond_m), -1);
 }
 
 TEST(UavbsGeometry, WallCrossingCount) {
@@ -688,6 +708,82 @@ TEST(UavbsRegions, GridAndContains) {
       for (int k = 0; k < counts[2]; ++k) ASSERT_TRUE(west.is_on_grid(west.grid_point({i, j, k})));
   EXPECT_FALSE(west.contains(west.grid_point({counts[0], 0, 0})));
   expect_vec_near(west.normalised(Vec3(-20, 40, 25)), Vec3(0, 1, 0.5), 1e-12);
+}
+
+// OperationalRegion::kPositionTolerance_m = 1 um: contains() admits a point at most that far
+// outside the box on any face, is_on_grid() a coordinate at most that far off a grid line on
+// either side; 10% beyond the tolerance is refused.
+TEST(UavbsRegions, PositionToleranceIsOneMicrometreOnEveryFaceAndGridLine) {
+  EXPECT_EQ(OperationalRegion::kPositionTolerance_m, 1e-6);
+  const double just_within_m = 0.9e-6, just_beyond_m = 1.1e-6;
+  const OperationalRegion west = operational_region(Building{}, Side::west, RegionParams{});
+  // The box [-20, -5] x [0, 40] x [2.5, 47.5], from a grid point inside it.
+  const Vec3 inside(-10, 15, 2.5 + 5 * 4);
+  for (int axis = 0; axis < 3; ++axis) {
+    SCOPED_TRACE(axis);
+    for (const bool upper : {false, true}) {
+      Vec3 point = inside;
+      const double face_m = upper ? west.upper_m[axis] : west.lower_m[axis], outward = upper ? 1.0 : -1.0;
+      point[axis] = face_m + outward * just_within_m;
+      EXPECT_TRUE(west.contains(point)) << (upper ? "upper" : "lower");
+      EXPECT_TRUE(west.is_on_grid(point)) << (upper ? "upper" : "lower") << ": every face is a grid line here";
+      point[axis] = face_m + outward * just_beyond_m;
+      EXPECT_FALSE(west.contains(point)) << (upper ? "upper" : "lower");
+      // Exactly the tolerance away is still inside: the bounds are closed.
+      point[axis] = upper ? face_m + OperationalRegion::kPositionTolerance_m : face_m - OperationalRegion::kPositionTolerance_m;
+      EXPECT_TRUE(west.contains(point)) << (upper ? "upper" : "lower") << ", at the tolerance";
+    }
+    // Off an interior grid line, on either side.
+    for (const double side : {-1.0, 1.0}) {
+      Vec3 point = inside;
+      point[axis] += side * just_within_m;
+      EXPECT_TRUE(west.is_on_grid(point)) << side;
+      point[axis] = inside[axis] + side * just_beyond_m;
+      EXPECT_FALSE(west.is_on_grid(point)) << side;
+      EXPECT_TRUE(west.contains(point));
+    }
+  }
+}
+
+// validate_region_params takes the same tolerance: a start offset within 1 um of [min, max] and
+// of a grid point of both the east/north grid (from min_offset_m) and the west/south one (from
+// max_offset_m) is accepted, 1.1 um is refused.
+TEST(UavbsRegions, StartOffsetValidationHasThePositionTolerance) {
+  const double just_within_m = 0.9e-6, just_beyond_m = 1.1e-6;
+  const auto with_start = [](double start_offset_m, double max_offset_m = 20.0) {
+    RegionParams params;  // min 5, max 20, step 5
+    params.start_offset_m = start_offset_m;
+    params.max_offset_m = max_offset_m;
+    return params;
+  };
+  // The range [5, 20].
+  EXPECT_NO_THROW(validate_region_params(with_start(20.0 + just_within_m)));
+  EXPECT_THROW(validate_region_params(with_start(20.0 + just_beyond_m)), Error);
+  EXPECT_NO_THROW(validate_region_params(with_start(5.0 - just_within_m)));
+  EXPECT_THROW(validate_region_params(with_start(5.0 - just_beyond_m)), Error);
+  // A grid point inside the range, on both grids.
+  for (const double side : {-1.0, 1.0}) {
+    EXPECT_NO_THROW(validate_region_params(with_start(10.0 + side * just_within_m))) << side;
+    try {
+      validate_region_params(with_start(10.0 + side * just_beyond_m));
+      ADD_FAILURE() << "a start offset 1.1 um off the grid was accepted (" << side << ")";
+    } catch (const Error& error) {
+      EXPECT_NE(std::string(error.what()).find("is not a grid point"), std::string::npos) << error.what();
+    }
+  }
+  // The west/south grid alone: max_offset_m off the east/north grid moves it.
+  EXPECT_NO_THROW(validate_region_params(with_start(10.0, 20.0 + just_within_m)));
+  EXPECT_THROW(validate_region_params(with_start(10.0, 20.0 + just_beyond_m)), Error);
+}
+
+// grid_counts() admits rounding of 1e-9 grid steps: an extent that many steps short of a whole
+// number still has its last grid point, a little shorter loses it.
+TEST(UavbsRegions, GridCountsAdmitAnExtentOneNanostepShort) {
+  OperationalRegion region;
+  region.grid_step_m = 5.0;
+  region.lower_m = Vec3(0, 0, 0);
+  region.upper_m = Vec3(15.0 - 5.0 * 0.9e-9, 15.0, 15.0 - 5.0 * 1.1e-9);
+  EXPECT_EQ(region.grid_counts(), (std::array<int, 3>{4, 4, 3}));
 }
 
 TEST(UavbsRegions, Validation) {
