@@ -44,6 +44,7 @@ void check_view(const EnvSpec& spec, const StepView& view, int step) {
           fmt::format("{}: state has {} floats, spec says {}", where, view.state.size(), spec.state_dim));
   for (float x : view.observations) require(std::isfinite(x), where + ": non-finite observation");
   for (float x : view.rewards) require(std::isfinite(x), where + ": non-finite reward");
+  for (float x : view.state) require(std::isfinite(x), where + ": non-finite state");
   require(view.step == step, fmt::format("{}: the view reports step {}", where, view.step));
 }
 

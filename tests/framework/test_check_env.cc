@@ -39,6 +39,7 @@ struct Flaws {
   int truncation_shift = 0;                     // truncates at horizon + truncation_shift
   std::optional<double> metric = std::nullopt;  // the episode's one scalar metric, "score"
   std::optional<float> first_step_observation = std::nullopt;  // agent 0's observation from step 1 on
+  std::optional<float> first_step_state = std::nullopt;        // the state from step 1 on (with has_state)
   int instance = 0;                             // which of the environments check_environment built (0: the first)
 };
 
@@ -92,6 +93,7 @@ class FlawedEnv final : public MultiAgentEnv {
     rewards_[0] = rewards_[1] = static_cast<float>(rng_.uniform());
     if (pays_one_ulp_more_) rewards_[1] = one_ulp_higher(rewards_[1]);
     if (flaws_.first_step_observation) observations_[0] = *flaws_.first_step_observation;
+    if (flaws_.first_step_state) state_[0] = *flaws_.first_step_state;
     return view();
   }
   EpisodeMetrics metrics() const override {
@@ -256,6 +258,11 @@ TEST(CheckEnv, TheLargestFiniteValuesPassAndInfinitiesAreCaught) {
   const auto infinite = run_checks({.first_step_observation = std::numeric_limits<float>::infinity()});
   EXPECT_THAT(failures(infinite), ::testing::Contains("shapes and legal actions"));
   EXPECT_EQ(infinite.at("shapes and legal actions").detail, "step 1: non-finite observation");
+  // The state: a NaN there is named as such, not reported as a failure of determinism (NaN != NaN).
+  EXPECT_TRUE(failures(run_checks({.has_state = true, .first_step_state = std::numeric_limits<float>::max()})).empty());
+  const auto nan_state = run_checks({.has_state = true, .first_step_state = std::numeric_limits<float>::quiet_NaN()});
+  EXPECT_EQ(nan_state.at("shapes and legal actions").outcome, EnvCheck::Outcome::Fail);
+  EXPECT_EQ(nan_state.at("shapes and legal actions").detail, "step 1: non-finite state");
 }
 
 }  // namespace
