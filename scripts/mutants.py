@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The project's own mutation check (docs/testing.md, "Planted bugs"): plants each one-line bug of
+"""The project's own mutation check (docs/reliability.md, "Planted bugs"): plants each one-line bug of
 tests/mutants/mutants.toml in turn, rebuilds what it needs, runs the tests that should notice it
 and restores the file, whatever happens.
 

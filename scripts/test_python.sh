@@ -6,7 +6,8 @@
 #    user's own learner brings (the DQN example's).
 # 2. `pip install .[test]`: scikit-build-core compiles libmarl_core.so and the pybind11 extension
 #    into build-python/ (kept, so a second run compiles only what changed), with pettingzoo,
-#    gymnasium, pytest and rliable (the reference of python/tests/test_aggregates.py) from PyPI.
+#    gymnasium, pytest, rliable (the reference of python/tests/test_aggregates.py) and hypothesis
+#    (python/tests/test_properties.py) from PyPI.
 # 3. pytest, which must pass every test, skip none, and run at least the count in
 #    python/tests/minimum_test_count.txt.
 set -euo pipefail

@@ -23,6 +23,27 @@ from . import _core
 
 
 _INT64 = np.iinfo(np.int64)
+_UINT64_MAX = 2**64 - 1
+
+
+def _is_bool(value) -> bool:
+    """True and False (Python's, NumPy's, a 0-d bool array): integers to operator.index, but
+    never meant as a seed or an action index."""
+    return isinstance(value, (bool, np.bool_)) or getattr(value, "dtype", None) == np.bool_
+
+
+def episode_seed(seed, what: str = "seed") -> int:
+    """A reset seed as the uint64 C++ takes: an integer (Python's, NumPy's, a 0-d array; not a
+    bool) in [0, 2**64). Anything else is refused naming it, before C++ sees it."""
+    try:
+        if _is_bool(seed):
+            raise TypeError
+        value = operator.index(seed)
+    except TypeError:
+        raise TypeError(f"reset: {what} must be an integer in [0, 2**64), got {seed!r}") from None
+    if not 0 <= value <= _UINT64_MAX:
+        raise ValueError(f"reset: {what} must be an integer in [0, 2**64), got {value}")
+    return value
 
 
 def scenarios() -> list[dict]:
@@ -72,6 +93,7 @@ class ParallelEnv(PettingZooParallelEnv):
         self.render_mode = None
         self.possible_agents = [f"agent_{i}" for i in range(spec["num_agents"])]
         self.agents: list[str] = []
+        self._reset_before = False
         self._agent_index = {agent: i for i, agent in enumerate(self.possible_agents)}
         observation = gymnasium.spaces.Box(-np.inf, np.inf, (spec["obs_dim"],), np.float32)
         mask = gymnasium.spaces.Box(0, 1, (spec["num_actions"],), np.int8)
@@ -98,16 +120,16 @@ class ParallelEnv(PettingZooParallelEnv):
         of the stream the latest seed started (marl's EpisodeSeedStream; the run seed before any).
         ``options`` are accepted for the API's sake; no scenario reads any."""
         if seed is not None:
-            seed = operator.index(seed)
-            if seed < 0:
-                raise ValueError(f"reset: seed must be >= 0, got {seed}")
+            seed = episode_seed(seed)
         self._env.reset(seed)
+        self._reset_before = True
         self.agents = list(self.possible_agents)
         return self._observations(), {agent: {} for agent in self.agents}
 
     def step(self, actions: Mapping[str, int]):
         if not self.agents:
-            raise _core.Error(f"{self.scenario_spec['name']}: the episode has ended; call reset()")
+            raise _core.Error(f"{self.scenario_spec['name']}: " + ("the episode has ended; call reset()" if self._reset_before
+                                                                   else "call reset() before step()"))
         missing = [agent for agent in self.agents if agent not in actions]
         unknown = [agent for agent in actions if agent not in self._agent_index]
         if missing or unknown:
@@ -117,6 +139,8 @@ class ParallelEnv(PettingZooParallelEnv):
         joint = np.empty(len(self.possible_agents), np.int64)
         for agent, action in actions.items():
             try:
+                if _is_bool(action):  # an int to Python, but no action index
+                    raise TypeError
                 value = operator.index(action)
             except TypeError:
                 raise TypeError(f"step: {agent}'s action must be an integer, got {action!r}") from None

@@ -15,29 +15,52 @@ seed and then reset() without one (marl's EpisodeSeedStream), for any number of 
 
 With ``copy=False`` the arrays are read-only views of the C++ buffers, without a copy per step,
 overwritten in place by the next step: copy what must outlive it.
+
+Python threads may share one VectorEnv: its calls take turns, and each returns what its own
+reset or step gave (with ``copy=False``, views that the next call from any thread overwrites).
 """
 
 from __future__ import annotations
 
+import operator
 import os
+import threading
 from typing import Any, Mapping, Sequence
 
 import gymnasium
 import numpy as np
 
 from . import _core
+from .env import episode_seed
 
 
 def _as_int64(actions) -> np.ndarray:
     """Integer actions as the int64 array the C++ side takes; it checks them (framework/core's
     check_joint_action: in [0, num_actions) and legal under the mask, a value beyond int32
     included). Types only here: a non-integer array is a TypeError."""
-    array = np.asarray(actions)
+    try:
+        array = np.asarray(actions)
+    except ValueError:  # NumPy's own word for rows of different lengths
+        raise ValueError("step: actions must be an integer array shaped (num_envs, agents); "
+                         "its rows have different lengths") from None
     if array.dtype.kind not in "iu":
         raise TypeError(f"step: actions must be integers, got an array of {array.dtype}")
     if array.dtype == np.uint64 and array.size and array.max() > np.iinfo(np.int64).max:
         raise OverflowError(f"step: action {array.max()} does not fit a 64-bit integer")
     return np.ascontiguousarray(array, dtype=np.int64)
+
+
+def _count(what: str, value) -> int:
+    """num_envs and num_threads: an integer (not a bool) that fits C++'s int; C++ checks >= 1."""
+    if isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"VectorEnv: {what} must be an integer, got {value!r}")
+    try:
+        count = operator.index(value)
+    except TypeError:
+        raise TypeError(f"VectorEnv: {what} must be an integer, got {value!r}") from None
+    if count > 2**31 - 1:
+        raise ValueError(f"VectorEnv: {what} must be below 2**31 (C++'s int), got {count}")
+    return count
 
 
 def _usable_cores() -> int:
@@ -53,9 +76,12 @@ class VectorEnv:
                  params: Mapping[str, Any] | None = None, **kwargs: Any):
         """``num_threads`` defaults to the usable cores (at most one per copy); the other arguments
         are make_env's."""
-        threads = _usable_cores() if num_threads is None else num_threads
+        threads = _usable_cores() if num_threads is None else _count("num_threads", num_threads)
         self._batch = _core.VectorEnvironment(name or "", os.fspath(config) if config else "", dict(params or {}),
-                                              kwargs, run_seed, num_envs, threads)
+                                              kwargs, run_seed, _count("num_envs", num_envs), threads)
+        # One call at a time from Python's threads: a step's results are read before another
+        # step or reset (whose C++ part runs without the GIL) can overwrite them.
+        self._lock = threading.Lock()
         self.scenario_spec = self._batch.spec
         self.num_envs = self._batch.num_envs
         self.num_threads = self._batch.num_threads
@@ -78,35 +104,42 @@ class VectorEnv:
 
     def reset(self, seed: int | Sequence[int] | None = None, options: dict | None = None):
         """Copy k starts the episode of seed ``seed + k`` (or ``seed[k]`` for a list). Without a
-        seed: ``run_seed + k`` at the first reset, fresh derived seeds at later ones."""
-        if seed is None:
-            base = self._batch.run_seed if self._resets == 0 else _core.derive_seed(self._batch.run_seed, self._resets)
-            seeds = [base + k for k in range(self.num_envs)]
-        elif isinstance(seed, (int, np.integer)):
-            seeds = [int(seed) + k for k in range(self.num_envs)]
-        else:
-            seeds = [int(s) for s in seed]
-            if len(seeds) != self.num_envs:
-                raise ValueError(f"reset: {len(seeds)} seeds for {self.num_envs} copies")
-        if any(s < 0 for s in seeds):
-            raise ValueError("reset: seeds must be >= 0")
-        self._batch.reset(seeds)
-        self._resets += 1
-        return self._observations(), {}
+        seed: ``run_seed + k`` at the first reset, fresh derived seeds at later ones. Seeds are
+        integers in [0, 2**64), as ParallelEnv.reset takes them; a refused reset changes nothing."""
+        if isinstance(seed, np.ndarray) and seed.ndim == 0:
+            seed = seed[()]  # its NumPy scalar
+        with self._lock:
+            if seed is None:
+                base = self._batch.run_seed if self._resets == 0 else _core.derive_seed(self._batch.run_seed, self._resets)
+                seeds = [base + k for k in range(self.num_envs)]
+            elif isinstance(seed, (str, bytes)) or not hasattr(seed, "__iter__"):
+                first = episode_seed(seed)
+                seeds = [first + k for k in range(self.num_envs)]
+            else:
+                seeds = [episode_seed(s, f"seed[{k}]") for k, s in enumerate(seed)]
+                if len(seeds) != self.num_envs:
+                    raise ValueError(f"reset: {len(seeds)} seeds for {self.num_envs} copies")
+            if seeds[-1] > 2**64 - 1:
+                raise ValueError(f"reset: copy {self.num_envs - 1}'s seed {seeds[-1]} (seed + copy) is beyond 2**64 - 1")
+            self._batch.reset(seeds)
+            self._resets += 1
+            return self._observations(), {}
 
     def step(self, actions):
         """``actions``: integers shaped (num_envs, agents), legal under each copy's mask (an
         illegal one raises IllegalActionError naming the copy, the agent and the action)."""
-        self._batch.step(_as_int64(actions))
-        terminated, truncated = self._out(self._terminated), self._out(self._truncated)
-        infos: dict[str, Any] = {}
-        ended = self._terminated | self._truncated
-        if ended.any():
-            infos["final_observation"] = {key: np.array(view) for key, view in self._final.items()}
-            infos["_final_observation"] = ended
-            infos["episode"] = self._batch.ended_scalars()
-            infos["_episode"] = ended
-        return self._observations(), self._out(self._rewards), terminated, truncated, infos
+        actions = _as_int64(actions)
+        with self._lock:
+            self._batch.step(actions)
+            terminated, truncated = self._out(self._terminated), self._out(self._truncated)
+            infos: dict[str, Any] = {}
+            ended = self._terminated | self._truncated
+            if ended.any():
+                infos["final_observation"] = {key: np.array(view) for key, view in self._final.items()}
+                infos["_final_observation"] = ended
+                infos["episode"] = self._batch.ended_scalars()
+                infos["_episode"] = ended
+            return self._observations(), self._out(self._rewards), terminated, truncated, infos
 
     def close(self) -> None:
         pass
@@ -114,20 +147,24 @@ class VectorEnv:
     @property
     def episode_seeds(self) -> np.ndarray:
         """The seed of each copy's current episode."""
-        return np.array(self._batch.episode_seeds)
+        with self._lock:
+            return np.array(self._batch.episode_seeds)
 
     def ended_metrics(self, k: int) -> dict:
         """Copy k's ended episode's metrics, series included (valid where infos["_episode"][k])."""
-        return self._batch.ended_metrics(k)
+        with self._lock:
+            return self._batch.ended_metrics(k)
 
     @property
     def episode_steps(self) -> np.ndarray:
-        return np.array(self._batch.episode_steps)
+        with self._lock:
+            return np.array(self._batch.episode_steps)
 
     def trace_record(self, k: int) -> dict | None:
         import json
 
-        text = self._batch.trace_record(k)
+        with self._lock:
+            text = self._batch.trace_record(k)
         return json.loads(text) if text else None
 
     def _out(self, array: np.ndarray) -> np.ndarray:

@@ -53,6 +53,22 @@ bool from_python(const config::Value& value, const std::string& caller) {
   return value.origin.line == 0 && value.origin.source == caller;
 }
 
+// A Python str as the UTF-8 text C++ holds. A lone surrogate (which no UTF-8 text holds) or a
+// NUL (where C++'s messages and file names would end early) is refused, naming `what` as
+// Python's ascii() writes it and `where` it was given.
+std::string text_of(py::handle text, const std::string& where, const std::string& what) {
+  const auto spelled = [&] { return py::str(py::module_::import("builtins").attr("ascii")(text)).cast<std::string>(); };
+  Py_ssize_t size = 0;
+  const char* data = PyUnicode_AsUTF8AndSize(text.ptr(), &size);
+  if (data == nullptr) {
+    PyErr_Clear();
+    throw Error(where + ": " + what + " " + spelled() + " holds a lone surrogate, which is not UTF-8 text");
+  }
+  std::string out(data, static_cast<std::size_t>(size));
+  if (out.find('\0') != std::string::npos) throw Error(where + ": " + what + " " + spelled() + " holds a NUL character");
+  return out;
+}
+
 // One Python value as the value the TOML would hold: bool, int (64 bits), float, str, a list or
 // tuple as an array, a dict as a table, NumPy scalars and arrays as their Python values.
 // `key` ("scenario.users.count") names it in messages.
@@ -74,11 +90,11 @@ config::Value to_config_value(py::handle object, const std::string& key, const c
   } else if (py::isinstance<py::float_>(object)) {
     value.data = object.cast<double>();
   } else if (py::isinstance<py::str>(object)) {
-    value.data = object.cast<std::string>();
+    value.data = text_of(object, origin.describe() + ": " + key, "the string");
   } else if (py::isinstance<py::dict>(object)) {
     config::Table table;
     for (const auto& [name, item] : object.cast<py::dict>()) {
-      const std::string part = py::str(name).cast<std::string>();
+      const std::string part = text_of(py::str(name), origin.describe() + ": " + key, "the key");
       table[part] = to_config_value(item, key + "." + part, origin);
     }
     value.data = std::move(table);
@@ -101,7 +117,7 @@ config::Value to_config_value(py::handle object, const std::string& key, const c
 void set_from_python(config::Table& table, const py::dict& dict, const std::string& prefix, const std::string& caller) {
   const config::Origin origin = python_origin(caller);
   for (const auto& [name, item] : dict) {
-    const std::string key = py::str(name).cast<std::string>();
+    const std::string key = text_of(py::str(name), caller + ": " + prefix, "the key");
     config::Table* node = &table;
     std::string path = prefix;
     std::size_t start = 0;
@@ -170,6 +186,9 @@ struct ScenarioChoice {
 // `run_seed` over its seed, by the run schema `marl train` validates it with.
 ScenarioChoice choose_scenario(const std::string& caller, std::string name, const std::string& config_path,
                                const py::dict& params, const py::dict& keywords, const py::object& run_seed) {
+  for (const auto& [what, text] : {std::pair<const char*, const std::string&>{"the scenario's name", name},
+                                   {"the config path", config_path}})
+    if (text.find('\0') != std::string::npos) throw Error(caller + ": " + what + " holds a NUL character");
   config::Table tree;
   if (!config_path.empty()) tree = config::load_config_file(config_path);
   config::Table table = config_path.empty() ? config::Table{} : scenario_table_of(tree, config_path, name);
@@ -184,6 +203,13 @@ ScenarioChoice choose_scenario(const std::string& caller, std::string name, cons
   choice.info = &registries().scenarios.get(name);
   set_from_python(table, params, "scenario", caller);
   set_from_python(table, keywords, "scenario", caller);
+  // [scenario] name chooses the scenario and is no parameter (the schema passes it over): given
+  // beside the choice, it may repeat the scenario chosen, never name another, which would be
+  // ignored.
+  if (auto given = table.find("name");
+      given != table.end() && (!given->second.is_string() || given->second.as_string() != name))
+    throw Error(given->second.origin.describe() + ": scenario.name: " + given->second.to_toml() + " is not the scenario chosen, '" +
+                name + "'");
   choice.params = validate_scenario_table(*choice.info, table);
 
   config::Table run = config_table(tree, "run");
@@ -441,13 +467,15 @@ class VectorEnvironment {
     auto& v = self.cast<VectorEnvironment&>();
     return view_of(v.batch_.final_states().data(), {v.batch_.copies(), v.batch_.state_size()}, self);
   }
-  py::dict ended_metrics(int k) const {
+  py::dict ended_metrics(int k) {
     if (k < 0 || k >= batch_.copies()) throw py::index_error("copy " + std::to_string(k) + " of " + std::to_string(batch_.copies()));
+    const auto lock = lock_calls();
     return metrics_to_python(batch_.ended_metrics()[static_cast<std::size_t>(k)]);
   }
   // Every scalar metric of the episodes that ended in the latest step, as float64 arrays over
   // the copies (NaN for the copies whose episode goes on): one call for all of them.
-  py::dict ended_scalars() const {
+  py::dict ended_scalars() {
+    const auto lock = lock_calls();
     const auto copies = static_cast<std::size_t>(batch_.copies());
     std::map<std::string, std::vector<double>> columns;
     for (std::size_t k = 0; k < copies; ++k) {
@@ -462,12 +490,22 @@ class VectorEnvironment {
     for (const auto& [name, column] : columns) out[py::str(name)] = py::array_t<double>(column.size(), column.data());
     return out;
   }
-  std::string trace_record(int k) const {
+  std::string trace_record(int k) {
     if (k < 0 || k >= batch_.copies()) throw py::index_error("copy " + std::to_string(k) + " of " + std::to_string(batch_.copies()));
+    const auto lock = lock_calls();
     return batch_.copy(k).trace_record_json();
   }
 
  private:
+  // The calls' lock, for reads of what a step leaves (ended metrics, trace records): a step
+  // running on another Python thread (without the GIL) rewrites them. The GIL is released while
+  // waiting, so that the stepping thread can finish; every wait for calls_ releases it, so no
+  // thread holds the GIL while it waits for calls_.
+  std::unique_lock<std::mutex> lock_calls() {
+    py::gil_scoped_release release;
+    return std::unique_lock(calls_);
+  }
+
   std::vector<py::ssize_t> agent_shape(int width) const { return {batch_.copies(), batch_.spec().num_agents, width}; }
 
   ScenarioChoice choice_;
@@ -476,6 +514,7 @@ class VectorEnvironment {
 };
 
 std::vector<std::string> load_plugin_into_registry(const std::string& path) {
+  if (path.find('\0') != std::string::npos) throw Error("load_plugin: the path holds a NUL character");
   const std::vector<std::string> before = registries().scenarios.names();
   load_plugin(path);
   std::vector<std::string> added;
