@@ -40,6 +40,9 @@ Value from_toml(const toml::node& node, const std::string& source) {
   } else if (auto* f = node.as_floating_point()) {
     value.data = f->get();
   } else if (auto* s = node.as_string()) {
+    // A NUL would cut the text wherever it reaches a C string (a file name opens a shorter path).
+    if (s->get().find('\0') != std::string::npos)
+      throw Error(value.origin.describe() + ": a string may not contain a NUL character (\\u0000)");
     value.data = std::string(s->get());
   } else if (auto* a = node.as_array()) {
     Array items;
@@ -52,6 +55,11 @@ Value from_toml(const toml::node& node, const std::string& source) {
       // Errors point at the key, where the user looks for it.
       const auto& key_begin = key.source().begin;
       if (key_begin.line > 0) child.origin = {source, static_cast<int>(key_begin.line), static_cast<int>(key_begin.column)};
+      if (key.str().find('\0') != std::string_view::npos) {
+        std::string shown(key.str());
+        for (std::size_t at = shown.find('\0'); at != std::string::npos; at = shown.find('\0', at)) shown.replace(at, 1, "\\u0000");
+        throw Error(child.origin.describe() + ": key \"" + shown + "\" contains a NUL character (not allowed in keys)");
+      }
       entries.emplace(std::string(key.str()), std::move(child));
     }
     value.data = std::move(entries);

@@ -55,12 +55,26 @@ std::string sinr_threshold_help() {
   return "association threshold Gamma (dB), constraint C3; " + named_sinr_thresholds_text();
 }
 
+// Runs a validator of several keys. Its problems name the key they are about ("uav.z_max_m: must
+// be >= ..."): the error then points at where that key was set; `key` is for the others.
 template <typename Body>
 void guard(const config::Params& params, const std::string& key, Body&& body) {
   try {
     body();
   } catch (const Error& error) {
-    params.fail(key, error.what());
+    const std::string text = error.what();
+    const std::size_t colon = text.find(": ");
+    if (colon != std::string::npos && colon > 0) {
+      const std::string named = text.substr(0, colon);
+      bool declared = false;
+      try {
+        params.origin(named);
+        declared = true;
+      } catch (const Error&) {
+      }
+      if (declared) params.fail(named, text.substr(colon + 2));
+    }
+    params.fail(key, text);
   }
 }
 

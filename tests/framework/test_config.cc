@@ -141,6 +141,22 @@ TEST(Config, MalformedTomlNamesFileAndLine) {
   EXPECT_THAT(message, HasSubstr("malformed TOML"));
 }
 
+// A NUL in a string would cut it where it reaches a C string (a layout file name opened a shorter
+// path than the one the resolved parameters kept); in a key it cut the error message short.
+TEST(Config, ANulInAStringOrAKeyIsRefusedNamingTheLine) {
+  const std::string in_string = error_of([] {
+    parse_toml_text("[users]\ncount = 3\nlayout_file = \"example.csv\\u0000junk\"\n", "nul.toml");
+  });
+  EXPECT_THAT(in_string, HasSubstr("nul.toml:3:"));
+  EXPECT_THAT(in_string, HasSubstr("a string may not contain a NUL character"));
+  const std::string in_key = error_of([] { parse_toml_text("[users]\n\"count\\u0000x\" = 3\n", "nul.toml"); });
+  EXPECT_THAT(in_key, HasSubstr("nul.toml:2:"));
+  EXPECT_THAT(in_key, HasSubstr("key \"count\\u0000x\" contains a NUL character"));
+  // In an array too, and a string without one is kept whole.
+  EXPECT_THAT(error_of([] { parse_toml_text("names = [\"a\", \"b\\u0000\"]\n", "nul.toml"); }), HasSubstr("nul.toml:1:"));
+  EXPECT_EQ(parse_toml_text("name = \"a\\u0001b\"\n", "ok.toml").at("name").as_string(), std::string("a\x01" "b"));
+}
+
 TEST(Config, MissingFileIsAnError) {
   EXPECT_THAT(error_of([] { load_config_file("/nonexistent/marl.toml"); }), HasSubstr("/nonexistent/marl.toml: config file not found"));
 }

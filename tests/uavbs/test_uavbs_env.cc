@@ -94,6 +94,14 @@ TEST(UavbsEnv, OneKeySetsTheSinrThreshold) {
   EXPECT_THAT(error_of([] { make_env({"channel.sinr_threshold_db=-10"}); }), HasSubstr("sensing_snr_db"));
 }
 
+// A check of several keys points at where the key it names was set, not at the key that happens
+// to guard the check (it reported "default: scenario.uav.min_offset_m: uav.z_max_m: ...").
+TEST(UavbsEnv, ACrossCheckPointsAtTheKeyItNames) {
+  const std::string message = error_of([] { make_env({"uav.z_min_m=40", "uav.z_max_m=10"}); });
+  EXPECT_THAT(message, HasSubstr("--set uav.z_max_m=10: scenario.uav.z_max_m: must be >= uav.z_min_m (40), got 10"));
+  EXPECT_THAT(message, ::testing::Not(HasSubstr("min_offset_m")));
+}
+
 // Two UAVs request the same user: the higher SNR keeps the request; ties go to the lower index.
 TEST(UavbsEnv, DuplicateRequestsKeepTheHigherSnr) {
   // East UAV 20 m from the facade, north UAV 5 m: the north one is closer and keeps the user.
