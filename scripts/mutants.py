@@ -131,7 +131,14 @@ def terminate_on_signals() -> None:
 # --- building and testing -----------------------------------------------------------------------
 
 def configure(build: pathlib.Path) -> None:
-    if (build / "CMakeCache.txt").is_file():
+    cache = build / "CMakeCache.txt"
+    if cache.is_file():
+        # A folder configured for another checkout (copied or moved) would build that one.
+        for line in cache.read_text(errors="replace").splitlines():
+            if line.startswith("CMAKE_HOME_DIRECTORY:INTERNAL="):
+                source = pathlib.Path(line.split("=", 1)[1])
+                if source.resolve() != REPO:
+                    raise ListError(f"{build} is configured for {source}, not {REPO}: remove it or pass another --build")
         return
     print(f"mutants: configuring {build} (Release, tests on)", flush=True)
     launcher = ["-DCMAKE_CXX_COMPILER_LAUNCHER=ccache"] if shutil.which("ccache") else []
@@ -218,9 +225,9 @@ def main() -> int:
         return 0
 
     build = pathlib.Path(args.build).resolve()
-    configure(build)
     results = []
     try:
+        configure(build)
         all_targets = sorted({t for m in mutants for t in m.get("targets", [])} | ({"marl"} if any(
             t.startswith("pytest:") for m in mutants for t in m["tests"]) else set()))
         ok, log = build_targets(build, all_targets, args.jobs)
