@@ -295,6 +295,25 @@ std::vector<torch::Tensor> online_parameters(Learner& learner) {
   throw Error("not a ValueDecompositionLearner");
 }
 
+// Feeds `count` transitions of random observations, states and rewards from stream `seed`: some
+// next actions illegal (for agent 0 at times none), every fifth transition terminal.
+void observe_random_transitions(Learner& learner, const EnvSpec& spec, int count, std::uint64_t seed) {
+  const int M = spec.num_agents, D = spec.obs_dim, A = spec.num_actions, S = spec.state_dim;
+  Rng data(seed);
+  for (int t = 0; t < count; ++t) {
+    std::vector<float> observations(M * D), next_observations(M * D), rewards(M), state(S), next_state(S);
+    for (auto* field : {&observations, &next_observations, &rewards, &state, &next_state})
+      for (auto& x : *field) x = static_cast<float>(data.uniform(-1.0, 1.0));
+    std::vector<std::uint8_t> masks(M * A, 1), next_masks(M * A, 1);
+    next_masks[t % (M * A)] = 0;
+    if (t % 7 == 3) std::fill(next_masks.begin(), next_masks.begin() + A, 0);  // agent 0: none legal
+    std::vector<int> actions(M);
+    for (auto& a : actions) a = static_cast<int>(data.uniform_int(A));
+    learner.observe({observations, masks, state, actions, rewards, next_observations, next_masks, next_state,
+                     t % 5 == 4, false});
+  }
+}
+
 // VDN's network.backend = "native" computes what the torch backend computes
 // (tests/learner_checks/native_backend_agreement.h) for both target rules, samplers, losses and team
 // rewards, parameter sharing, clipping and hard target updates.
@@ -314,21 +333,7 @@ TEST(Vdn, NativeBackendUpdatesAndActsAsTheTorchBackend) {
                                   "learning_rate=0.01"};
     sets.insert(sets.end(), variant.begin(), variant.end());
     SCOPED_TRACE(::testing::PrintToString(variant));
-    const auto fill = [&](Learner& learner) {
-      Rng data(12);
-      for (int t = 0; t < 40; ++t) {
-        std::vector<float> observations(M * D), next_observations(M * D), rewards(M), state(S), next_state(S);
-        for (auto* field : {&observations, &next_observations, &rewards, &state, &next_state})
-          for (auto& x : *field) x = static_cast<float>(data.uniform(-1.0, 1.0));
-        std::vector<std::uint8_t> masks(M * A, 1), next_masks(M * A, 1);
-        next_masks[t % (M * A)] = 0;
-        if (t % 7 == 3) std::fill(next_masks.begin(), next_masks.begin() + A, 0);  // agent 0: none legal
-        std::vector<int> actions(M);
-        for (auto& a : actions) a = static_cast<int>(data.uniform_int(A));
-        learner.observe({observations, masks, state, actions, rewards, next_observations, next_masks, next_state,
-                         t % 5 == 4, false});
-      }
-    };
+    const auto fill = [&](Learner& learner) { observe_random_transitions(learner, spec, 40, 12); };
     marl::testing::expect_native_backend_agrees(
         spec, sets,
         [&](const std::vector<std::string>& with, std::uint64_t seed) {
@@ -345,19 +350,7 @@ TEST(ValueDecomposition, EveryTargetNetworkFollowsItsOnlineNetworkAtItsRate) {
   using marl::testing::parameter_snapshot;
   const int M = 3, D = 4, A = 3, S = 5;
   const EnvSpec spec = learner_test_spec(M, D, A, S);
-  const auto fill = [&](Learner& learner) {
-    Rng data(21);
-    for (int t = 0; t < 30; ++t) {
-      std::vector<float> observations(M * D), next_observations(M * D), rewards(M), state(S), next_state(S);
-      for (auto* field : {&observations, &next_observations, &rewards, &state, &next_state})
-        for (auto& x : *field) x = static_cast<float>(data.uniform(-1.0, 1.0));
-      std::vector<std::uint8_t> masks(M * A, 1), next_masks(M * A, 1);
-      std::vector<int> actions(M);
-      for (auto& a : actions) a = static_cast<int>(data.uniform_int(A));
-      learner.observe({observations, masks, state, actions, rewards, next_observations, next_masks, next_state,
-                       t % 6 == 5, false});
-    }
-  };
+  const auto fill = [&](Learner& learner) { observe_random_transitions(learner, spec, 30, 21); };
   struct Variant {
     MixerKind mixer;
     const char* backend;
