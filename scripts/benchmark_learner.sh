@@ -15,7 +15,12 @@
 #   wait_policy.json     2-thread updates under PASSIVE, GOMP_SPINCOUNT=10000 and ACTIVE, with
 #                        the other core idle and busy (a shell loop)
 #
-# Usage: scripts/benchmark_learner.sh [--out DIR] [--skip-peer] [--only wait_policy|updates|population]
+#   end_to_end.json      the training phase end to end, marl's native backend against the peer, each
+#                        side at its fastest thread count and wait policy (chosen from one run of
+#                        each), then PAIRS alternating pairs (default 3): medians, spread, ratio
+#
+# Usage: scripts/benchmark_learner.sh [--out DIR] [--skip-peer] [--pairs N]
+#                                     [--only end_to_end|wait_policy|updates|population]
 # Needs a build with benchmarks (scripts/build.sh -DMARL_BUILD_BENCHMARKS=ON); about 17 minutes
 # on two cores (--only updates: about 4; --only population: about 2). Run it on an otherwise
 # idle machine: every figure is a wall-clock time.
@@ -26,13 +31,16 @@ export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-PASSIVE}"
 out=docs/results/performance
 skip_peer=0
 only=""
+pairs=3
 while (($#)); do
   case $1 in
     --out) out=$2; shift 2 ;;
     --skip-peer) skip_peer=1; shift ;;
     --only) only=$2; shift 2 ;;
-    -h | --help) sed -n '2,21p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
-    *) echo "benchmark_learner.sh: unknown argument '$1' (allowed: --out DIR, --skip-peer, --only wait_policy|updates|population)" >&2; exit 2 ;;
+    --pairs) [[ ${2:-} =~ ^[1-9][0-9]*$ ]] || { echo "benchmark_learner.sh: --pairs takes a count of at least 1, got '${2:-}'" >&2; exit 2; }
+             pairs=$2; shift 2 ;;
+    -h | --help) sed -n '2,26p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    *) echo "benchmark_learner.sh: unknown argument '$1' (allowed: --out DIR, --skip-peer, --pairs N, --only end_to_end|wait_policy|updates|population)" >&2; exit 2 ;;
   esac
 done
 bench=build/benchmarks/dqn/marl_dqn_bench
@@ -66,6 +74,53 @@ merged = {path.stem[len("wait_"):]: json.loads(path.read_text()) for path in sor
 for path in tmp.glob("wait_*.json"):
     if path.name != "wait_policy.json":
         path.unlink()
+EOF2
+}
+
+# The end-to-end figure: marl (native backend) against the Python peer, each at its best. First
+# every setting of each side once, alternating sides (threads 1 and 2 under OMP_WAIT_POLICY
+# PASSIVE and ACTIVE); then PAIRS pairs at each side's fastest setting, marl then peer, so that a
+# drift of the machine reaches both sides alike. Each figure: seconds per 1,000 environment steps.
+end_to_end() {
+  echo "== end to end: marl native against the Python peer, alternating, each at its best"
+  python3 - "$tmp/end_to_end.json" "$bench" "$pairs" <<'EOF2'
+import json, os, statistics, subprocess, sys, tempfile
+
+out, bench, pairs = sys.argv[1], sys.argv[2], int(sys.argv[3])
+settings = [(threads, policy) for policy in ("PASSIVE", "ACTIVE") for threads in (1, 2)]
+
+def marl(threads, policy):
+    with tempfile.NamedTemporaryFile(suffix=".json") as f:
+        subprocess.run([bench, f"--benchmark_filter=BM_TrainingPhaseUavbs2x256PrioritizedNative/{threads}/",
+                        f"--benchmark_out={f.name}", "--benchmark_out_format=json"], check=True,
+                       stdout=subprocess.DEVNULL, env=dict(os.environ, OMP_WAIT_POLICY=policy))
+        return json.load(open(f.name))["benchmarks"][0]["s_per_1000_env_steps"]
+
+def peer(threads, policy):
+    with tempfile.TemporaryDirectory() as folder:
+        subprocess.run(["scripts/python_peer_benchmark.sh", "--json-dir", folder, str(threads)], check=True,
+                       stdout=subprocess.DEVNULL, env=dict(os.environ, OMP_WAIT_POLICY=policy))
+        return json.load(open(f"{folder}/peer_threads_{threads}.json"))["s_per_1000_env_steps"]
+
+sides = {"marl": marl, "peer": peer}
+selection = {side: {} for side in sides}
+for threads, policy in settings:
+    for side, measure in sides.items():
+        selection[side][f"{threads} threads, {policy}"] = seconds = measure(threads, policy)
+        print(f"selection: {side}, {threads} threads, {policy}: {seconds:.2f} s", flush=True)
+best = {side: min(settings, key=lambda s: selection[side][f"{s[0]} threads, {s[1]}"]) for side in sides}
+runs = {side: [] for side in sides}
+for pair in range(pairs):
+    for side, measure in sides.items():
+        runs[side].append(measure(*best[side]))
+        print(f"pair {pair + 1}: {side} {runs[side][-1]:.2f} s", flush=True)
+result = {"pairs": pairs, "selection": selection}
+for side in sides:
+    result[side] = {"threads": best[side][0], "omp_wait_policy": best[side][1], "runs_s": runs[side],
+                    "median_s": statistics.median(runs[side]), "min_s": min(runs[side]), "max_s": max(runs[side])}
+result["ratio_of_medians"] = result["peer"]["median_s"] / result["marl"]["median_s"]
+print(f"peer / marl, medians of {pairs} pairs: {result['ratio_of_medians']:.2f}x")
+json.dump(result, open(out, "w"), indent=1)
 EOF2
 }
 
@@ -114,14 +169,14 @@ EOF
 
 # One table again (a run that another user of the machine disturbed): its figures are still
 # measured side by side, in that one run.
-declare -A only_file=([wait_policy]=wait_policy [updates]=dqn_update [population]=population)
+declare -A only_file=([wait_policy]=wait_policy [updates]=dqn_update [population]=population [end_to_end]=end_to_end)
 if [[ -n $only && -n ${only_file[$only]:-} ]]; then
   $only
   cp "$tmp/${only_file[$only]}.json" "$out"/
   python3 scripts/performance_tables.py "$out" --write docs/performance.md
   exit 0
 elif [[ -n $only ]]; then
-  echo "benchmark_learner.sh: --only takes wait_policy, updates or population" >&2
+  echo "benchmark_learner.sh: --only takes end_to_end, wait_policy, updates or population" >&2
   exit 2
 fi
 
@@ -139,6 +194,8 @@ for policy in PASSIVE ACTIVE; do
     for file in "$tmp/peer_$lower"/*.json; do name=$(basename "$file"); mv "$file" "$tmp/peer_${lower}_${name#peer_}"; done
   fi
 done
+
+((skip_peer)) || end_to_end
 
 wait_policy
 

@@ -91,6 +91,30 @@ def training_table(results):
     return "\n".join(lines)
 
 
+def end_to_end_table(results):
+    """marl's native backend against the Python peer, each at its fastest setting, alternating pairs."""
+    if not (results / "end_to_end.json").exists():
+        return f"(No end-to-end pairs in `{results}` yet: `scripts/benchmark_learner.sh --only end_to_end`.)"
+    e = load(results / "end_to_end.json")
+    pairs = e["pairs"]
+    lines = ["| training phase, s per 1,000 steps | best setting (of 1-2 threads x PASSIVE/ACTIVE) | "
+             + " | ".join(f"pair {k + 1}" for k in range(pairs)) + " | median | spread (min-max) |",
+             "|---|---|" + "---|" * pairs + "---|---|"]
+    for side, label in (("marl", "marl, native backend"), ("peer", "Python peer")):
+        d = e[side]
+        runs = " | ".join(f"{seconds:.2f} s" for seconds in d["runs_s"])
+        lines.append(f"| {label} | {d['threads']} threads, {d['omp_wait_policy']} | {runs} | {d['median_s']:.2f} s | "
+                     f"{d['min_s']:.2f}-{d['max_s']:.2f} s |")
+    lines.append("")
+    lines.append(f"Peer / marl, ratio of the medians of {pairs} alternating pairs: **{e['ratio_of_medians']:.2f}x** "
+                 f"(pairwise {min(p / m for p, m in zip(e['peer']['runs_s'], e['marl']['runs_s'])):.2f}-"
+                 f"{max(p / m for p, m in zip(e['peer']['runs_s'], e['marl']['runs_s'])):.2f}x). "
+                 "The selection runs, one per setting: "
+                 + "; ".join(f"{side} " + ", ".join(f"{setting} {seconds:.1f} s" for setting, seconds in e["selection"][side].items())
+                             for side in ("marl", "peer")) + ".")
+    return "\n".join(lines)
+
+
 def population_table(results):
     p = load(results / "population.json")
     one_torch, one_native = p["one_run_torch_s"], p["one_run_native_s"]
@@ -141,7 +165,7 @@ def main():
     machine = load(args.results / "dqn_update.json")["context"]
     header = (f"Measured {machine['date'][:10]} on {machine['num_cpus']} CPUs at {machine['mhz_per_cpu']} MHz "
               f"(`{args.results}`).")
-    tables = "\n\n".join([header, update_table(args.results), training_table(args.results),
+    tables = "\n\n".join([header, end_to_end_table(args.results), update_table(args.results), training_table(args.results),
                           population_table(args.results), wait_policy_table(args.results)])
     if not args.write:
         print(tables)

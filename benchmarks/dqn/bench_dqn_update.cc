@@ -252,6 +252,39 @@ BENCHMARK(BM_TrainingPhaseUavbs2x256Uniform)->Arg(1)->Arg(2)->Iterations(1)->Use
 BENCHMARK(BM_TrainingPhaseUavbs2x256PrioritizedNative)->Arg(1)->Arg(2)->Iterations(1)->UseRealTime()->Unit(benchmark::kSecond);
 BENCHMARK(BM_TrainingPhaseUavbs2x256UniformNative)->Arg(1)->Arg(2)->Iterations(1)->UseRealTime()->Unit(benchmark::kSecond);
 
+// One update of the entity network (network.kind = "entity", framework/nn/entity_network.h) as
+// general_cpu.toml trains it: the shared encoder over every user slot, mean+max pooling, the
+// per-entity association heads, batch 64, PER, at users.max_count = N slots (40 is the preset's,
+// 64 the largest evaluation size) with N users in each layout; the torch backend (the native one
+// computes MLPs only). The replay is filled by exploring
+// real uavbs episodes (seeds from 100, exploration stream 3), the warm-up kept out of reach so
+// that no update runs before the timed ones. GFLOP/s counts 5x the learner's acting FLOPs per
+// sample (online forward and backward, and the two next-state passes of Double DQN), comparable
+// with BM_TorchMatmul1024 as the MLP update's counter is.
+void run_entity_update(benchmark::State& state, int slots) {
+  nn::set_torch_threads(static_cast<int>(state.range(0)));
+  const std::string n = std::to_string(slots);
+  const Experiment experiment = load_experiment(
+      "configs/uavbs/general_cpu.toml",
+      {"scenario.users.count_range=[" + n + "," + n + "]", "scenario.users.max_count=" + n, "algo.replay.capacity=100000", "algo.replay.warmup=100000"});
+  auto env = experiment.scenario->make(experiment.scenario_params, 1);
+  LearnerContext context;
+  context.seed = 1;
+  context.total_episodes = 1000;
+  context.threads = static_cast<int>(state.range(0));
+  auto learner = make_learner(*experiment.algorithm, env->spec(), experiment.algo_params, context);
+  Rng rng(3);
+  std::uint64_t seed = 100;
+  for (int stored = 0; stored < 2000;) stored += run_episode(*env, *learner, ActMode::Explore, rng, seed++, true).steps;
+  for (auto _ : state) benchmark::DoNotOptimize(learner->update());
+  const double batch = static_cast<double>(experiment.algo_params.get_int("batch_size"));
+  const double flops = 5.0 * static_cast<double>(learner->inference_cost().flops_per_step) * batch;
+  state.counters["GFLOP/s"] = benchmark::Counter(flops * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
+  state.SetLabel(learner->inference_cost().networks);
+}
+void BM_EntityUpdateGeneralCpu(benchmark::State& state) { run_entity_update(state, static_cast<int>(state.range(1))); }
+BENCHMARK(BM_EntityUpdateGeneralCpu)->ArgsProduct({{1, 2}, {40, 64}})->UseRealTime()->Unit(benchmark::kMillisecond);
+
 // The machine's matmul throughput through libtorch: [1024 x 1024] x [1024 x 1024] in float.
 void BM_TorchMatmul1024(benchmark::State& state) {
   nn::set_torch_threads(static_cast<int>(state.range(0)));
