@@ -45,7 +45,8 @@ def _as_int64(actions) -> np.ndarray:
                          "its rows have different lengths") from None
     if array.dtype.kind not in "iu":
         raise TypeError(f"step: actions must be integers, got an array of {array.dtype}")
-    if array.dtype == np.uint64 and array.size and array.max() > np.iinfo(np.int64).max:
+    # int(): NumPy 1.24 compares a uint64 with a Python int in float64, which rounds 2**63 + k down.
+    if array.dtype == np.uint64 and array.size and int(array.max()) > np.iinfo(np.int64).max:
         raise OverflowError(f"step: action {array.max()} does not fit a 64-bit integer")
     return np.ascontiguousarray(array, dtype=np.int64)
 

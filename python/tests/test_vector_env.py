@@ -118,6 +118,10 @@ def test_an_illegal_action_names_its_copy_and_bad_shapes_are_refused():
         vec.step(np.full((3, 4), -1, dtype=np.int8))
     with pytest.raises(OverflowError, match=r"action 18446744073709551615 does not fit a 64-bit integer"):
         vec.step(np.full((3, 4), 2**64 - 1, dtype=np.uint64))
+    # Just past int64's end: a float64 comparison would round 2**63 + 1 to 2**63 - 1's neighbour
+    # and let it wrap to a negative action.
+    with pytest.raises(OverflowError, match=r"action 9223372036854775809 does not fit a 64-bit integer"):
+        vec.step(np.full((3, 4), 2**63 + 1, dtype=np.uint64))
     with pytest.raises(TypeError, match=r"actions must be integers"):
         vec.step(actions.astype(np.float64))
     assert vec.episode_steps.tolist() == [0, 0, 0], "no copy was stepped"
