@@ -84,7 +84,7 @@ EOF2
 end_to_end() {
   echo "== end to end: marl native against the Python peer, alternating, each at its best"
   python3 - "$tmp/end_to_end.json" "$bench" "$pairs" <<'EOF2'
-import json, os, statistics, subprocess, sys, tempfile
+import json, os, statistics, subprocess, sys, tempfile, time
 
 out, bench, pairs = sys.argv[1], sys.argv[2], int(sys.argv[3])
 settings = [(threads, policy) for policy in ("PASSIVE", "ACTIVE") for threads in (1, 2)]
@@ -114,7 +114,7 @@ for pair in range(pairs):
     for side, measure in sides.items():
         runs[side].append(measure(*best[side]))
         print(f"pair {pair + 1}: {side} {runs[side][-1]:.2f} s", flush=True)
-result = {"pairs": pairs, "selection": selection}
+result = {"date": time.strftime("%Y-%m-%d"), "cpus": os.cpu_count(), "pairs": pairs, "selection": selection}
 for side in sides:
     result[side] = {"threads": best[side][0], "omp_wait_policy": best[side][1], "runs_s": runs[side],
                     "median_s": statistics.median(runs[side]), "min_s": min(runs[side]), "max_s": max(runs[side])}

@@ -103,14 +103,17 @@ def end_to_end_table(results):
     for side, label in (("marl", "marl, native backend"), ("peer", "Python peer")):
         d = e[side]
         runs = " | ".join(f"{seconds:.2f} s" for seconds in d["runs_s"])
-        lines.append(f"| {label} | {d['threads']} threads, {d['omp_wait_policy']} | {runs} | {d['median_s']:.2f} s | "
+        lines.append(f"| {label} | {d['threads']} thread{'s' if d['threads'] > 1 else ''}, {d['omp_wait_policy']} | {runs} | {d['median_s']:.2f} s | "
                      f"{d['min_s']:.2f}-{d['max_s']:.2f} s |")
     lines.append("")
+    lines.insert(0, f"End to end, each side at its best, measured {e['date']} on {e['cpus']} CPUs "
+                    "(`scripts/benchmark_learner.sh --only end_to_end`):\n")
     lines.append(f"Peer / marl, ratio of the medians of {pairs} alternating pairs: **{e['ratio_of_medians']:.2f}x** "
                  f"(pairwise {min(p / m for p, m in zip(e['peer']['runs_s'], e['marl']['runs_s'])):.2f}-"
                  f"{max(p / m for p, m in zip(e['peer']['runs_s'], e['marl']['runs_s'])):.2f}x). "
                  "The selection runs, one per setting: "
-                 + "; ".join(f"{side} " + ", ".join(f"{setting} {seconds:.1f} s" for setting, seconds in e["selection"][side].items())
+                 + "; ".join(f"{side} " + ", ".join(f"{setting.replace('1 threads', '1 thread')} {seconds:.1f} s"
+                                                    for setting, seconds in e["selection"][side].items())
                              for side in ("marl", "peer")) + ".")
     return "\n".join(lines)
 
@@ -165,8 +168,8 @@ def main():
     machine = load(args.results / "dqn_update.json")["context"]
     header = (f"Measured {machine['date'][:10]} on {machine['num_cpus']} CPUs at {machine['mhz_per_cpu']} MHz "
               f"(`{args.results}`).")
-    tables = "\n\n".join([header, end_to_end_table(args.results), update_table(args.results), training_table(args.results),
-                          population_table(args.results), wait_policy_table(args.results)])
+    tables = "\n\n".join([header, update_table(args.results), training_table(args.results),
+                          population_table(args.results), wait_policy_table(args.results), end_to_end_table(args.results)])
     if not args.write:
         print(tables)
         return
