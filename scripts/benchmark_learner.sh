@@ -15,12 +15,14 @@
 #   wait_policy.json     2-thread updates under PASSIVE, GOMP_SPINCOUNT=10000 and ACTIVE, with
 #                        the other core idle and busy (a shell loop)
 #
+#   entity_update_P.json BM_EntityUpdateGeneralCpu (general_cpu's entity network, N = 40 and 64
+#                        slots, 1 and 2 threads) and BM_TorchMatmul1024, under wait policy P
 #   end_to_end.json      the training phase end to end, marl's native backend against the peer, each
 #                        side at its fastest thread count and wait policy (chosen from one run of
 #                        each), then PAIRS alternating pairs (default 3): medians, spread, ratio
 #
 # Usage: scripts/benchmark_learner.sh [--out DIR] [--skip-peer] [--pairs N]
-#                                     [--only end_to_end|wait_policy|updates|population]
+#                                     [--only end_to_end|entity|wait_policy|updates|population]
 # Needs a build with benchmarks (scripts/build.sh -DMARL_BUILD_BENCHMARKS=ON); about 17 minutes
 # on two cores (--only updates: about 4; --only population: about 2). Run it on an otherwise
 # idle machine: every figure is a wall-clock time.
@@ -40,7 +42,7 @@ while (($#)); do
     --pairs) [[ ${2:-} =~ ^[1-9][0-9]*$ ]] || { echo "benchmark_learner.sh: --pairs takes a count of at least 1, got '${2:-}'" >&2; exit 2; }
              pairs=$2; shift 2 ;;
     -h | --help) sed -n '2,26p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
-    *) echo "benchmark_learner.sh: unknown argument '$1' (allowed: --out DIR, --skip-peer, --pairs N, --only end_to_end|wait_policy|updates|population)" >&2; exit 2 ;;
+    *) echo "benchmark_learner.sh: unknown argument '$1' (allowed: --out DIR, --skip-peer, --pairs N, --only end_to_end|entity|wait_policy|updates|population)" >&2; exit 2 ;;
   esac
 done
 bench=build/benchmarks/dqn/marl_dqn_bench
@@ -124,6 +126,19 @@ json.dump(result, open(out, "w"), indent=1)
 EOF2
 }
 
+# One update of general_cpu's entity network at N = 40 and 64 slots, beside the matmul limit,
+# under both wait policies.
+entity() {
+  local policy lower
+  for policy in PASSIVE ACTIVE; do
+    lower=$(echo "$policy" | tr 'A-Z' 'a-z')
+    echo "== entity-network updates, OMP_WAIT_POLICY=$policy"
+    OMP_WAIT_POLICY=$policy "$bench" --benchmark_filter='BM_EntityUpdateGeneralCpu|BM_TorchMatmul1024' \
+      --benchmark_repetitions=3 --benchmark_report_aggregates_only=true \
+      --benchmark_out="$tmp/entity_update_$lower.json" --benchmark_out_format=json
+  done
+}
+
 updates() {
   echo "== updates against the matmul limit"
   "$bench" --benchmark_filter='BM_DqnUpdate(CpuPreset2x128|Cpu2x256Prioritized|Paper4x1024Prioritized)|BM_NativePasses|BM_NativeFinish|BM_TorchMatmul1024' \
@@ -169,14 +184,15 @@ EOF
 
 # One table again (a run that another user of the machine disturbed): its figures are still
 # measured side by side, in that one run.
-declare -A only_file=([wait_policy]=wait_policy [updates]=dqn_update [population]=population [end_to_end]=end_to_end)
+declare -A only_file=([wait_policy]=wait_policy [updates]=dqn_update [population]=population [end_to_end]=end_to_end
+                       [entity]="entity_update_*")
 if [[ -n $only && -n ${only_file[$only]:-} ]]; then
   $only
-  cp "$tmp/${only_file[$only]}.json" "$out"/
+  cp "$tmp"/${only_file[$only]}.json "$out"/
   python3 scripts/performance_tables.py "$out" --write docs/performance.md
   exit 0
 elif [[ -n $only ]]; then
-  echo "benchmark_learner.sh: --only takes end_to_end, wait_policy, updates or population" >&2
+  echo "benchmark_learner.sh: --only takes end_to_end, entity, wait_policy, updates or population" >&2
   exit 2
 fi
 
@@ -196,6 +212,8 @@ for policy in PASSIVE ACTIVE; do
 done
 
 ((skip_peer)) || end_to_end
+
+entity
 
 wait_policy
 

@@ -118,6 +118,26 @@ def end_to_end_table(results):
     return "\n".join(lines)
 
 
+def entity_table(results):
+    """One update of general_cpu's entity network against the 1024^3 matmul limit, both wait policies."""
+    files = {policy: results / f"entity_update_{policy}.json" for policy in ("passive", "active")}
+    if not all(path.exists() for path in files.values()):
+        return f"(No entity-network updates in `{results}` yet: `scripts/benchmark_learner.sh --only entity`.)"
+    runs = {policy: medians(load(path)) for policy, path in files.items()}
+    lines = ["| entity-network update (general_cpu: E = 64, mean+max, batch 64, PER) | threads | PASSIVE | ACTIVE | "
+             "GFLOP/s (faster) | matmul limit GFLOP/s | limit / update |", "|---|---|---|---|---|---|---|"]
+    for slots in (40, 64):
+        for threads in (1, 2):
+            entries = {policy: find(runs[policy], f"BM_EntityUpdateGeneralCpu/{threads}", slots)
+                       for policy in runs}
+            faster = min(entries, key=lambda policy: milliseconds(entries[policy]))
+            limit = find(runs[faster], "BM_TorchMatmul1024", threads)["GFLOP/s"]
+            gflops = entries[faster]["GFLOP/s"]
+            lines.append(f"| N = {slots} slots | {threads} | {milliseconds(entries['passive']):.1f} ms | "
+                         f"{milliseconds(entries['active']):.1f} ms | {gflops:.0f} | {limit:.0f} | {limit / gflops:.2f}x |")
+    return "\n".join(lines)
+
+
 def population_table(results):
     p = load(results / "population.json")
     one_torch, one_native = p["one_run_torch_s"], p["one_run_native_s"]
@@ -169,7 +189,8 @@ def main():
     header = (f"Measured {machine['date'][:10]} on {machine['num_cpus']} CPUs at {machine['mhz_per_cpu']} MHz "
               f"(`{args.results}`).")
     tables = "\n\n".join([header, update_table(args.results), training_table(args.results),
-                          population_table(args.results), wait_policy_table(args.results), end_to_end_table(args.results)])
+                          population_table(args.results), wait_policy_table(args.results), end_to_end_table(args.results),
+                          entity_table(args.results)])
     if not args.write:
         print(tables)
         return
