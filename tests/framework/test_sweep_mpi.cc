@@ -454,12 +454,14 @@ TEST(SweepMpi, ASigtermToEveryRankStopsTheSweepResumably) {
   if (!sweep_mpi_available()) GTEST_SKIP() << "marl is built without MPI support (the previous test checks its refusal)";
   TempDir dir;
   const fs::path out = dir.path() / "out";
-  // The random learner, six runs of 20,000 one-step episodes with a checkpoint every 1,000.
+  // The random learner, six runs of 100,000 one-step episodes with a checkpoint every 1,000: long
+  // enough that no run can finish between the first checkpoints and the signal (with 20,000, one
+  // did on a quiet machine).
   const auto file = dir.write(
       "s.toml", "[sweep]\nname = \"mpi\"\nout_dir = \"" + out.string() + "\"\nconfigs = [\"" +
                     fs::absolute("configs/matrix_game/climbing.toml").string() + "\", \"" +
                     fs::absolute("configs/matrix_game/penalty.toml").string() +
-                    "\"]\nset = [\"trainer.episodes=20000\", \"trainer.eval_every=10000\", \"trainer.eval_episodes=3\", "
+                    "\"]\nset = [\"trainer.episodes=100000\", \"trainer.eval_every=50000\", \"trainer.eval_episodes=3\", "
                     "\"trainer.checkpoint_every=1000\"]\n[grid]\n\"run.seed\" = [1, 2, 3]\n");
   const Sweep sweep = load_sweep(file.string());
   ASSERT_EQ(sweep.runs.size(), 6u);
