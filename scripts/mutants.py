@@ -226,8 +226,10 @@ def main() -> int:
 
     build = pathlib.Path(args.build).resolve()
     results = []
+    configured = False
     try:
         configure(build)
+        configured = True
         all_targets = sorted({t for m in mutants for t in m.get("targets", [])} | ({"marl"} if any(
             t.startswith("pytest:") for m in mutants for t in m["tests"]) else set()))
         ok, log = build_targets(build, all_targets, args.jobs)
@@ -270,8 +272,8 @@ def main() -> int:
         # The build folder back to the unmutated tree, so that its executables test the real code.
         if results:
             build_targets(build, sorted({t for m in mutants for t in m.get("targets", [])}), args.jobs)
-        build.mkdir(parents=True, exist_ok=True)
-        (build / "mutants.json").write_text(json.dumps(results, indent=1) + "\n")
+        if configured:  # never into a folder that is not this checkout's build
+            (build / "mutants.json").write_text(json.dumps(results, indent=1) + "\n")
     survived = [r["id"] for r in results if not r["caught"]]
     print(f"mutants: {len(results) - len(survived)} of {len(results)} caught"
           + (f"; survived: {', '.join(survived)}" if survived else ""))
