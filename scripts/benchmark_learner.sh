@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The learner-speed figures of docs/performance.md, measured side by side in one run on this
 # machine, into docs/results/performance/ (or DIR), then the doc's tables regenerated from them:
-#   dqn_update.json      BM_DqnUpdate* (torch and native backends), BM_NativePasses* and
+#   dqn_update.json      BM_DqnUpdate* (torch and native backends, the native one with libxsmm's
+#                        products and with the BLAS's), BM_NativePasses* and
 #                        BM_NativeFinish* (the native update's matrix passes and its Adam pass
 #                        alone) and BM_TorchMatmul1024, the matmul limit of the same libtorch and
 #                        BLAS, 1 and 2 threads, 3 repetitions
@@ -17,12 +18,16 @@
 #
 #   entity_update_P.json BM_EntityUpdateGeneralCpu (general_cpu's entity network, N = 40 and 64
 #                        slots, 1 and 2 threads) and BM_TorchMatmul1024, under wait policy P
+#   gemm.json            BM_Gemm (benchmarks/nn/bench_gemm.cc): each product of one agent's update
+#                        at the three sizes and the 1024^3 product, one thread, by the BLAS,
+#                        libxsmm and BLIS (where installed); gemm_blis_skx.json the BLIS ones again
+#                        under BLIS_ARCH_TYPE=skx
 #   end_to_end.json      the training phase end to end, marl's native backend against the peer, each
 #                        side at its fastest thread count and wait policy (chosen from one run of
 #                        each), then PAIRS alternating pairs (default 3): medians, spread, ratio
 #
 # Usage: scripts/benchmark_learner.sh [--out DIR] [--skip-peer] [--pairs N]
-#                                     [--only end_to_end|entity|wait_policy|updates|population]
+#                                     [--only end_to_end|entity|gemm|wait_policy|updates|population]
 # Needs a build with benchmarks (scripts/build.sh -DMARL_BUILD_BENCHMARKS=ON); about 17 minutes
 # on two cores (--only updates: about 4; --only population: about 2). Run it on an otherwise
 # idle machine: every figure is a wall-clock time.
@@ -41,12 +46,13 @@ while (($#)); do
     --only) only=$2; shift 2 ;;
     --pairs) [[ ${2:-} =~ ^[1-9][0-9]*$ ]] || { echo "benchmark_learner.sh: --pairs takes a count of at least 1, got '${2:-}'" >&2; exit 2; }
              pairs=$2; shift 2 ;;
-    -h | --help) sed -n '2,26p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
-    *) echo "benchmark_learner.sh: unknown argument '$1' (allowed: --out DIR, --skip-peer, --pairs N, --only end_to_end|entity|wait_policy|updates|population)" >&2; exit 2 ;;
+    -h | --help) sed -n '2,30p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    *) echo "benchmark_learner.sh: unknown argument '$1' (allowed: --out DIR, --skip-peer, --pairs N, --only end_to_end|entity|gemm|wait_policy|updates|population)" >&2; exit 2 ;;
   esac
 done
 bench=build/benchmarks/dqn/marl_dqn_bench
-[[ -x $bench && -x build/marl ]] || { echo "benchmark_learner.sh: build first: scripts/build.sh -DMARL_BUILD_BENCHMARKS=ON" >&2; exit 1; }
+gemm_bench=build/benchmarks/nn/marl_gemm_bench
+[[ -x $bench && -x $gemm_bench && -x build/marl ]] || { echo "benchmark_learner.sh: build first: scripts/build.sh -DMARL_BUILD_BENCHMARKS=ON" >&2; exit 1; }
 mkdir -p "$out"
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
@@ -139,6 +145,15 @@ entity() {
   done
 }
 
+# The candidates for the native products, one thread, each product of the update alone.
+gemm() {
+  echo "== the update's products by each library"
+  "$gemm_bench" --benchmark_out="$tmp/gemm.json" --benchmark_out_format=json
+  echo "== BLIS again with its Skylake-X kernels (BLIS_ARCH_TYPE=skx)"
+  BLIS_ARCH_TYPE=skx "$gemm_bench" --benchmark_filter='BM_Gemm/blis/' --benchmark_out="$tmp/gemm_blis_skx.json" \
+    --benchmark_out_format=json
+}
+
 updates() {
   echo "== updates against the matmul limit"
   "$bench" --benchmark_filter='BM_DqnUpdate(CpuPreset2x128|Cpu2x256Prioritized|Paper4x1024Prioritized)|BM_NativePasses|BM_NativeFinish|BM_TorchMatmul1024' \
@@ -185,17 +200,18 @@ EOF
 # One table again (a run that another user of the machine disturbed): its figures are still
 # measured side by side, in that one run.
 declare -A only_file=([wait_policy]=wait_policy [updates]=dqn_update [population]=population [end_to_end]=end_to_end
-                       [entity]="entity_update_*")
+                       [entity]="entity_update_*" [gemm]="gemm*")
 if [[ -n $only && -n ${only_file[$only]:-} ]]; then
   $only
   cp "$tmp"/${only_file[$only]}.json "$out"/
   python3 scripts/performance_tables.py "$out" --write docs/performance.md
   exit 0
 elif [[ -n $only ]]; then
-  echo "benchmark_learner.sh: --only takes end_to_end, entity, wait_policy, updates or population" >&2
+  echo "benchmark_learner.sh: --only takes end_to_end, entity, gemm, wait_policy, updates or population" >&2
   exit 2
 fi
 
+gemm
 updates
 # The training phase on both sides under both OpenMP wait policies: PASSIVE (what marl and the
 # scripts set) sleeps idle threads, which this kind of machine is slow to wake; ACTIVE spins.

@@ -56,38 +56,79 @@ def update_table(results):
         ("paper: [1024] x 4, batch 256, PER", "BM_DqnUpdatePaper4x1024Prioritized", "BM_NativePassesPaper4x1024",
          "BM_NativeFinishPaper4x1024"),
     ]
-    lines = ["| 4-agent Double DQN update | threads | torch backend | native backend | native speed-up | "
-             "native GFLOP/s | matmul limit GFLOP/s | limit / native | native passes alone | update / passes | "
-             "Adam pass alone |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| 4-agent Double DQN update | threads | torch backend | native, BLAS products | native, libxsmm products "
+             "| native speed-up | native GFLOP/s | matmul limit GFLOP/s | limit / native | native passes alone | "
+             "update / passes | Adam pass alone |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for label, prefix, passes_name, finish_name in rows:
         for threads in (1, 2):
             torch_entry, native_entry = find(entries, prefix, threads), find(entries, prefix + "Native", threads)
+            blas_ms = milliseconds(find(entries, prefix + "NativeBlas", threads))
             limit = find(entries, "BM_TorchMatmul1024", threads)["GFLOP/s"]
             torch_ms, native_ms = milliseconds(torch_entry), milliseconds(native_entry)
             passes_ms = milliseconds(find(entries, passes_name, threads))
             finish_ms = milliseconds(find(entries, finish_name, threads))
             gflops = native_entry["GFLOP/s"]
-            lines.append(f"| {label} | {threads} | {torch_ms:.2f} ms | {native_ms:.2f} ms | {torch_ms / native_ms:.2f}x | "
-                         f"{gflops:.0f} | {limit:.0f} | {limit / gflops:.2f}x | {passes_ms:.2f} ms | "
-                         f"{native_ms / passes_ms:.2f}x | {finish_ms:.2f} ms |")
+            lines.append(f"| {label} | {threads} | {torch_ms:.2f} ms | {blas_ms:.2f} ms | {native_ms:.2f} ms | "
+                         f"{torch_ms / native_ms:.2f}x | {gflops:.0f} | {limit:.0f} | {limit / gflops:.2f}x | "
+                         f"{passes_ms:.2f} ms | {native_ms / passes_ms:.2f}x | {finish_ms:.2f} ms |")
+    return "\n".join(lines)
+
+
+def gemm_table(results):
+    """One agent's update products by each library, one thread: the sum of their times per size."""
+    if not (results / "gemm.json").exists():
+        return f"(No per-product figures in `{results}` yet: `scripts/benchmark_learner.sh --only gemm`.)"
+    runs = list(load(results / "gemm.json")["benchmarks"])
+    if (results / "gemm_blis_skx.json").exists():
+        for entry in load(results / "gemm_blis_skx.json")["benchmarks"]:
+            runs.append(dict(entry, name=entry["name"].replace("BM_Gemm/blis/", "BM_Gemm/blis (skx)/", 1)))
+    # name: BM_Gemm/<library>/<size>/<product>/<rows>x<cols>x<inner>
+    totals, flops, libraries, sizes, best = {}, {}, [], [], {}
+    for entry in runs:
+        _, library, size, product, dims = entry["name"].split("/")[:5]
+        rows, cols, inner = (int(x) for x in dims.split("x"))
+        libraries += [library] if library not in libraries else []
+        sizes += [size] if size not in sizes else []
+        totals[(library, size)] = totals.get((library, size), 0.0) + milliseconds(entry) * 1e3
+        flops[(library, size)] = flops.get((library, size), 0.0) + 2.0 * rows * cols * inner
+        key = (size, product)
+        rate = entry["GFLOP/s"]
+        if key not in best or rate > best[key][1]:
+            best[key] = (library, rate)
+    lines = ["| one agent's update products, 1 thread | products | "
+             + " | ".join(f"{library}" for library in libraries) + " | fastest on every product |",
+             "|---|---|" + "---|" * len(libraries) + "---|"]
+    for size in sizes:
+        count = sum(1 for key in best if key[0] == size)
+        cells = []
+        for library in libraries:
+            if (library, size) in totals:
+                microseconds = totals[(library, size)]
+                cells.append(f"{microseconds:,.0f} µs ({flops[(library, size)] / microseconds * 1e-3:.0f} GFLOP/s)")
+            else:
+                cells.append("not run")
+        winners = sorted({best[key][0] for key in best if key[0] == size})
+        lines.append(f"| {size} | {count} | " + " | ".join(cells) + f" | {', '.join(winners)} |")
     return "\n".join(lines)
 
 
 def training_table(results):
-    lines = ["| OMP_WAIT_POLICY | threads | marl, torch backend | marl, native backend | Python peer | "
-             "peer / marl native |",
-             "|---|---|---|---|---|---|"]
+    lines = ["| OMP_WAIT_POLICY | threads | marl, torch backend | marl, native, BLAS products | "
+             "marl, native, libxsmm products | Python peer | peer / marl native (libxsmm) |",
+             "|---|---|---|---|---|---|---|"]
     for policy in ("passive", "active"):
         entries = medians(load(results / f"training_phase_{policy}.json"))
         for threads in (1, 2):
             torch_s = find(entries, "BM_TrainingPhaseUavbs2x256Prioritized", threads)["s_per_1000_env_steps"]
             native_s = find(entries, "BM_TrainingPhaseUavbs2x256PrioritizedNative", threads)["s_per_1000_env_steps"]
+            blas_s = find(entries, "BM_TrainingPhaseUavbs2x256PrioritizedNativeBlas", threads)["s_per_1000_env_steps"]
             peer_path = results / f"peer_{policy}_threads_{threads}.json"
             peer = load(peer_path)["s_per_1000_env_steps"] if peer_path.exists() else None
             peer_text = f"{peer:.1f} s" if peer is not None else "not run"
             ratio = f"{peer / native_s:.2f}x" if peer is not None else ""
-            lines.append(f"| {policy.upper()} | {threads} | {torch_s:.1f} s | {native_s:.1f} s | {peer_text} | {ratio} |")
+            lines.append(f"| {policy.upper()} | {threads} | {torch_s:.1f} s | {blas_s:.1f} s | {native_s:.1f} s | "
+                         f"{peer_text} | {ratio} |")
     return "\n".join(lines)
 
 
@@ -188,7 +229,7 @@ def main():
     machine = load(args.results / "dqn_update.json")["context"]
     header = (f"Measured {machine['date'][:10]} on {machine['num_cpus']} CPUs at {machine['mhz_per_cpu']} MHz "
               f"(`{args.results}`).")
-    tables = "\n\n".join([header, update_table(args.results), training_table(args.results),
+    tables = "\n\n".join([header, gemm_table(args.results), update_table(args.results), training_table(args.results),
                           population_table(args.results), wait_policy_table(args.results), end_to_end_table(args.results),
                           entity_table(args.results)])
     if not args.write:

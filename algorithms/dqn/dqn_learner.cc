@@ -26,7 +26,8 @@ DqnLearner<TargetRule, Sampler>::DqnLearner(const EnvSpec& spec, DqnConfig confi
   optimizer_ = std::make_unique<torch::optim::Adam>(online_->parameters(),
                                                     torch::optim::AdamOptions(config_.learning_rate));
   if (config_.backend == NetworkBackend::Native)
-    native_.emplace(spec_, options.mlp, config_.share_parameters, nn::AdamHyperparameters(config_.learning_rate));
+    native_.emplace(spec_, options.mlp, config_.share_parameters, nn::AdamHyperparameters(config_.learning_rate),
+                    config_.native_gemm);
 }
 
 template <typename TargetRule, typename Sampler>

@@ -28,13 +28,13 @@ torch::Tensor tensor_copy(std::span<const float> values, torch::IntArrayRef shap
 }
 
 NativeQNetworks::NativeQNetworks(const EnvSpec& spec, const nn::BatchedMlpOptions& options, bool share_parameters,
-                                 const nn::AdamHyperparameters& adam)
+                                 const nn::AdamHyperparameters& adam, nn::GemmLibrary gemm)
     : agents_(spec.num_agents),
       obs_dim_(spec.obs_dim),
       num_actions_(spec.num_actions),
       share_parameters_(share_parameters),
       adam_(adam),
-      network_(share_parameters ? 1 : spec.num_agents, options.shape, options.activation) {}
+      network_(share_parameters ? 1 : spec.num_agents, options.shape, options.activation, gemm) {}
 
 std::size_t NativeQNetworks::row(int agent, int sample, int block, int blocks, int batch) const {
   const auto agents = static_cast<std::size_t>(agents_);

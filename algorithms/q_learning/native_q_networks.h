@@ -43,9 +43,9 @@ class NativeQNetworks {
  public:
   // The networks' shape and activation are `options`'; with share_parameters one member takes
   // every agent's rows, the one-hot agent id appended. `adam` is the learner's optimiser
-  // configuration (its learning rate from the learner's config).
+  // configuration (its learning rate from the learner's config), `gemm` who computes the products.
   NativeQNetworks(const EnvSpec& spec, const nn::BatchedMlpOptions& options, bool share_parameters,
-                  const nn::AdamHyperparameters& adam);
+                  const nn::AdamHyperparameters& adam, nn::GemmLibrary gemm);
 
   // Greedy acting: the Q-values [agents, A] of one step's observations [agents, obs].
   const float* act(nn::BatchedMlpImpl& online, const float* observations);

@@ -19,6 +19,7 @@
 #include "framework/config/params.h"
 #include "framework/core/schedule.h"
 #include "framework/nn/mlp_shape.h"
+#include "framework/nn/native_mlp.h"
 #include "framework/nn/network_kind.h"
 #include "framework/replay/samplers.h"
 
@@ -62,6 +63,7 @@ struct QLearningConfig {
   double beta_end = 1.0;
   std::string device = "cpu";
   NetworkBackend backend = NetworkBackend::Torch;  // declared by learners with a native backend
+  nn::GemmLibrary native_gemm = nn::GemmLibrary::kAuto;  // the native backend's matrix products
 
   // The exploration rate after `episodes` episodes and `steps` steps (epsilon.unit says which
   // one the schedule counts).
@@ -157,6 +159,10 @@ void bind_network_backend(config::BoundSchema<Config>& s) {
                 {{"torch", NetworkBackend::Torch}, {"native", NetworkBackend::Native}},
                 "who computes acting and updates: \"torch\" (libtorch, any device) or \"native\" (direct BLAS calls "
                 "with a hand-written backward pass, CPU only; the same network, parameters and checkpoints)");
+  s.bind_choice("network.native_gemm", &Config::native_gemm,
+                {{"auto", nn::GemmLibrary::kAuto}, {"blas", nn::GemmLibrary::kBlas}, {"libxsmm", nn::GemmLibrary::kLibxsmm}},
+                "who computes the native backend's matrix products: \"libxsmm\" (kernels generated for each shape; "
+                "a build with libxsmm-dev), \"blas\" (OpenBLAS's sgemm) or \"auto\" (libxsmm where built)");
 }
 
 // Its cross-key check: the native backend computes on the CPU.
@@ -166,6 +172,11 @@ void check_network_backend(const Config& c, const config::Params& p) {
     p.fail("network.backend", "\"native\" computes on the CPU; it needs device = \"cpu\" (got \"" + c.device + "\")");
   if (c.backend == NetworkBackend::Native && c.entity_network.kind != nn::NetworkKind::kMlp)
     p.fail("network.backend", "\"native\" computes MLPs; network.kind = \"entity\" needs network.backend = \"torch\"");
+  if (c.native_gemm != nn::GemmLibrary::kAuto && c.backend != NetworkBackend::Native)
+    p.fail("network.native_gemm", "chooses the native backend's matrix products; it needs network.backend = \"native\"");
+  if (c.native_gemm == nn::GemmLibrary::kLibxsmm && !nn::libxsmm_built())
+    p.fail("network.native_gemm", "\"libxsmm\": this build has no libxsmm (install libxsmm-dev, scripts/install_deps.sh, "
+                                  "and configure again); allowed here: \"blas\", \"auto\"");
 }
 
 // The replay sampler of `config` for `agents` agents: PER with its capacity and priorities, or

@@ -49,7 +49,8 @@ ValueDecompositionLearner<Sampler>::ValueDecompositionLearner(const EnvSpec& spe
   }
   optimizer_ = std::make_unique<torch::optim::Adam>(parameters_, torch::optim::AdamOptions(config_.learning_rate));
   if (config_.backend == NetworkBackend::Native)
-    native_.emplace(spec_, options.mlp, config_.share_parameters, nn::AdamHyperparameters(config_.learning_rate));
+    native_.emplace(spec_, options.mlp, config_.share_parameters, nn::AdamHyperparameters(config_.learning_rate),
+                    config_.native_gemm);
 }
 
 template <typename Sampler>

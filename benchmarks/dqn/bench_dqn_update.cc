@@ -56,7 +56,14 @@ std::unique_ptr<Learner> filled_learner(const std::vector<std::string>& sets, co
   return learner;
 }
 
-// backend: network.backend, "torch" or "native" (framework/nn/native_mlp.h).
+// backend: network.backend, "torch" or "native" (framework/nn/native_mlp.h; its products by
+// libxsmm where built, network.native_gemm = "auto"), or "native-blas": the native backend with
+// its products by the BLAS (network.native_gemm = "blas").
+std::vector<std::string> backend_sets(const std::string& backend) {
+  if (backend == "native-blas") return {"network.backend=\"native\"", "network.native_gemm=\"blas\""};
+  return {"network.backend=\"" + backend + "\""};
+}
+
 void run_update(benchmark::State& state, const std::vector<int>& hidden, bool prioritized, int batch = 256,
                 const std::string& backend = "torch") {
   nn::set_torch_threads(static_cast<int>(state.range(0)));
@@ -64,10 +71,11 @@ void run_update(benchmark::State& state, const std::vector<int>& hidden, bool pr
   std::string widths = "[";
   for (std::size_t i = 0; i < hidden.size(); ++i) widths += (i ? "," : "") + std::to_string(hidden[i]);
   widths += "]";
-  auto learner = filled_learner({"network.hidden=" + widths, std::string("replay.kind=") + (prioritized ? "prioritized" : "uniform"),
-                                 "replay.capacity=50000", "replay.warmup=1000", "batch_size=" + std::to_string(batch),
-                                 "network.backend=\"" + backend + "\""},
-                                spec);
+  std::vector<std::string> sets{"network.hidden=" + widths,
+                                 std::string("replay.kind=") + (prioritized ? "prioritized" : "uniform"),
+                                 "replay.capacity=50000", "replay.warmup=1000", "batch_size=" + std::to_string(batch)};
+  for (const std::string& set : backend_sets(backend)) sets.push_back(set);
+  auto learner = filled_learner(sets, spec);
   for (auto _ : state) benchmark::DoNotOptimize(learner->update());
   nn::MlpShape shape{spec.obs_dim, hidden, spec.num_actions};
   // Online forward + backward (~3x forward) plus two next-state forwards (Double DQN).
@@ -81,11 +89,17 @@ void BM_DqnUpdatePaper4x1024Prioritized(benchmark::State& state) { run_update(st
 void BM_DqnUpdatePaper4x1024PrioritizedNative(benchmark::State& state) {
   run_update(state, kPaperHidden, true, 256, "native");
 }
+void BM_DqnUpdatePaper4x1024PrioritizedNativeBlas(benchmark::State& state) {
+  run_update(state, kPaperHidden, true, 256, "native-blas");
+}
 void BM_DqnUpdateCpu2x256Uniform(benchmark::State& state) { run_update(state, {256, 256}, false); }
 void BM_DqnUpdateCpu2x256Prioritized(benchmark::State& state) { run_update(state, {256, 256}, true); }
 void BM_DqnUpdateCpu2x256UniformNative(benchmark::State& state) { run_update(state, {256, 256}, false, 256, "native"); }
 void BM_DqnUpdateCpu2x256PrioritizedNative(benchmark::State& state) {
   run_update(state, {256, 256}, true, 256, "native");
+}
+void BM_DqnUpdateCpu2x256PrioritizedNativeBlas(benchmark::State& state) {
+  run_update(state, {256, 256}, true, 256, "native-blas");
 }
 
 // The proposed_cpu preset's learner: 2 x 128 hidden units, batch 64, prioritized replay.
@@ -93,28 +107,35 @@ void BM_DqnUpdateCpuPreset2x128Batch64Prioritized(benchmark::State& state) { run
 void BM_DqnUpdateCpuPreset2x128Batch64PrioritizedNative(benchmark::State& state) {
   run_update(state, {128, 128}, true, 64, "native");
 }
+void BM_DqnUpdateCpuPreset2x128Batch64PrioritizedNativeBlas(benchmark::State& state) {
+  run_update(state, {128, 128}, true, 64, "native-blas");
+}
 BENCHMARK(BM_DqnUpdateCpuPreset2x128Batch64Prioritized)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_DqnUpdateCpuPreset2x128Batch64PrioritizedNative)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_DqnUpdateCpuPreset2x128Batch64PrioritizedNativeBlas)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
 
 BENCHMARK(BM_DqnUpdatePaper4x1024Uniform)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(BM_DqnUpdatePaper4x1024Prioritized)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(BM_DqnUpdatePaper4x1024PrioritizedNative)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond)->MinTime(2.0);
+BENCHMARK(BM_DqnUpdatePaper4x1024PrioritizedNativeBlas)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(BM_DqnUpdateCpu2x256Uniform)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_DqnUpdateCpu2x256Prioritized)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_DqnUpdateCpu2x256UniformNative)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_DqnUpdateCpu2x256PrioritizedNative)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_DqnUpdateCpu2x256PrioritizedNativeBlas)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
 
 // The matrix work of a native update alone, what the update cannot go below with this BLAS:
 // the same NativeBatchedMlp passes on networks of the same shapes (the online network over
 // [s; s'], the target over s', the backward pass over s with each member's gradient norm) on
 // random parameters, without replay, targets, loss, Adam or target update. The same FLOP count
 // as the update's, so "update / passes" is what the rest of the update costs.
-void run_native_passes(benchmark::State& state, const std::vector<int>& hidden, int batch) {
+void run_native_passes(benchmark::State& state, const std::vector<int>& hidden, int batch,
+                       nn::GemmLibrary library = nn::GemmLibrary::kAuto) {
   nn::set_torch_threads(static_cast<int>(state.range(0)));
   const EnvSpec spec = uavbs_sized_spec();
   const int members = spec.num_agents;
   const nn::MlpShape shape{spec.obs_dim, hidden, spec.num_actions};
-  const nn::NativeBatchedMlp network(members, shape, nn::Activation::kRelu);
+  const nn::NativeBatchedMlp network(members, shape, nn::Activation::kRelu, library);
   Rng rng(4);
   const auto random_values = [&](std::size_t count, double scale) {
     std::vector<float> values(count);
@@ -164,7 +185,8 @@ void run_native_finish(benchmark::State& state, const std::vector<int>& hidden) 
   nn::set_torch_threads(static_cast<int>(state.range(0)));
   const EnvSpec spec = uavbs_sized_spec();
   const int members = spec.num_agents;
-  const nn::NativeBatchedMlp network(members, nn::MlpShape{spec.obs_dim, hidden, spec.num_actions}, nn::Activation::kRelu);
+  const nn::NativeBatchedMlp network(members, nn::MlpShape{spec.obs_dim, hidden, spec.num_actions}, nn::Activation::kRelu,
+                                     nn::GemmLibrary::kAuto);
   Rng rng(5);
   // Per tensor (each layer's weights, then biases): online, target, gradient and both moments.
   std::vector<std::vector<float>> online_values, target_values, gradient_values, first, second;
@@ -204,9 +226,21 @@ BENCHMARK(BM_NativeFinishPaper4x1024)->Arg(1)->Arg(2)->UseRealTime()->Unit(bench
 void BM_NativePassesCpuPreset2x128Batch64(benchmark::State& state) { run_native_passes(state, {128, 128}, 64); }
 void BM_NativePassesCpu2x256(benchmark::State& state) { run_native_passes(state, {256, 256}, 256); }
 void BM_NativePassesPaper4x1024(benchmark::State& state) { run_native_passes(state, kPaperHidden, 256); }
+void BM_NativePassesCpuPreset2x128Batch64Blas(benchmark::State& state) {
+  run_native_passes(state, {128, 128}, 64, nn::GemmLibrary::kBlas);
+}
+void BM_NativePassesCpu2x256Blas(benchmark::State& state) {
+  run_native_passes(state, {256, 256}, 256, nn::GemmLibrary::kBlas);
+}
+void BM_NativePassesPaper4x1024Blas(benchmark::State& state) {
+  run_native_passes(state, kPaperHidden, 256, nn::GemmLibrary::kBlas);
+}
 BENCHMARK(BM_NativePassesCpuPreset2x128Batch64)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_NativePassesCpu2x256)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_NativePassesPaper4x1024)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond)->MinTime(2.0);
+BENCHMARK(BM_NativePassesCpuPreset2x128Batch64Blas)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_NativePassesCpu2x256Blas)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_NativePassesPaper4x1024Blas)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond)->MinTime(2.0);
 
 // The training phase end to end: uavbs with M = 4 UAVs and N = 40 users (observation 126, 47
 // actions), the Double DQN learner with [256, 256] hidden units, batch 256, one update per
@@ -220,10 +254,11 @@ void run_training_phase(benchmark::State& state, bool prioritized, const std::st
   config::apply_overrides(scenario, {"users.count=40", "users.max_count=40", "users.layout=\"per_episode\""});
   auto env = info.make(validate_scenario_table(info, scenario), 1);
   config::Table algo;
-  config::apply_overrides(algo, {"network.hidden=[256,256]", "batch_size=256", "replay.warmup=1000",
+  std::vector<std::string> sets{"network.hidden=[256,256]", "batch_size=256", "replay.warmup=1000",
                                  "replay.capacity=50000", "train_every=1", "updates_per_step=1",
-                                 std::string("replay.kind=") + (prioritized ? "prioritized" : "uniform"),
-                                 "network.backend=\"" + backend + "\""});
+                                 std::string("replay.kind=") + (prioritized ? "prioritized" : "uniform")};
+  for (const std::string& set : backend_sets(backend)) sets.push_back(set);
+  config::apply_overrides(algo, sets);
   LearnerContext context;
   context.seed = 1;
   context.total_episodes = 1000;
@@ -247,10 +282,14 @@ void BM_TrainingPhaseUavbs2x256Prioritized(benchmark::State& state) { run_traini
 void BM_TrainingPhaseUavbs2x256Uniform(benchmark::State& state) { run_training_phase(state, false); }
 void BM_TrainingPhaseUavbs2x256PrioritizedNative(benchmark::State& state) { run_training_phase(state, true, "native"); }
 void BM_TrainingPhaseUavbs2x256UniformNative(benchmark::State& state) { run_training_phase(state, false, "native"); }
+void BM_TrainingPhaseUavbs2x256PrioritizedNativeBlas(benchmark::State& state) {
+  run_training_phase(state, true, "native-blas");
+}
 BENCHMARK(BM_TrainingPhaseUavbs2x256Prioritized)->Arg(1)->Arg(2)->Iterations(1)->UseRealTime()->Unit(benchmark::kSecond);
 BENCHMARK(BM_TrainingPhaseUavbs2x256Uniform)->Arg(1)->Arg(2)->Iterations(1)->UseRealTime()->Unit(benchmark::kSecond);
 BENCHMARK(BM_TrainingPhaseUavbs2x256PrioritizedNative)->Arg(1)->Arg(2)->Iterations(1)->UseRealTime()->Unit(benchmark::kSecond);
 BENCHMARK(BM_TrainingPhaseUavbs2x256UniformNative)->Arg(1)->Arg(2)->Iterations(1)->UseRealTime()->Unit(benchmark::kSecond);
+BENCHMARK(BM_TrainingPhaseUavbs2x256PrioritizedNativeBlas)->Arg(1)->Arg(2)->Iterations(1)->UseRealTime()->Unit(benchmark::kSecond);
 
 // One update of the entity network (network.kind = "entity", framework/nn/entity_network.h) as
 // general_cpu.toml trains it: the shared encoder over every user slot, mean+max pooling, the

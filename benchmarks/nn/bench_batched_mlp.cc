@@ -109,7 +109,7 @@ void BM_NativeTrainStep(benchmark::State& state) {
   set_torch_threads(static_cast<int>(state.range(1)));
   const MlpShape shape = shape_for(state.range(0));
   BatchedMlp net(BatchedMlpOptions{kAgents, shape, Activation::kRelu, 1});
-  const NativeBatchedMlp native(kAgents, shape, Activation::kRelu);
+  const NativeBatchedMlp native(kAgents, shape, Activation::kRelu, GemmLibrary::kAuto);
   const AdamHyperparameters hyper(1e-4);
   torch::optim::Adam adam(net->parameters(), torch::optim::AdamOptions(hyper.learning_rate));
   const torch::Tensor input = torch::randn({kAgents, kTrainBatch, shape.input_dim});
@@ -149,7 +149,7 @@ void BM_NativeActForward(benchmark::State& state) {
   set_torch_threads(static_cast<int>(state.range(1)));
   const MlpShape shape = shape_for(state.range(0));
   BatchedMlp net(BatchedMlpOptions{kAgents, shape, Activation::kRelu, 1});
-  const NativeBatchedMlp native(kAgents, shape, Activation::kRelu);
+  const NativeBatchedMlp native(kAgents, shape, Activation::kRelu, GemmLibrary::kAuto);
   const torch::Tensor input = torch::randn({kAgents, 1, shape.input_dim});
   MlpWorkspace workspace;
   const MlpTensors parameters = native_parameters(*net);

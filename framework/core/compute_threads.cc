@@ -53,6 +53,9 @@ BlasKernels blas_kernels() {
     if (const char* text = config()) kernels.library = text;
   if (auto core = reinterpret_cast<Text>(dlsym(RTLD_DEFAULT, "openblas_get_corename")))
     if (const char* text = core()) kernels.core = text;
+  using ConstText = const char* (*)();
+  if (auto target = reinterpret_cast<ConstText>(dlsym(RTLD_DEFAULT, "marl_libxsmm_target")))
+    if (const char* text = target()) kernels.libxsmm_target = text;
   return kernels;
 }
 

@@ -36,6 +36,7 @@ int usable_cores();
 struct BlasKernels {
   std::string library;
   std::string core;
+  std::string libxsmm_target;  // the native backend's generated kernels' instruction set; "" without libxsmm
 };
 BlasKernels blas_kernels();
 

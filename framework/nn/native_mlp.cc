@@ -10,6 +10,10 @@
 #include <xmmintrin.h>
 #endif
 
+#if MARL_HAVE_LIBXSMM
+#include <libxsmm.h>
+#endif
+
 #include "framework/core/error.h"
 
 // The Fortran BLAS interface, which every BLAS exports (OpenBLAS, BLIS, MKL, the reference one):
@@ -188,19 +192,88 @@ MARL_VECTOR_CLONES double sum_of_squares(const float* __restrict x, std::size_t 
   return total;
 }
 
-}  // namespace
-
-void gemm(bool transpose_a, bool transpose_b, int rows, int cols, int inner, const float* a, int lda, const float* b,
-          int ldb, float beta, float* c, int ldc) {
-  // A row-major C = op(A) op(B) is the column-major C^T = op(B)^T op(A)^T: the same memory with
-  // the operands swapped, so no copy or transposition is needed.
+// A row-major C = op(A) op(B) is the column-major C^T = op(B)^T op(A)^T: the same memory with
+// the operands swapped, so no copy or transposition is needed.
+void blas_gemm(bool transpose_a, bool transpose_b, int rows, int cols, int inner, const float* a, int lda,
+               const float* b, int ldb, float beta, float* c, int ldc) {
   const char trans_a = transpose_a ? 'T' : 'N', trans_b = transpose_b ? 'T' : 'N';
   const float alpha = 1.0f;
   sgemm_(&trans_b, &trans_a, &cols, &rows, &inner, &alpha, b, &ldb, a, &lda, &beta, c, &ldc);
 }
 
-NativeBatchedMlp::NativeBatchedMlp(int members, MlpShape shape, Activation activation)
-    : members_(members), shape_(std::move(shape)), activation_(activation), widths_(shape_.widths()) {
+#if MARL_HAVE_LIBXSMM
+// The same product by a libxsmm kernel for its exact shape, strides and beta (libxsmm keeps the
+// generated code in a registry: a dispatch after the first is a lookup). Column-major as above.
+// libxsmm 1.17's generator transposes only its second operand, which is a (row-major op(a)), so a
+// transposed b is first copied transposed into a per-thread buffer. Returns false where libxsmm
+// has no kernel (the caller then uses the BLAS).
+bool libxsmm_gemm(bool transpose_a, bool transpose_b, int rows, int cols, int inner, const float* a, int lda,
+                  const float* b, int ldb, float beta, float* c, int ldc) {
+  if (beta != 0.0f && beta != 1.0f) return false;
+  if (transpose_b) {
+    // op(b) = b^T: b is stored [cols x inner]; bt [inner x cols] with row stride cols.
+    thread_local std::vector<float> transposed;
+    transposed.resize(static_cast<std::size_t>(inner) * cols);
+    libxsmm_otrans(transposed.data(), b, sizeof(float), inner, cols, ldb, cols);
+    b = transposed.data();
+    ldb = cols;
+  }
+  const libxsmm_blasint m = cols, n = rows, k = inner, lda_x = ldb, ldb_x = lda, ldc_x = ldc;
+  const int flags = transpose_a ? LIBXSMM_GEMM_FLAG_TRANS_B : LIBXSMM_GEMM_FLAG_NONE;
+  const float alpha = 1.0f;
+  const libxsmm_smmfunction kernel = libxsmm_smmdispatch(m, n, k, &lda_x, &ldb_x, &ldc_x, &alpha, &beta, &flags, nullptr);
+  if (kernel == nullptr) return false;
+  kernel(b, a, c);
+  return true;
+}
+#endif
+
+}  // namespace
+
+bool libxsmm_built() { return MARL_HAVE_LIBXSMM != 0; }
+
+}  // namespace marl::nn
+
+// For run records (blas_kernels() in framework/core/compute_threads.cc looks it up by name, as it
+// does OpenBLAS's): the instruction set libxsmm generates its kernels for ("skx", "hsw", ...;
+// LIBXSMM_TARGET overrides libxsmm's choice), or "" in a build without libxsmm.
+extern "C" const char* marl_libxsmm_target() {
+#if MARL_HAVE_LIBXSMM
+  return libxsmm_get_target_arch();
+#else
+  return "";
+#endif
+}
+
+namespace marl::nn {
+
+GemmLibrary resolve_gemm_library(GemmLibrary library) {
+  if (library == GemmLibrary::kAuto) return libxsmm_built() ? GemmLibrary::kLibxsmm : GemmLibrary::kBlas;
+  if (library == GemmLibrary::kLibxsmm && !libxsmm_built())
+    throw Error("native_gemm = \"libxsmm\": this build has no libxsmm (install libxsmm-dev, scripts/install_deps.sh, "
+                "and configure again), so the choices are \"blas\" and \"auto\"");
+  return library;
+}
+
+GemmLibrary gemm(GemmLibrary library, bool transpose_a, bool transpose_b, int rows, int cols, int inner,
+                 const float* a, int lda, const float* b, int ldb, float beta, float* c, int ldc) {
+#if MARL_HAVE_LIBXSMM
+  if (library == GemmLibrary::kLibxsmm &&
+      libxsmm_gemm(transpose_a, transpose_b, rows, cols, inner, a, lda, b, ldb, beta, c, ldc))
+    return GemmLibrary::kLibxsmm;
+#else
+  (void)library;
+#endif
+  blas_gemm(transpose_a, transpose_b, rows, cols, inner, a, lda, b, ldb, beta, c, ldc);
+  return GemmLibrary::kBlas;
+}
+
+NativeBatchedMlp::NativeBatchedMlp(int members, MlpShape shape, Activation activation, GemmLibrary gemm)
+    : members_(members),
+      shape_(std::move(shape)),
+      activation_(activation),
+      gemm_(resolve_gemm_library(gemm)),
+      widths_(shape_.widths()) {
   if (members_ < 1) throw Error(fmt::format("NativeBatchedMlp: members must be >= 1, got {}", members_));
   for (const int width : widths_)
     if (width < 1) throw Error(fmt::format("NativeBatchedMlp: every layer width must be >= 1, got {}", width));
@@ -236,7 +309,7 @@ void NativeBatchedMlp::forward_member(const MlpTensors& parameters, const float*
     float* y = workspace.outputs[layer].data() + static_cast<std::size_t>(member) * rows * out;
     const float* bias = parameters.biases[layer] + static_cast<std::size_t>(member) * out;
     // y <- x W, then the bias and the activation in one pass over y.
-    gemm(false, false, rows, out, in, x, in, parameters.weights[layer] + member * weight_size(layer), out, 0.0f, y, out);
+    gemm(gemm_, false, false, rows, out, in, x, in, parameters.weights[layer] + member * weight_size(layer), out, 0.0f, y, out);
     add_bias_and_activate(y, bias, rows, out, activation_, /*activate=*/layer + 1 < layers);
     x = y;
   }
@@ -304,11 +377,11 @@ void NativeBatchedMlp::backward(const MlpTensors& parameters, const float* input
       const float* x = layer == 0 ? input + static_cast<std::size_t>(member) * forward_rows * in
                                   : workspace.outputs[layer - 1].data() + static_cast<std::size_t>(member) * forward_rows * in;
       // dW = x^T g, db = the column sums of g.
-      gemm(true, false, in, out, rows, x, in, g, out, 0.0f, gradients.weights[layer] + member * weight_size(layer), out);
+      gemm(gemm_, true, false, in, out, rows, x, in, g, out, 0.0f, gradients.weights[layer] + member * weight_size(layer), out);
       column_sums(g, rows, out, gradients.biases[layer] + static_cast<std::size_t>(member) * out);
       if (layer == 0) break;
       // dx = g W^T, then through the previous layer's activation.
-      gemm(false, true, rows, in, out, g, out, parameters.weights[layer] + member * weight_size(layer), out, 0.0f, next, in);
+      gemm(gemm_, false, true, rows, in, out, g, out, parameters.weights[layer] + member * weight_size(layer), out, 0.0f, next, in);
       multiply_by_derivative(next, x, static_cast<std::size_t>(rows) * in, activation_);
       std::swap(g, next);
     }

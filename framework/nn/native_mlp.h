@@ -1,6 +1,7 @@
 #pragma once
 // A torch-free batched MLP for the CPU: forward and backward passes of M independent MLPs on raw
-// float arrays, each layer one call of the BLAS's sgemm per member, and a fused Adam step.
+// float arrays, each layer one matrix product per member (libxsmm's or the BLAS's, see
+// GemmLibrary), and a fused Adam step.
 //
 // Why: libtorch spends microseconds of dispatch, allocation and autograd bookkeeping on every
 // operation. For the small networks of a reinforcement-learning update (two 128-wide layers,
@@ -21,11 +22,30 @@
 
 namespace marl::nn {
 
-// Row-major single-precision matrix product through the BLAS (sgemm):
+// Who computes the native MLP's matrix products (network.native_gemm):
+//   kBlas     the BLAS's sgemm: OpenBLAS, the library libtorch loads.
+//   kLibxsmm  libxsmm's just-in-time kernels for small matrices (Debian's libxsmm-dev; a build
+//             without it refuses this choice). A product it has no kernel for goes to the BLAS.
+//   kAuto     libxsmm where the build has it, else the BLAS.
+// Why libxsmm: OpenBLAS 0.3.21 does not know this project's CPUs (AMD Zen 5) and runs its AVX2
+// kernels, and for the skinny products of a small network (a 47-wide output layer, a 126-wide
+// input) it packs and blocks for large ones; libxsmm generates AVX-512 code for the exact shape.
+// Measured per shape in benchmarks/nn/bench_gemm.cc (docs/performance.md).
+enum class GemmLibrary { kAuto, kBlas, kLibxsmm };
+
+// Whether this build has libxsmm.
+bool libxsmm_built();
+// kAuto resolved for this build (kBlas or kLibxsmm); an explicit choice is returned as it is,
+// after checking that the build has it (Error otherwise).
+GemmLibrary resolve_gemm_library(GemmLibrary library);
+
+// Row-major single-precision matrix product:
 // c[rows x cols] = op(a)[rows x inner] * op(b)[inner x cols] + beta * c, where op transposes
-// when asked; lda, ldb and ldc are the row strides of a, b and c as stored.
-void gemm(bool transpose_a, bool transpose_b, int rows, int cols, int inner, const float* a, int lda, const float* b,
-          int ldb, float beta, float* c, int ldc);
+// when asked; lda, ldb and ldc are the row strides of a, b and c as stored. `library` is kBlas
+// or kLibxsmm (resolve_gemm_library); libxsmm takes beta 0 or 1, other betas go to the BLAS.
+// Returns the library that computed it.
+GemmLibrary gemm(GemmLibrary library, bool transpose_a, bool transpose_b, int rows, int cols, int inner, const float* a,
+          int lda, const float* b, int ldb, float beta, float* c, int ldc);
 
 // Where the parameters (or their gradients) of M batched MLPs are: one pointer per layer to the
 // weights [M, in, out] and one to the biases [M, out].
@@ -70,9 +90,11 @@ struct AdamSlot {
 
 class NativeBatchedMlp {
  public:
-  NativeBatchedMlp(int members, MlpShape shape, Activation activation);
+  // `gemm` is resolved here (resolve_gemm_library): kLibxsmm in a build without it throws.
+  NativeBatchedMlp(int members, MlpShape shape, Activation activation, GemmLibrary gemm);
 
   int members() const { return members_; }
+  GemmLibrary gemm_library() const { return gemm_; }
   const MlpShape& shape() const { return shape_; }
   int num_layers() const { return static_cast<int>(widths_.size()) - 1; }
   int width(int layer_boundary) const { return widths_.at(static_cast<std::size_t>(layer_boundary)); }
@@ -116,6 +138,7 @@ class NativeBatchedMlp {
   int members_;
   MlpShape shape_;
   Activation activation_;
+  GemmLibrary gemm_;  // resolved: kBlas or kLibxsmm
   std::vector<int> widths_;
 };
 

@@ -209,6 +209,7 @@ struct Trainer::State {
     summary["inference"] = inference.block(*learner);
     const BlasKernels blas = blas_kernels();
     summary["blas"] = {{"library", blas.library}, {"core", blas.core}};
+    if (!blas.libxsmm_target.empty()) summary["blas"]["libxsmm_target"] = blas.libxsmm_target;
     if (!absolute_metric.is_null()) summary["absolute_metric"] = absolute_metric;
     // Training returns over the last tenth of the episodes (at least one).
     const auto& rows = train_table.rows();

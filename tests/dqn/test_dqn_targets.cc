@@ -269,6 +269,35 @@ TEST(DqnLearner, NativeBackendUpdatesAndActsAsTheTorchBackend) {
   }
 }
 
+TEST(DqnLearner, NativeGemmNeedsTheNativeBackendAndABuildThatHasIt) {
+  try {
+    DqnConfig::from_params(dqn_params({"network.native_gemm=\"blas\""}));
+    FAIL() << "network.native_gemm was accepted with the torch backend";
+  } catch (const Error& error) {
+    EXPECT_THAT(error.what(), ::testing::HasSubstr("network.native_gemm"));
+    EXPECT_THAT(error.what(), ::testing::HasSubstr("network.backend = \"native\""));
+  }
+  EXPECT_NO_THROW(DqnConfig::from_params(dqn_params({"network.backend=\"native\"", "network.native_gemm=\"blas\""})));
+  const auto libxsmm = dqn_params({"network.backend=\"native\"", "network.native_gemm=\"libxsmm\""});
+  if (nn::libxsmm_built()) {
+    EXPECT_EQ(DqnConfig::from_params(libxsmm).native_gemm, nn::GemmLibrary::kLibxsmm);
+  } else {
+    try {
+      DqnConfig::from_params(libxsmm);
+      FAIL() << "network.native_gemm = \"libxsmm\" was accepted by a build without it";
+    } catch (const Error& error) {
+      EXPECT_THAT(error.what(), ::testing::HasSubstr("libxsmm-dev"));
+    }
+  }
+  try {
+    DqnConfig::from_params(dqn_params({"network.backend=\"native\"", "network.native_gemm=\"mkl\""}));
+    FAIL() << "an unknown library was accepted";
+  } catch (const Error& error) {
+    EXPECT_THAT(error.what(), ::testing::HasSubstr("network.native_gemm"));
+    EXPECT_THAT(error.what(), ::testing::HasSubstr("libxsmm"));
+  }
+}
+
 TEST(DqnLearner, NativeBackendRefusesADeviceOtherThanTheCpu) {
   try {
     DqnConfig::from_params(dqn_params({"network.backend=\"native\"", "device=\"auto\""}));

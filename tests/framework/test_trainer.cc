@@ -15,6 +15,7 @@
 #include "framework/core/learner.h"
 #include "framework/core/registry.h"
 #include "framework/core/stop_signal.h"
+#include "framework/nn/native_mlp.h"
 #include "framework/train/run_folder.h"
 #include "framework/train/statistics.h"
 #include "framework/train/table_file.h"
@@ -527,17 +528,22 @@ TEST(AbsoluteMetric, ARunFromBeforeTheKeyResumes) {
 }
 
 // summary.json names the BLAS kernels the run's products used (OpenBLAS chooses them per CPU
-// at load time; OPENBLAS_CORETYPE overrides the choice), since results depend on them.
+// at load time; OPENBLAS_CORETYPE overrides the choice), since results depend on them, and in a
+// build with libxsmm the instruction set of the native backend's kernels (LIBXSMM_TARGET
+// overrides libxsmm's choice).
 TEST(Trainer, TheSummaryNamesTheBlasKernels) {
   TempDir dir;
   const auto config = dir.write("dqn.toml", "extends = \"" + fs::absolute("configs/tests/penalty_dqn.toml").string() +
                                                 "\"\n[trainer]\nepisodes = 20\n");
-  const auto ran = marl::testing::run_command("OPENBLAS_CORETYPE=Sandybridge " + std::string(MARL_BINARY_PATH) + " train " +
-                                              config.string() + " --out " + (dir.path() / "run").string());
+  const auto ran = marl::testing::run_command("OPENBLAS_CORETYPE=Sandybridge LIBXSMM_TARGET=hsw " +
+                                              std::string(MARL_BINARY_PATH) + " train " + config.string() + " --out " +
+                                              (dir.path() / "run").string());
   ASSERT_EQ(ran.exit_code, 0) << ran.output;
   const auto summary = nlohmann::json::parse(read_text_file(dir.path() / "run" / "summary.json"));
   EXPECT_EQ(summary.at("blas").at("core").get<std::string>(), "Sandybridge");
   EXPECT_THAT(summary.at("blas").at("library").get<std::string>(), HasSubstr("OpenBLAS"));
+  if (nn::libxsmm_built()) EXPECT_EQ(summary.at("blas").at("libxsmm_target").get<std::string>(), "hsw");
+  else EXPECT_FALSE(summary.at("blas").contains("libxsmm_target"));
 }
 
 TEST(AbsoluteMetric, AFactorOfZeroMeasuresNothing) {

@@ -3,7 +3,8 @@
 // shared by dqn's and vdn's tests: two learners of one config but for the backend, fed the same
 // transitions, agree over a few updates (the statistics, the online parameters and their
 // gradients, to float rounding: the kernels sum in other orders), act alike greedily, and each
-// backend's checkpoint loads into the other and updates on.
+// backend's checkpoint loads into the other and updates on. The native backend is checked with
+// each matrix-product library of the build (network.native_gemm).
 
 #include <gtest/gtest.h>
 #include <torch/torch.h>
@@ -18,20 +19,23 @@
 #include "framework/core/archive.h"
 #include "framework/core/learner.h"
 #include "framework/core/rng.h"
+#include "framework/nn/native_mlp.h"
 
 namespace marl::testing {
 
 // `make(sets, seed)` builds a learner of the config under test from its [algo] overrides; the
-// native one gets `sets` and network.backend = "native", the torch one `sets` alone;
+// native one gets `sets`, network.backend = "native" and network.native_gemm = `gemm`, the torch
+// one `sets` alone;
 // `online_parameters` gives a learner's online network parameters; `fill` feeds it the same
 // transitions each time; `stats` are the update statistics to compare.
-inline void expect_native_backend_agrees(
-    const EnvSpec& spec, const std::vector<std::string>& sets,
+inline void expect_native_backend_agrees_with(
+    const std::string& gemm, const EnvSpec& spec, const std::vector<std::string>& sets,
     const std::function<std::unique_ptr<Learner>(const std::vector<std::string>& sets, std::uint64_t seed)>& make,
     const std::function<std::vector<torch::Tensor>(Learner&)>& online_parameters,
     const std::function<void(Learner&)>& fill, const std::vector<std::string>& stats) {
   std::vector<std::string> native_sets = sets;
   native_sets.push_back("network.backend=\"native\"");
+  native_sets.push_back("network.native_gemm=\"" + gemm + "\"");
   auto torch_learner = make(sets, 7), native_learner = make(native_sets, 7);
   fill(*torch_learner);
   fill(*native_learner);
@@ -79,6 +83,20 @@ inline void expect_native_backend_agrees(
   const Stats continued_native = native_from_torch->update();
   EXPECT_NEAR(continued_torch.at("loss"), continued_native.at("loss"), 1e-4 * std::max(1.0, continued_torch.at("loss")));
   EXPECT_TRUE(std::isfinite(torch_from_native->update().at("loss")));
+}
+
+// The same, for the BLAS's products and, where built, libxsmm's.
+inline void expect_native_backend_agrees(
+    const EnvSpec& spec, const std::vector<std::string>& sets,
+    const std::function<std::unique_ptr<Learner>(const std::vector<std::string>& sets, std::uint64_t seed)>& make,
+    const std::function<std::vector<torch::Tensor>(Learner&)>& online_parameters,
+    const std::function<void(Learner&)>& fill, const std::vector<std::string>& stats) {
+  std::vector<std::string> libraries{"blas"};
+  if (nn::libxsmm_built()) libraries.push_back("libxsmm");
+  for (const std::string& gemm : libraries) {
+    SCOPED_TRACE("network.native_gemm = " + gemm);
+    expect_native_backend_agrees_with(gemm, spec, sets, make, online_parameters, fill, stats);
+  }
 }
 
 }  // namespace marl::testing

@@ -1,11 +1,13 @@
 // The torch-free batched MLP (framework/nn/native_mlp.h) against libtorch on the same
 // parameters: outputs against BatchedMlp::forward, gradients against autograd, Adam against
-// torch::optim::Adam, for every activation.
+// torch::optim::Adam, for every activation and with every matrix-product library of the build;
+// and gemm() itself against products summed by hand.
 
 #include <gtest/gtest.h>
 #include <fmt/format.h>
 #include <torch/torch.h>
 
+#include <random>
 #include <vector>
 
 #include "framework/core/error.h"
@@ -17,6 +19,13 @@ namespace {
 
 constexpr Activation kAllActivations[] = {Activation::kRelu, Activation::kTanh, Activation::kElu,
                                           Activation::kLeakyRelu};
+
+// The matrix-product libraries this build has: the BLAS, and libxsmm where built.
+std::vector<GemmLibrary> built_gemm_libraries() {
+  if (libxsmm_built()) return {GemmLibrary::kBlas, GemmLibrary::kLibxsmm};
+  return {GemmLibrary::kBlas};
+}
+const char* library_name(GemmLibrary library) { return library == GemmLibrary::kLibxsmm ? "libxsmm" : "blas"; }
 
 MlpTensors views_of(std::vector<torch::Tensor> weights, std::vector<torch::Tensor> biases) {
   MlpTensors views;
@@ -68,9 +77,11 @@ BatchedMlpOptions options_for(Activation activation) {
 }
 
 TEST(NativeMlp, ForwardEqualsTheTorchBatchedMlp) {
+  for (const GemmLibrary library : built_gemm_libraries())
   for (const Activation activation : kAllActivations) {
+    SCOPED_TRACE(library_name(library));
     BatchedMlp net(options_for(activation));
-    const NativeBatchedMlp native(3, net->options().shape, activation);
+    const NativeBatchedMlp native(3, net->options().shape, activation, library);
     torch::manual_seed(5);
     const torch::Tensor input = torch::randn({3, 11, 9});
     MlpWorkspace workspace;
@@ -84,9 +95,11 @@ TEST(NativeMlp, ForwardEqualsTheTorchBatchedMlp) {
 TEST(NativeMlp, GradientsEqualTorchAutogradOnTheLeadingRowsOfAForward) {
   // The forward runs over 2 x 8 rows per member (as [s; s'] in a Q-learning update); the loss
   // uses the first 8 only, so backward() must ignore the other rows.
+  for (const GemmLibrary library : built_gemm_libraries())
   for (const Activation activation : kAllActivations) {
+    SCOPED_TRACE(library_name(library));
     BatchedMlp net(options_for(activation));
-    const NativeBatchedMlp native(3, net->options().shape, activation);
+    const NativeBatchedMlp native(3, net->options().shape, activation, library);
     torch::manual_seed(6);
     const torch::Tensor input = torch::randn({3, 16, 9});
     const torch::Tensor upstream = torch::randn({3, 8, 5});  // dLoss/dOutput of the first 8 rows
@@ -117,7 +130,7 @@ TEST(NativeMlp, GradientsEqualTorchAutogradOnTheLeadingRowsOfAForward) {
 
 TEST(NativeMlp, RefusesABackwardOverMoreRowsThanTheForwardAndMisSizedGradients) {
   BatchedMlp net(options_for(Activation::kRelu));
-  const NativeBatchedMlp native(3, net->options().shape, Activation::kRelu);
+  const NativeBatchedMlp native(3, net->options().shape, Activation::kRelu, GemmLibrary::kAuto);
   const torch::Tensor input = torch::zeros({3, 4, 9});
   MlpWorkspace workspace;
   native.forward(parameters_of(net), input.data_ptr<float>(), 4, workspace);
@@ -130,7 +143,67 @@ TEST(NativeMlp, RefusesABackwardOverMoreRowsThanTheForwardAndMisSizedGradients) 
   EXPECT_THROW(native.backward(parameters_of(net), input.data_ptr<float>(), 4, workspace, short_upstream,
                                views_of(weight_grads, bias_grads)),
                Error);
-  EXPECT_THROW(NativeBatchedMlp(0, net->options().shape, Activation::kRelu), Error);
+  EXPECT_THROW(NativeBatchedMlp(0, net->options().shape, Activation::kRelu, GemmLibrary::kAuto), Error);
+}
+
+// c = op(a) op(b) + beta c summed by hand in double, for row-major a, b, c with row strides.
+std::vector<float> product_by_hand(bool transpose_a, bool transpose_b, int rows, int cols, int inner,
+                                   const std::vector<float>& a, int lda, const std::vector<float>& b, int ldb,
+                                   float beta, std::vector<float> c, int ldc) {
+  for (int i = 0; i < rows; ++i)
+    for (int j = 0; j < cols; ++j) {
+      double sum = 0.0;
+      for (int k = 0; k < inner; ++k) {
+        const float a_ik = transpose_a ? a[k * lda + i] : a[i * lda + k];
+        const float b_kj = transpose_b ? b[j * ldb + k] : b[k * ldb + j];
+        sum += static_cast<double>(a_ik) * b_kj;
+      }
+      c[i * ldc + j] = static_cast<float>(sum + beta * static_cast<double>(c[i * ldc + j]));
+    }
+  return c;
+}
+
+TEST(NativeMlp, EveryLibrarysProductEqualsTheProductByHandForEveryTranspositionStrideAndBeta) {
+  // Odd sizes (no kernel's natural block), row strides wider than the rows (the padding must be
+  // neither read nor written), both betas libxsmm takes and one it hands to the BLAS.
+  std::mt19937 generator(11);
+  std::normal_distribution<float> normal;
+  const int rows = 13, cols = 7, inner = 19, pad = 3;
+  for (const GemmLibrary library : built_gemm_libraries())
+    for (const bool transpose_a : {false, true})
+      for (const bool transpose_b : {false, true})
+        for (const float beta : {0.0f, 1.0f, 0.5f}) {
+          SCOPED_TRACE(fmt::format("{} transpose_a {} transpose_b {} beta {}", library_name(library), transpose_a,
+                                   transpose_b, beta));
+          const int lda = (transpose_a ? rows : inner) + pad, ldb = (transpose_b ? inner : cols) + pad,
+                    ldc = cols + pad;
+          std::vector<float> a((transpose_a ? inner : rows) * lda), b((transpose_b ? cols : inner) * ldb),
+              c(rows * ldc);
+          for (auto* values : {&a, &b, &c})
+            for (float& x : *values) x = normal(generator);
+          const std::vector<float> expected =
+              product_by_hand(transpose_a, transpose_b, rows, cols, inner, a, lda, b, ldb, beta, c, ldc);
+          const GemmLibrary computed_by = gemm(library, transpose_a, transpose_b, rows, cols, inner, a.data(), lda,
+                                               b.data(), ldb, beta, c.data(), ldc);
+          // libxsmm computes every product it is given but those of another beta.
+          EXPECT_EQ(computed_by, beta == 0.5f ? GemmLibrary::kBlas : library);
+          for (int i = 0; i < rows; ++i)
+            for (int j = 0; j < ldc; ++j) {
+              const std::size_t at = static_cast<std::size_t>(i) * ldc + j;
+              EXPECT_NEAR(c[at], expected[at], 1e-5f * (1.0f + std::abs(expected[at]))) << i << ", " << j;
+            }
+        }
+}
+
+TEST(NativeMlp, AutoChoosesLibxsmmWhereBuiltAndAnUnbuiltLibraryIsRefused) {
+  EXPECT_EQ(resolve_gemm_library(GemmLibrary::kBlas), GemmLibrary::kBlas);
+  if (libxsmm_built()) {
+    EXPECT_EQ(resolve_gemm_library(GemmLibrary::kAuto), GemmLibrary::kLibxsmm);
+    EXPECT_EQ(resolve_gemm_library(GemmLibrary::kLibxsmm), GemmLibrary::kLibxsmm);
+  } else {
+    EXPECT_EQ(resolve_gemm_library(GemmLibrary::kAuto), GemmLibrary::kBlas);
+    EXPECT_THROW(resolve_gemm_library(GemmLibrary::kLibxsmm), Error);
+  }
 }
 
 TEST(NativeMlp, AdamStepsEqualTorchAdam) {
@@ -152,21 +225,6 @@ TEST(NativeMlp, AdamStepsEqualTorchAdam) {
   expect_near_relative(native, parameter, "parameters after 25 Adam steps");
   EXPECT_THROW(adam_step(native, std::vector<float>(3), first, second, 1, hyper), Error);
   EXPECT_THROW(adam_step(native, values_of(parameter), first, second, 0, hyper), Error);
-}
-
-TEST(NativeMlp, GemmHandlesEveryTransposeAndAccumulatesWithBeta) {
-  torch::manual_seed(8);
-  const torch::Tensor a = torch::randn({5, 7}), b = torch::randn({7, 3}), c = torch::randn({5, 3});
-  for (const bool transpose_a : {false, true}) {
-    for (const bool transpose_b : {false, true}) {
-      const torch::Tensor stored_a = transpose_a ? a.t().contiguous() : a;
-      const torch::Tensor stored_b = transpose_b ? b.t().contiguous() : b;
-      std::vector<float> result = values_of(c);
-      gemm(transpose_a, transpose_b, 5, 3, 7, stored_a.data_ptr<float>(), static_cast<int>(stored_a.size(1)),
-           stored_b.data_ptr<float>(), static_cast<int>(stored_b.size(1)), 0.5f, result.data(), 3);
-      expect_near_relative(result, torch::mm(a, b) + 0.5 * c, fmt::format("transpose {} {}", transpose_a, transpose_b));
-    }
-  }
 }
 
 }  // namespace
