@@ -25,9 +25,11 @@
 #   end_to_end.json      the training phase end to end, marl's native backend against the peer, each
 #                        side at its fastest thread count and wait policy (chosen from one run of
 #                        each), then PAIRS alternating pairs (default 3): medians, spread, ratio
+#   entity_end_to_end.json  the same for general_cpu.toml's training phase (BM_TrainingPhaseGeneralCpu,
+#                        the entity network) against its peer (entity_training_phase.py)
 #
 # Usage: scripts/benchmark_learner.sh [--out DIR] [--skip-peer] [--pairs N]
-#                                     [--only end_to_end|entity|gemm|wait_policy|updates|population]
+#                                     [--only end_to_end|entity_end_to_end|entity|gemm|wait_policy|updates|population]
 # Needs a build with benchmarks (scripts/build.sh -DMARL_BUILD_BENCHMARKS=ON); about 17 minutes
 # on two cores (--only updates: about 4; --only population: about 2). Run it on an otherwise
 # idle machine: every figure is a wall-clock time.
@@ -46,8 +48,8 @@ while (($#)); do
     --only) only=$2; shift 2 ;;
     --pairs) [[ ${2:-} =~ ^[1-9][0-9]*$ ]] || { echo "benchmark_learner.sh: --pairs takes a count of at least 1, got '${2:-}'" >&2; exit 2; }
              pairs=$2; shift 2 ;;
-    -h | --help) sed -n '2,30p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
-    *) echo "benchmark_learner.sh: unknown argument '$1' (allowed: --out DIR, --skip-peer, --pairs N, --only end_to_end|entity|gemm|wait_policy|updates|population)" >&2; exit 2 ;;
+    -h | --help) sed -n '2,32p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    *) echo "benchmark_learner.sh: unknown argument '$1' (allowed: --out DIR, --skip-peer, --pairs N, --only end_to_end|entity_end_to_end|entity|gemm|wait_policy|updates|population)" >&2; exit 2 ;;
   esac
 done
 bench=build/benchmarks/dqn/marl_dqn_bench
@@ -89,24 +91,28 @@ EOF2
 # every setting of each side once, alternating sides (threads 1 and 2 under OMP_WAIT_POLICY
 # PASSIVE and ACTIVE); then PAIRS pairs at each side's fastest setting, marl then peer, so that a
 # drift of the machine reaches both sides alike. Each figure: seconds per 1,000 environment steps.
+# end_to_end [OUTPUT MARL_BENCHMARK PEER_NETWORK]: by default the MLP training phase (marl's
+# native backend against dqn_training_phase.py); entity_end_to_end passes general_cpu's.
 end_to_end() {
-  echo "== end to end: marl native against the Python peer, alternating, each at its best"
-  python3 - "$tmp/end_to_end.json" "$bench" "$pairs" <<'EOF2'
+  local output=${1:-end_to_end} benchmark=${2:-BM_TrainingPhaseUavbs2x256PrioritizedNative} network=${3:-mlp}
+  echo "== end to end ($benchmark): marl against the Python peer, alternating, each at its best"
+  python3 - "$tmp/$output.json" "$bench" "$pairs" "$benchmark" "$network" <<'EOF2'
 import json, os, statistics, subprocess, sys, tempfile, time
 
-out, bench, pairs = sys.argv[1], sys.argv[2], int(sys.argv[3])
+out, bench, pairs, benchmark, network = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4], sys.argv[5]
 settings = [(threads, policy) for policy in ("PASSIVE", "ACTIVE") for threads in (1, 2)]
 
 def marl(threads, policy):
     with tempfile.NamedTemporaryFile(suffix=".json") as f:
-        subprocess.run([bench, f"--benchmark_filter=BM_TrainingPhaseUavbs2x256PrioritizedNative/{threads}/",
+        subprocess.run([bench, f"--benchmark_filter={benchmark}/{threads}/",
                         f"--benchmark_out={f.name}", "--benchmark_out_format=json"], check=True,
                        stdout=subprocess.DEVNULL, env=dict(os.environ, OMP_WAIT_POLICY=policy))
         return json.load(open(f.name))["benchmarks"][0]["s_per_1000_env_steps"]
 
 def peer(threads, policy):
     with tempfile.TemporaryDirectory() as folder:
-        subprocess.run(["scripts/python_peer_benchmark.sh", "--json-dir", folder, str(threads)], check=True,
+        subprocess.run(["scripts/python_peer_benchmark.sh", "--json-dir", folder, "--network", network, str(threads)],
+                       check=True,
                        stdout=subprocess.DEVNULL, env=dict(os.environ, OMP_WAIT_POLICY=policy))
         return json.load(open(f"{folder}/peer_threads_{threads}.json"))["s_per_1000_env_steps"]
 
@@ -122,7 +128,8 @@ for pair in range(pairs):
     for side, measure in sides.items():
         runs[side].append(measure(*best[side]))
         print(f"pair {pair + 1}: {side} {runs[side][-1]:.2f} s", flush=True)
-result = {"date": time.strftime("%Y-%m-%d"), "cpus": os.cpu_count(), "pairs": pairs, "selection": selection}
+result = {"date": time.strftime("%Y-%m-%d"), "cpus": os.cpu_count(), "pairs": pairs, "selection": selection,
+          "marl_benchmark": benchmark, "peer_network": network}
 for side in sides:
     result[side] = {"threads": best[side][0], "omp_wait_policy": best[side][1], "runs_s": runs[side],
                     "median_s": statistics.median(runs[side]), "min_s": min(runs[side]), "max_s": max(runs[side])}
@@ -130,6 +137,11 @@ result["ratio_of_medians"] = result["peer"]["median_s"] / result["marl"]["median
 print(f"peer / marl, medians of {pairs} pairs: {result['ratio_of_medians']:.2f}x")
 json.dump(result, open(out, "w"), indent=1)
 EOF2
+}
+
+# The same for general_cpu.toml's entity network (torch backend) against entity_training_phase.py.
+entity_end_to_end() {
+  end_to_end entity_end_to_end BM_TrainingPhaseGeneralCpu entity
 }
 
 # One update of general_cpu's entity network at N = 40 and 64 slots, beside the matmul limit,
@@ -200,14 +212,14 @@ EOF
 # One table again (a run that another user of the machine disturbed): its figures are still
 # measured side by side, in that one run.
 declare -A only_file=([wait_policy]=wait_policy [updates]=dqn_update [population]=population [end_to_end]=end_to_end
-                       [entity]="entity_update_*" [gemm]="gemm*")
+                       [entity]="entity_update_*" [gemm]="gemm*" [entity_end_to_end]=entity_end_to_end)
 if [[ -n $only && -n ${only_file[$only]:-} ]]; then
   $only
   cp "$tmp"/${only_file[$only]}.json "$out"/
   python3 scripts/performance_tables.py "$out" --write docs/performance.md
   exit 0
 elif [[ -n $only ]]; then
-  echo "benchmark_learner.sh: --only takes end_to_end, entity, gemm, wait_policy, updates or population" >&2
+  echo "benchmark_learner.sh: --only takes end_to_end, entity_end_to_end, entity, gemm, wait_policy, updates or population" >&2
   exit 2
 fi
 
@@ -228,6 +240,7 @@ for policy in PASSIVE ACTIVE; do
 done
 
 ((skip_peer)) || end_to_end
+((skip_peer)) || entity_end_to_end
 
 entity
 

@@ -75,14 +75,34 @@ def update_table(results):
     return "\n".join(lines)
 
 
-def gemm_table(results):
-    """One agent's update products by each library, one thread: the sum of their times per size."""
-    if not (results / "gemm.json").exists():
-        return f"(No per-product figures in `{results}` yet: `scripts/benchmark_learner.sh --only gemm`.)"
+def gemm_runs(results):
+    """BM_Gemm entries of gemm.json, with gemm_blis_skx.json's BLIS ones as library "blis (skx)"."""
     runs = list(load(results / "gemm.json")["benchmarks"])
     if (results / "gemm_blis_skx.json").exists():
         for entry in load(results / "gemm_blis_skx.json")["benchmarks"]:
             runs.append(dict(entry, name=entry["name"].replace("BM_Gemm/blis/", "BM_Gemm/blis (skx)/", 1)))
+    return runs
+
+
+def product_rate(results, library, size):
+    """GFLOP/s of `library` over every product of `size` (their FLOPs over their summed times)."""
+    if not (results / "gemm.json").exists():
+        return None
+    flops = seconds = 0.0
+    for entry in gemm_runs(results):
+        _, entry_library, entry_size, _, dims = entry["name"].split("/")[:5]
+        if entry_library == library and entry_size == size:
+            rows, cols, inner = (int(x) for x in dims.split("x"))
+            flops += 2.0 * rows * cols * inner
+            seconds += milliseconds(entry) * 1e-3
+    return flops / seconds * 1e-9 if seconds > 0 else None
+
+
+def gemm_table(results):
+    """One agent's update products by each library, one thread: the sum of their times per size."""
+    if not (results / "gemm.json").exists():
+        return f"(No per-product figures in `{results}` yet: `scripts/benchmark_learner.sh --only gemm`.)"
+    runs = gemm_runs(results)
     # name: BM_Gemm/<library>/<size>/<product>/<rows>x<cols>x<inner>
     totals, flops, libraries, sizes, best = {}, {}, [], [], {}
     for entry in runs:
@@ -132,23 +152,23 @@ def training_table(results):
     return "\n".join(lines)
 
 
-def end_to_end_table(results):
-    """marl's native backend against the Python peer, each at its fastest setting, alternating pairs."""
-    if not (results / "end_to_end.json").exists():
-        return f"(No end-to-end pairs in `{results}` yet: `scripts/benchmark_learner.sh --only end_to_end`.)"
-    e = load(results / "end_to_end.json")
+def end_to_end_table(results, name="end_to_end", what="training phase", marl_label="marl, native backend"):
+    """marl against the Python peer, each at its fastest setting, alternating pairs."""
+    if not (results / f"{name}.json").exists():
+        return f"(No end-to-end pairs in `{results}` yet: `scripts/benchmark_learner.sh --only {name}`.)"
+    e = load(results / f"{name}.json")
     pairs = e["pairs"]
-    lines = ["| training phase, s per 1,000 steps | best setting (of 1-2 threads x PASSIVE/ACTIVE) | "
+    lines = [f"| {what}, s per 1,000 steps | best setting (of 1-2 threads x PASSIVE/ACTIVE) | "
              + " | ".join(f"pair {k + 1}" for k in range(pairs)) + " | median | spread (min-max) |",
              "|---|---|" + "---|" * pairs + "---|---|"]
-    for side, label in (("marl", "marl, native backend"), ("peer", "Python peer")):
+    for side, label in (("marl", marl_label), ("peer", "Python peer")):
         d = e[side]
         runs = " | ".join(f"{seconds:.2f} s" for seconds in d["runs_s"])
         lines.append(f"| {label} | {d['threads']} thread{'s' if d['threads'] > 1 else ''}, {d['omp_wait_policy']} | {runs} | {d['median_s']:.2f} s | "
                      f"{d['min_s']:.2f}-{d['max_s']:.2f} s |")
     lines.append("")
-    lines.insert(0, f"End to end, each side at its best, measured {e['date']} on {e['cpus']} CPUs "
-                    "(`scripts/benchmark_learner.sh --only end_to_end`):\n")
+    lines.insert(0, f"End to end ({what}), each side at its best, measured {e['date']} on {e['cpus']} CPUs "
+                    f"(`scripts/benchmark_learner.sh --only {name}`):\n")
     lines.append(f"Peer / marl, ratio of the medians of {pairs} alternating pairs: **{e['ratio_of_medians']:.2f}x** "
                  f"(pairwise {min(p / m for p, m in zip(e['peer']['runs_s'], e['marl']['runs_s'])):.2f}-"
                  f"{max(p / m for p, m in zip(e['peer']['runs_s'], e['marl']['runs_s'])):.2f}x). "
@@ -165,8 +185,12 @@ def entity_table(results):
     if not all(path.exists() for path in files.values()):
         return f"(No entity-network updates in `{results}` yet: `scripts/benchmark_learner.sh --only entity`.)"
     runs = {policy: medians(load(path)) for policy, path in files.items()}
+    # The limit for its own shapes: OpenBLAS (what libtorch multiplies with) on the update's
+    # products at N = 40, one thread (gemm.json), times the thread count.
+    shapes_rate = product_rate(results, "blas", "entity general_cpu N=40 batch 64")
     lines = ["| entity-network update (general_cpu: E = 64, mean+max, batch 64, PER) | threads | PASSIVE | ACTIVE | "
-             "GFLOP/s (faster) | matmul limit GFLOP/s | limit / update |", "|---|---|---|---|---|---|---|"]
+             "GFLOP/s (faster) | matmul limit GFLOP/s | limit / update | OpenBLAS on its own products GFLOP/s | "
+             "that / update |", "|---|---|---|---|---|---|---|---|---|"]
     for slots in (40, 64):
         for threads in (1, 2):
             entries = {policy: find(runs[policy], f"BM_EntityUpdateGeneralCpu/{threads}", slots)
@@ -174,8 +198,11 @@ def entity_table(results):
             faster = min(entries, key=lambda policy: milliseconds(entries[policy]))
             limit = find(runs[faster], "BM_TorchMatmul1024", threads)["GFLOP/s"]
             gflops = entries[faster]["GFLOP/s"]
+            own = shapes_rate * threads if shapes_rate is not None and slots == 40 else None
+            own_cells = f"{own:.0f} | {own / gflops:.2f}x" if own is not None else "| "
             lines.append(f"| N = {slots} slots | {threads} | {milliseconds(entries['passive']):.1f} ms | "
-                         f"{milliseconds(entries['active']):.1f} ms | {gflops:.0f} | {limit:.0f} | {limit / gflops:.2f}x |")
+                         f"{milliseconds(entries['active']):.1f} ms | {gflops:.0f} | {limit:.0f} | {limit / gflops:.2f}x | "
+                         f"{own_cells} |")
     return "\n".join(lines)
 
 
@@ -231,7 +258,9 @@ def main():
               f"(`{args.results}`).")
     tables = "\n\n".join([header, gemm_table(args.results), update_table(args.results), training_table(args.results),
                           population_table(args.results), wait_policy_table(args.results), end_to_end_table(args.results),
-                          entity_table(args.results)])
+                          entity_table(args.results),
+                          end_to_end_table(args.results, "entity_end_to_end", "general_cpu training phase (entity network)",
+                                           "marl, torch backend")])
     if not args.write:
         print(tables)
         return

@@ -4,7 +4,9 @@
 # "threads=N s_per_1000_env_steps=X" lines, to set beside BM_TrainingPhaseUavbs2x256Prioritized
 # from the same machine.
 #
-# Usage: scripts/python_peer_benchmark.sh [--json-dir DIR] [THREADS...]   (default threads: 1 2)
+# Usage: scripts/python_peer_benchmark.sh [--json-dir DIR] [--network mlp|entity] [THREADS...]
+#        (default threads: 1 2; --network entity runs entity_training_phase.py, the peer of
+#        BM_TrainingPhaseGeneralCpu, general_cpu.toml's entity network)
 #
 # The interpreter is $PYTHON, else python3. When PYTHON is not set and python3 cannot import torch
 # and numpy, the system interpreter /usr/bin/python3 is tried, and failing that Debian's
@@ -17,16 +19,23 @@ cd "$(dirname "$0")/.."
 die() { echo "python_peer_benchmark.sh: $*" >&2; exit 1; }
 
 json_dir=""
+network=mlp
 threads=()
 while (($#)); do
   case $1 in
     --json-dir) (($# >= 2)) || die "--json-dir needs a directory"; json_dir=$2; shift 2 ;;
     --json-dir=*) json_dir=${1#*=}; shift ;;
-    -h | --help) sed -n '2,13p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --network) (($# >= 2)) || die "--network needs mlp or entity"; network=$2; shift 2 ;;
+    -h | --help) sed -n '2,15p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) [[ $1 =~ ^[1-9][0-9]*$ ]] || die "not a thread count: '$1'"; threads+=("$1"); shift ;;
   esac
 done
 ((${#threads[@]})) || threads=(1 2)
+case $network in
+  mlp) peer=benchmarks/python_peer/dqn_training_phase.py ;;
+  entity) peer=benchmarks/python_peer/entity_training_phase.py ;;
+  *) die "--network takes mlp or entity, got '$network'" ;;
+esac
 
 has_torch() { command -v "$1" >/dev/null 2>&1 && "$1" -c 'import torch, numpy' >/dev/null 2>&1; }
 
@@ -66,5 +75,5 @@ echo "# $versions ($python), OMP_WAIT_POLICY=$OMP_WAIT_POLICY" >&2
 for n in "${threads[@]}"; do
   args=(--threads "$n")
   [[ -z $json_dir ]] || args+=(--json "$json_dir/peer_threads_$n.json")
-  echo "threads=$n $("$python" benchmarks/python_peer/dqn_training_phase.py "${args[@]}")"
+  echo "threads=$n $("$python" "$peer" "${args[@]}")"
 done

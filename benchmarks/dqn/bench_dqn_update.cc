@@ -242,6 +242,23 @@ BENCHMARK(BM_NativePassesCpuPreset2x128Batch64Blas)->Arg(1)->Arg(2)->UseRealTime
 BENCHMARK(BM_NativePassesCpu2x256Blas)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_NativePassesPaper4x1024Blas)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond)->MinTime(2.0);
 
+// The timed part of a training phase: 1,200 steps stored first (episodes from seed 100 on,
+// exploration stream 3), then whole exploring episodes until 1,000 steps have run per iteration;
+// the counter is seconds per 1,000 environment steps.
+void time_training_phase(benchmark::State& state, MultiAgentEnv& env, Learner& learner) {
+  Rng rng(3);
+  std::uint64_t seed = 100;
+  for (int stored = 0; stored < 1200;) stored += run_episode(env, learner, ActMode::Explore, rng, seed++, true).steps;
+  std::int64_t steps = 0;
+  for (auto _ : state) {
+    std::int64_t ran = 0;
+    while (ran < 1000) ran += run_episode(env, learner, ActMode::Explore, rng, seed++, true).steps;
+    steps += ran;
+  }
+  state.counters["s_per_1000_env_steps"] =
+      benchmark::Counter(static_cast<double>(steps) / 1000.0, benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
+}
+
 // The training phase end to end: uavbs with M = 4 UAVs and N = 40 users (observation 126, 47
 // actions), the Double DQN learner with [256, 256] hidden units, batch 256, one update per
 // environment step, exploring, the replay past its warm-up. Each iteration trains whole episodes
@@ -265,17 +282,7 @@ void run_training_phase(benchmark::State& state, bool prioritized, const std::st
   context.threads = static_cast<int>(state.range(0));
   auto learner = make_dqn_learner(env->spec(), DqnConfig::from_params(config::validate_section("algo", dqn_schema(), algo)),
                                   context);
-  Rng rng(3);
-  std::uint64_t seed = 100;
-  for (int stored = 0; stored < 1200;) stored += run_episode(*env, *learner, ActMode::Explore, rng, seed++, true).steps;
-  std::int64_t steps = 0;
-  for (auto _ : state) {
-    std::int64_t ran = 0;
-    while (ran < 1000) ran += run_episode(*env, *learner, ActMode::Explore, rng, seed++, true).steps;
-    steps += ran;
-  }
-  state.counters["s_per_1000_env_steps"] =
-      benchmark::Counter(static_cast<double>(steps) / 1000.0, benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
+  time_training_phase(state, *env, *learner);
 }
 
 void BM_TrainingPhaseUavbs2x256Prioritized(benchmark::State& state) { run_training_phase(state, true); }
@@ -300,18 +307,30 @@ BENCHMARK(BM_TrainingPhaseUavbs2x256PrioritizedNativeBlas)->Arg(1)->Arg(2)->Iter
 // that no update runs before the timed ones. GFLOP/s counts 5x the learner's acting FLOPs per
 // sample (online forward and backward, and the two next-state passes of Double DQN), comparable
 // with BM_TorchMatmul1024 as the MLP update's counter is.
-void run_entity_update(benchmark::State& state, int slots) {
+// general_cpu.toml with N users in N slots and `sets` on top: its experiment, an environment and
+// its learner (seed 1, 1,000 planned episodes) for the benchmark's thread count.
+struct GeneralCpu {
+  Experiment experiment;
+  std::unique_ptr<MultiAgentEnv> env;
+  std::unique_ptr<Learner> learner;
+};
+GeneralCpu general_cpu(benchmark::State& state, int slots, std::vector<std::string> sets = {}) {
   nn::set_torch_threads(static_cast<int>(state.range(0)));
   const std::string n = std::to_string(slots);
-  const Experiment experiment = load_experiment(
-      "configs/uavbs/general_cpu.toml",
-      {"scenario.users.count_range=[" + n + "," + n + "]", "scenario.users.max_count=" + n, "algo.replay.capacity=100000", "algo.replay.warmup=100000"});
-  auto env = experiment.scenario->make(experiment.scenario_params, 1);
+  sets.push_back("scenario.users.count_range=[" + n + "," + n + "]");
+  sets.push_back("scenario.users.max_count=" + n);
+  GeneralCpu general{load_experiment("configs/uavbs/general_cpu.toml", sets), nullptr, nullptr};
+  general.env = general.experiment.scenario->make(general.experiment.scenario_params, 1);
   LearnerContext context;
   context.seed = 1;
   context.total_episodes = 1000;
   context.threads = static_cast<int>(state.range(0));
-  auto learner = make_learner(*experiment.algorithm, env->spec(), experiment.algo_params, context);
+  general.learner = make_learner(*general.experiment.algorithm, general.env->spec(), general.experiment.algo_params, context);
+  return general;
+}
+
+void run_entity_update(benchmark::State& state, int slots) {
+  auto [experiment, env, learner] = general_cpu(state, slots, {"algo.replay.capacity=100000", "algo.replay.warmup=100000"});
   Rng rng(3);
   std::uint64_t seed = 100;
   for (int stored = 0; stored < 2000;) stored += run_episode(*env, *learner, ActMode::Explore, rng, seed++, true).steps;
@@ -323,6 +342,17 @@ void run_entity_update(benchmark::State& state, int slots) {
 }
 void BM_EntityUpdateGeneralCpu(benchmark::State& state) { run_entity_update(state, static_cast<int>(state.range(1))); }
 BENCHMARK(BM_EntityUpdateGeneralCpu)->ArgsProduct({{1, 2}, {40, 64}})->UseRealTime()->Unit(benchmark::kMillisecond);
+
+// The training phase of general_cpu.toml end to end at N = 40 users in 40 slots: uavbs with its
+// general features, a new layout every episode, the entity network (torch backend), batch 64,
+// one update every 2 environment steps, exploring, the replay past its warm-up (1,200 stored
+// steps from seed 100 on, exploration stream 3, as the MLP training phase). Seconds per 1,000
+// environment steps, the figure benchmarks/python_peer/entity_training_phase.py gives.
+void BM_TrainingPhaseGeneralCpu(benchmark::State& state) {
+  auto general = general_cpu(state, 40);
+  time_training_phase(state, *general.env, *general.learner);
+}
+BENCHMARK(BM_TrainingPhaseGeneralCpu)->Arg(1)->Arg(2)->Iterations(1)->UseRealTime()->Unit(benchmark::kSecond);
 
 // The machine's matmul throughput through libtorch: [1024 x 1024] x [1024 x 1024] in float.
 void BM_TorchMatmul1024(benchmark::State& state) {

@@ -2,7 +2,9 @@
 // Double DQN update (framework/nn/native_mlp.h): each product of the forward passes (the online
 // network over [s; s'], the target over s'), and of the backward pass (dW = x^T g for every layer,
 // dx = g W^T for every layer but the first), at the three sizes of docs/performance.md, and the
-// 1024^3 product, one thread each:
+// 1024^3 product, one thread each; and the products of one agent's entity-network update
+// (general_cpu.toml at N = 40 slots, batch 64: the parts of framework/nn/entity_network.h, those
+// over every slot with 64 x 40 rows per pass), the shapes libtorch multiplies for it:
 //   blas     the BLAS's sgemm (OpenBLAS, the library libtorch loads), nn::gemm(kBlas)
 //   libxsmm  libxsmm's generated kernels, nn::gemm(kLibxsmm) (a build with libxsmm-dev)
 //   blis     BLIS's bli_sgemm, loaded at run time from Debian's libblis4-openmp when it is
@@ -47,6 +49,34 @@ std::vector<Product> update_products(const std::vector<int>& hidden, int batch) 
     products.push_back({"dW " + std::to_string(layer), true, false, in, out, batch});
     if (layer > 0) products.push_back({"dx " + std::to_string(layer), false, true, batch, in, out});
   }
+  return products;
+}
+
+// The same for one agent's entity network (general_cpu.toml, N = 40 slots, batch 64, E = 64,
+// heads [64, 64], 21 features per slot, 6 own, 7 moves): each part a small MLP over `rows` rows
+// per pass, the encoders' inputs needing no dx.
+std::vector<Product> entity_products() {
+  const int batch = 64, slots = 40;
+  struct Part {
+    std::string name;
+    std::vector<int> widths;
+    int rows;
+    bool input_gradient;  // whether the part's input needs a gradient (dx of its first layer)
+  };
+  const std::vector<Part> parts = {{"own encoder", {6, 64}, batch, false},
+                                   {"entity encoder", {21, 64}, batch * slots, false},
+                                   {"fixed head", {192, 64, 64, 7}, batch, true},
+                                   {"value head", {256, 64, 64, 1}, batch * slots, true}};
+  std::vector<Product> products;
+  for (const Part& part : parts)
+    for (std::size_t layer = 0; layer + 1 < part.widths.size(); ++layer) {
+      const int in = part.widths[layer], out = part.widths[layer + 1], rows = part.rows;
+      const std::string name = part.name + " " + std::to_string(layer);
+      products.push_back({name + " online forward", false, false, 2 * rows, out, in});
+      products.push_back({name + " target forward", false, false, rows, out, in});
+      products.push_back({name + " dW", true, false, in, out, rows});
+      if (layer > 0 || part.input_gradient) products.push_back({name + " dx", false, true, rows, in, out});
+    }
   return products;
 }
 
@@ -108,6 +138,7 @@ const bool kRegistered = [] {
       {"cpu preset [128,128] batch 64", update_products({128, 128}, 64)},
       {"[256,256] batch 256", update_products({256, 256}, 256)},
       {"paper [1024]x4 batch 256", update_products({1024, 1024, 1024, 1024}, 256)},
+      {"entity general_cpu N=40 batch 64", entity_products()},
       {"square", {{"1024^3", false, false, 1024, 1024, 1024}}},
   };
   for (const auto& library : libraries)

@@ -12,6 +12,9 @@ The environment is a synthetic stand-in with uavbs's sizes. It costs almost noth
 marl's benchmark steps the real uavbs scenario, so the comparison favours this peer.
 
 Usage: dqn_training_phase.py [--threads N] [--steps 1000] [--seed 1] [--json PATH]
+
+entity_training_phase.py is the same learner with general_cpu.toml's entity network; it reuses
+the replay, the learner and the timing loop of this file.
 """
 
 import argparse
@@ -151,14 +154,14 @@ class PerAgentSumTrees:
 class PrioritizedReplay:
     """Ring buffer of joint transitions with per-agent proportional priorities (Schaul et al.)."""
 
-    def __init__(self, capacity, rng):
+    def __init__(self, capacity, rng, obs_dim, actions):
         self.capacity = capacity
         self.rng = rng
         self.size = 0
         self.position = 0
-        self.observations = np.zeros((capacity, AGENTS, OBS_DIM), dtype=np.float32)
-        self.next_observations = np.zeros((capacity, AGENTS, OBS_DIM), dtype=np.float32)
-        self.next_masks = np.zeros((capacity, AGENTS, ACTIONS), dtype=bool)
+        self.observations = np.zeros((capacity, AGENTS, obs_dim), dtype=np.float32)
+        self.next_observations = np.zeros((capacity, AGENTS, obs_dim), dtype=np.float32)
+        self.next_masks = np.zeros((capacity, AGENTS, actions), dtype=bool)
         self.actions = np.zeros((capacity, AGENTS), dtype=np.int64)
         self.rewards = np.zeros((capacity, AGENTS), dtype=np.float32)
         self.terminated = np.zeros(capacity, dtype=np.float32)
@@ -205,21 +208,28 @@ class PrioritizedReplay:
 
 
 class DoubleDqnLearner:
-    def __init__(self, replay_rng, act_rng):
-        widths = (OBS_DIM, *HIDDEN, ACTIONS)
-        self.online = BatchedMlp(AGENTS, widths)
-        self.target = BatchedMlp(AGENTS, widths)
+    """make_network() builds one agent-batched Q-network ([AGENTS, rows, obs] -> [AGENTS, rows,
+    actions]; every parameter [AGENTS, ...]); the sizes and rates are the benchmark's."""
+
+    def __init__(self, replay_rng, act_rng, make_network, obs_dim=OBS_DIM, actions=ACTIONS, batch=BATCH,
+                 capacity=CAPACITY, warmup=WARMUP, learning_rate=LEARNING_RATE, train_every=1,
+                 epsilon_decay=EPSILON_DECAY, epsilon_end=EPSILON_END):
+        self.online = make_network()
+        self.target = make_network()
         self.target.load_state_dict(self.online.state_dict())
         self.target.requires_grad_(False)
         self.parameters = list(self.online.parameters())
-        self.optimizer = torch.optim.Adam(self.parameters, lr=LEARNING_RATE)
-        self.replay = PrioritizedReplay(CAPACITY, replay_rng)
+        self.optimizer = torch.optim.Adam(self.parameters, lr=learning_rate)
+        self.replay = PrioritizedReplay(capacity, replay_rng, obs_dim, actions)
         self.act_rng = act_rng
+        self.num_actions, self.batch, self.warmup, self.train_every = actions, batch, warmup, train_every
+        self.epsilon_decay, self.epsilon_end = epsilon_decay, epsilon_end
         self.episodes = 0
         self.updates = 0
+        self.steps = 0
 
     def epsilon(self):
-        return max(EPSILON_END, EPSILON_START - EPSILON_DECAY * self.episodes)
+        return max(self.epsilon_end, EPSILON_START - self.epsilon_decay * self.episodes)
 
     def beta(self):
         progress = min(1.0, self.episodes / PLANNED_EPISODES)
@@ -228,7 +238,7 @@ class DoubleDqnLearner:
     def act(self, observations, masks):
         explore = self.act_rng.random(AGENTS) < self.epsilon()
         # A uniformly random legal action per agent: the argmax of random keys over the legal set.
-        actions = np.where(masks, self.act_rng.random((AGENTS, ACTIONS)), -1.0).argmax(axis=1)
+        actions = np.where(masks, self.act_rng.random((AGENTS, self.num_actions)), -1.0).argmax(axis=1)
         if not explore.all():  # the network runs only when some agent acts greedily
             with torch.no_grad():
                 q = self.online(torch.from_numpy(observations).unsqueeze(1)).squeeze(1).numpy()
@@ -237,7 +247,7 @@ class DoubleDqnLearner:
         return actions
 
     def update(self):
-        slots, batch = self.replay.sample(BATCH, self.beta())
+        slots, batch = self.replay.sample(self.batch, self.beta())
         observations, actions, rewards, next_observations, next_masks, terminated, weights = batch
 
         q_taken = self.online(observations).gather(2, actions.unsqueeze(-1)).squeeze(-1)  # [agents, batch]
@@ -256,10 +266,10 @@ class DoubleDqnLearner:
         loss.backward()
         with torch.no_grad():
             # Clip each agent's network by its own gradient norm, as separate networks would be.
-            norms = torch.stack([p.grad.pow(2).sum(dim=(1, 2)) for p in self.parameters]).sum(dim=0).sqrt()
-            scale = (GRAD_CLIP / (norms + 1e-6)).clamp_max(1.0).view(AGENTS, 1, 1)
+            norms = torch.stack([p.grad.pow(2).flatten(1).sum(dim=1) for p in self.parameters]).sum(dim=0).sqrt()
+            scale = (GRAD_CLIP / (norms + 1e-6)).clamp_max(1.0)
             for p in self.parameters:
-                p.grad.mul_(scale)
+                p.grad.mul_(scale.view(AGENTS, *([1] * (p.dim() - 1))))
         loss_value = loss.item()
         if not math.isfinite(loss_value):
             raise FloatingPointError(f"non-finite loss at update {self.updates + 1}")
@@ -281,7 +291,8 @@ def run_episode(env, learner):
         next_observations, next_masks, rewards, terminated, truncated = env.step(actions)
         learner.replay.add(observations, actions, rewards, next_observations, next_masks, terminated)
         steps += 1
-        if learner.replay.size >= WARMUP:
+        learner.steps += 1
+        if learner.replay.size >= learner.warmup and learner.steps % learner.train_every == 0:
             losses.append(learner.update())
         if terminated or truncated:
             break
@@ -307,8 +318,9 @@ def blas_description():
     return f"{info}; loaded {library}" if library else info
 
 
-def main():
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+def measure(description, make_env, make_learner):
+    """Parses the command line, fills the replay, times --steps environment steps and reports."""
+    parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--threads", type=int, default=1, help="torch.set_num_threads (default 1)")
     parser.add_argument("--steps", type=int, default=1000, help="timed environment steps, at least (default 1000)")
     parser.add_argument("--seed", type=int, default=1, help="seeds torch and numpy (default 1)")
@@ -318,8 +330,8 @@ def main():
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
     env_rng, replay_rng, act_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(args.seed).spawn(3))
-    env = SyntheticEnv(env_rng)
-    learner = DoubleDqnLearner(replay_rng, act_rng)
+    env = make_env(env_rng)
+    learner = make_learner(replay_rng, act_rng)
 
     stored = 0
     while stored < FILL_TRANSITIONS:
@@ -351,6 +363,12 @@ def main():
         with open(args.json, "w") as out:
             json.dump(result, out, indent=2)
             out.write("\n")
+
+
+def main():
+    widths = (OBS_DIM, *HIDDEN, ACTIONS)
+    measure(__doc__.split("\n\n")[0], SyntheticEnv,
+            lambda replay_rng, act_rng: DoubleDqnLearner(replay_rng, act_rng, lambda: BatchedMlp(AGENTS, widths)))
 
 
 if __name__ == "__main__":
