@@ -4,19 +4,17 @@
 #include <cstdint>
 #include <string>
 
+#include <fmt/format.h>
+
 #include "framework/core/error.h"
 
 namespace marl::uavbs {
 
 namespace {
 
-std::string number(double value) {
-  std::string text = std::to_string(value);
-  // std::to_string prints six decimals; drop the trailing zeros for readable messages.
-  while (text.size() > 1 && text.back() == '0') text.pop_back();
-  if (!text.empty() && text.back() == '.') text.pop_back();
-  return text;
-}
+// The shortest text that reads back as `value` ("10", "0.25", "1e+300", "1e-09"): a fixed six
+// decimals would print 1e300 with 300 digits and 1e-9 as 0.
+std::string number(double value) { return fmt::format("{}", value); }
 
 // True when value is within tolerance of origin + k * step for an integer k.
 bool near_multiple(double value, double origin, double step, double tolerance) {

@@ -776,6 +776,31 @@ TEST(UavbsRegions, StartOffsetValidationHasThePositionTolerance) {
   EXPECT_THROW(validate_region_params(with_start(10.0, 20.0 + just_beyond_m)), Error);
 }
 
+// A refusal prints each number as the shortest text that reads back as it: 1e300 in six
+// characters, not three hundred digits, and -1e-9 not as "-0".
+TEST(UavbsRegions, RefusalsPrintNumbersAsTheyReadBack) {
+  const auto message = [](const RegionParams& params) {
+    try {
+      validate_region_params(params);
+    } catch (const Error& error) {
+      return std::string(error.what());
+    }
+    return std::string("accepted");
+  };
+  RegionParams huge;  // min 5, max 20, start 10
+  huge.grid_step_m = 1e300;
+  const std::string huge_text = message(huge);
+  EXPECT_NE(huge_text.find("uav.grid_step_m = 1e+300)"), std::string::npos) << huge_text;
+  EXPECT_NE(huge_text.find("uav.start_offset_m: 10 is not a grid point"), std::string::npos) << huge_text;
+  EXPECT_LT(huge_text.size(), 200u) << huge_text;
+  RegionParams tiny;
+  tiny.grid_step_m = -1e-9;
+  EXPECT_NE(message(tiny).find("must be > 0, got -1e-09"), std::string::npos) << message(tiny);
+  RegionParams outside;
+  outside.start_offset_m = 20.25;
+  EXPECT_NE(message(outside).find("= [5, 20], got 20.25"), std::string::npos) << message(outside);
+}
+
 // grid_counts() admits rounding of 1e-9 grid steps: an extent that many steps short of a whole
 // number still has its last grid point, a little shorter loses it.
 TEST(UavbsRegions, GridCountsAdmitAnExtentOneNanostepShort) {
