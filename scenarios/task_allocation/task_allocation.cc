@@ -1,5 +1,7 @@
 #include "scenarios/task_allocation/task_allocation.h"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <cmath>
 
@@ -33,7 +35,13 @@ const config::Schema& task_allocation_schema() {
 
 TaskAllocationConfig TaskAllocationConfig::from_params(const config::Params& params) {
   TaskAllocationConfig config = task_allocation_parameters().make(params);
-  if (config.value_max < config.value_min) params.fail("value_max", "must be at least value_min");
+  // The refusal points at the bound the user set: value_min raised past a default value_max is
+  // value_min's mistake, and the message says so rather than citing value_max's "default".
+  if (config.value_max < config.value_min) {
+    if (params.origin("value_max").source == "default")
+      params.fail("value_min", fmt::format("must be at most value_max ({}), got {}", config.value_max, config.value_min));
+    params.fail("value_max", fmt::format("must be at least value_min ({}), got {}", config.value_min, config.value_max));
+  }
   return config;
 }
 

@@ -8,6 +8,7 @@
 #include <cmath>
 
 #include "framework/cli/check_env.h"
+#include "framework/config/loader.h"
 #include "framework/core/error.h"
 #include "framework/core/registry.h"
 #include "framework/core/rng.h"
@@ -22,6 +23,30 @@ using scenarios::TaskAllocationEnv;
 using scenarios::TaskAllocationInstance;
 
 const char* kCbbaPreset = "configs/task_allocation/cbba.toml";
+
+// value_min above value_max is refused at the bound the user set: value_min raised past the
+// default value_max names value_min (its --set), value_max lowered below value_min names
+// value_max; each message gives both values.
+TEST(TaskAllocation, CrossedValueBoundsAreRefusedAtTheKeyTheUserSet) {
+  const ScenarioInfo& info = registries().scenarios.get("task_allocation");
+  const auto refusal = [&](const std::vector<std::string>& sets) {
+    config::Table table;
+    config::apply_overrides(table, sets);
+    try {
+      info.make(validate_scenario_table(info, table), 1);
+    } catch (const Error& error) {
+      return std::string(error.what());
+    }
+    return std::string("accepted");
+  };
+  const std::string raised_min = refusal({"value_min=20"});
+  EXPECT_THAT(raised_min, ::testing::HasSubstr("--set value_min=20"));
+  EXPECT_THAT(raised_min, ::testing::HasSubstr("scenario.value_min: must be at most value_max (10), got 20"));
+  const std::string lowered_max = refusal({"value_min=3", "value_max=2"});
+  EXPECT_THAT(lowered_max, ::testing::HasSubstr("--set value_max=2"));
+  EXPECT_THAT(lowered_max, ::testing::HasSubstr("scenario.value_max: must be at least value_min (3), got 2"));
+  EXPECT_EQ(refusal({"value_min=4", "value_max=4"}), "accepted");
+}
 
 TEST(TaskAllocation, PassesTheEnvironmentContract) {
   const Experiment e = load_experiment(kCbbaPreset, {});
