@@ -76,11 +76,18 @@ def update_table(results):
 
 
 def gemm_runs(results):
-    """BM_Gemm entries of gemm.json, with gemm_blis_skx.json's BLIS ones as library "blis (skx)"."""
-    runs = list(load(results / "gemm.json")["benchmarks"])
+    """(library, size, product, FLOPs, entry) of every BM_Gemm entry of gemm.json, with
+    gemm_blis_skx.json's BLIS ones as library "blis (skx)". Names are
+    BM_Gemm/<library>/<size>/<product>/<rows>x<cols>x<inner>."""
+    entries = list(load(results / "gemm.json")["benchmarks"])
     if (results / "gemm_blis_skx.json").exists():
         for entry in load(results / "gemm_blis_skx.json")["benchmarks"]:
-            runs.append(dict(entry, name=entry["name"].replace("BM_Gemm/blis/", "BM_Gemm/blis (skx)/", 1)))
+            entries.append(dict(entry, name=entry["name"].replace("BM_Gemm/blis/", "BM_Gemm/blis (skx)/", 1)))
+    runs = []
+    for entry in entries:
+        _, library, size, product, dims = entry["name"].split("/")[:5]
+        rows, cols, inner = (int(x) for x in dims.split("x"))
+        runs.append((library, size, product, 2.0 * rows * cols * inner, entry))
     return runs
 
 
@@ -89,11 +96,9 @@ def product_rate(results, library, size):
     if not (results / "gemm.json").exists():
         return None
     flops = seconds = 0.0
-    for entry in gemm_runs(results):
-        _, entry_library, entry_size, _, dims = entry["name"].split("/")[:5]
+    for entry_library, entry_size, _, entry_flops, entry in gemm_runs(results):
         if entry_library == library and entry_size == size:
-            rows, cols, inner = (int(x) for x in dims.split("x"))
-            flops += 2.0 * rows * cols * inner
+            flops += entry_flops
             seconds += milliseconds(entry) * 1e-3
     return flops / seconds * 1e-9 if seconds > 0 else None
 
@@ -102,16 +107,12 @@ def gemm_table(results):
     """One agent's update products by each library, one thread: the sum of their times per size."""
     if not (results / "gemm.json").exists():
         return f"(No per-product figures in `{results}` yet: `scripts/benchmark_learner.sh --only gemm`.)"
-    runs = gemm_runs(results)
-    # name: BM_Gemm/<library>/<size>/<product>/<rows>x<cols>x<inner>
     totals, flops, libraries, sizes, best = {}, {}, [], [], {}
-    for entry in runs:
-        _, library, size, product, dims = entry["name"].split("/")[:5]
-        rows, cols, inner = (int(x) for x in dims.split("x"))
+    for library, size, product, product_flops, entry in gemm_runs(results):
         libraries += [library] if library not in libraries else []
         sizes += [size] if size not in sizes else []
         totals[(library, size)] = totals.get((library, size), 0.0) + milliseconds(entry) * 1e3
-        flops[(library, size)] = flops.get((library, size), 0.0) + 2.0 * rows * cols * inner
+        flops[(library, size)] = flops.get((library, size), 0.0) + product_flops
         key = (size, product)
         rate = entry["GFLOP/s"]
         if key not in best or rate > best[key][1]:

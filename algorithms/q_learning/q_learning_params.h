@@ -17,6 +17,7 @@
 
 #include "framework/config/bound_schema.h"
 #include "framework/config/params.h"
+#include "framework/core/error.h"
 #include "framework/core/schedule.h"
 #include "framework/nn/mlp_shape.h"
 #include "framework/nn/native_mlp.h"
@@ -174,9 +175,12 @@ void check_network_backend(const Config& c, const config::Params& p) {
     p.fail("network.backend", "\"native\" computes MLPs; network.kind = \"entity\" needs network.backend = \"torch\"");
   if (c.native_gemm != nn::GemmLibrary::kAuto && c.backend != NetworkBackend::Native)
     p.fail("network.native_gemm", "chooses the native backend's matrix products; it needs network.backend = \"native\"");
-  if (c.native_gemm == nn::GemmLibrary::kLibxsmm && !nn::libxsmm_built())
-    p.fail("network.native_gemm", "\"libxsmm\": this build has no libxsmm (install libxsmm-dev, scripts/install_deps.sh, "
-                                  "and configure again); allowed here: \"blas\", \"auto\"");
+  // What this build has is native_mlp.h's one check; its refusal is reported at the key.
+  try {
+    nn::resolve_gemm_library(c.native_gemm);
+  } catch (const Error& error) {
+    p.fail("network.native_gemm", error.what());
+  }
 }
 
 // The replay sampler of `config` for `agents` agents: PER with its capacity and priorities, or

@@ -250,8 +250,8 @@ namespace marl::nn {
 GemmLibrary resolve_gemm_library(GemmLibrary library) {
   if (library == GemmLibrary::kAuto) return libxsmm_built() ? GemmLibrary::kLibxsmm : GemmLibrary::kBlas;
   if (library == GemmLibrary::kLibxsmm && !libxsmm_built())
-    throw Error("native_gemm = \"libxsmm\": this build has no libxsmm (install libxsmm-dev, scripts/install_deps.sh, "
-                "and configure again), so the choices are \"blas\" and \"auto\"");
+    throw Error("\"libxsmm\": this build has no libxsmm (install libxsmm-dev, scripts/install_deps.sh, and configure "
+                "again); allowed here: \"blas\", \"auto\"");
   return library;
 }
 

@@ -12,6 +12,7 @@
 #include "framework/core/archive.h"
 #include "framework/core/registry.h"
 #include "framework/train/experiment.h"
+#include "tests/framework/test_helpers.h"
 #include "tests/learner_checks/native_backend_agreement.h"
 #include "tests/learner_checks/target_updates.h"
 
@@ -270,32 +271,23 @@ TEST(DqnLearner, NativeBackendUpdatesAndActsAsTheTorchBackend) {
 }
 
 TEST(DqnLearner, NativeGemmNeedsTheNativeBackendAndABuildThatHasIt) {
-  try {
-    DqnConfig::from_params(dqn_params({"network.native_gemm=\"blas\""}));
-    FAIL() << "network.native_gemm was accepted with the torch backend";
-  } catch (const Error& error) {
-    EXPECT_THAT(error.what(), ::testing::HasSubstr("network.native_gemm"));
-    EXPECT_THAT(error.what(), ::testing::HasSubstr("network.backend = \"native\""));
-  }
+  using marl::testing::error_of;
+  using ::testing::HasSubstr;
+  const std::string with_torch =
+      error_of([] { DqnConfig::from_params(dqn_params({"network.native_gemm=\"blas\""})); });
+  EXPECT_THAT(with_torch, HasSubstr("network.native_gemm"));
+  EXPECT_THAT(with_torch, HasSubstr("network.backend = \"native\""));
   EXPECT_NO_THROW(DqnConfig::from_params(dqn_params({"network.backend=\"native\"", "network.native_gemm=\"blas\""})));
   const auto libxsmm = dqn_params({"network.backend=\"native\"", "network.native_gemm=\"libxsmm\""});
   if (nn::libxsmm_built()) {
     EXPECT_EQ(DqnConfig::from_params(libxsmm).native_gemm, nn::GemmLibrary::kLibxsmm);
   } else {
-    try {
-      DqnConfig::from_params(libxsmm);
-      FAIL() << "network.native_gemm = \"libxsmm\" was accepted by a build without it";
-    } catch (const Error& error) {
-      EXPECT_THAT(error.what(), ::testing::HasSubstr("libxsmm-dev"));
-    }
+    EXPECT_THAT(error_of([&] { DqnConfig::from_params(libxsmm); }), HasSubstr("libxsmm-dev"));
   }
-  try {
-    DqnConfig::from_params(dqn_params({"network.backend=\"native\"", "network.native_gemm=\"mkl\""}));
-    FAIL() << "an unknown library was accepted";
-  } catch (const Error& error) {
-    EXPECT_THAT(error.what(), ::testing::HasSubstr("network.native_gemm"));
-    EXPECT_THAT(error.what(), ::testing::HasSubstr("libxsmm"));
-  }
+  const std::string unknown = error_of(
+      [] { DqnConfig::from_params(dqn_params({"network.backend=\"native\"", "network.native_gemm=\"mkl\""})); });
+  EXPECT_THAT(unknown, HasSubstr("network.native_gemm"));
+  EXPECT_THAT(unknown, HasSubstr("libxsmm"));
 }
 
 TEST(DqnLearner, NativeBackendRefusesADeviceOtherThanTheCpu) {

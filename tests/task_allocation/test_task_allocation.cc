@@ -14,6 +14,7 @@
 #include "framework/core/rng.h"
 #include "framework/train/experiment.h"
 #include "scenarios/task_allocation/task_allocation.h"
+#include "tests/framework/test_helpers.h"
 
 namespace marl {
 namespace {
@@ -29,15 +30,13 @@ const char* kCbbaPreset = "configs/task_allocation/cbba.toml";
 // value_max; each message gives both values.
 TEST(TaskAllocation, CrossedValueBoundsAreRefusedAtTheKeyTheUserSet) {
   const ScenarioInfo& info = registries().scenarios.get("task_allocation");
-  const auto refusal = [&](const std::vector<std::string>& sets) {
+  const auto make = [&](const std::vector<std::string>& sets) {
     config::Table table;
     config::apply_overrides(table, sets);
-    try {
-      info.make(validate_scenario_table(info, table), 1);
-    } catch (const Error& error) {
-      return std::string(error.what());
-    }
-    return std::string("accepted");
+    return info.make(validate_scenario_table(info, table), 1);
+  };
+  const auto refusal = [&](const std::vector<std::string>& sets) {
+    return marl::testing::error_of([&] { make(sets); });
   };
   const std::string raised_min = refusal({"value_min=20"});
   EXPECT_THAT(raised_min, ::testing::HasSubstr("--set value_min=20"));
@@ -45,7 +44,7 @@ TEST(TaskAllocation, CrossedValueBoundsAreRefusedAtTheKeyTheUserSet) {
   const std::string lowered_max = refusal({"value_min=3", "value_max=2"});
   EXPECT_THAT(lowered_max, ::testing::HasSubstr("--set value_max=2"));
   EXPECT_THAT(lowered_max, ::testing::HasSubstr("scenario.value_max: must be at least value_min (3), got 2"));
-  EXPECT_EQ(refusal({"value_min=4", "value_max=4"}), "accepted");
+  EXPECT_NO_THROW(make({"value_min=4", "value_max=4"}));
 }
 
 TEST(TaskAllocation, PassesTheEnvironmentContract) {

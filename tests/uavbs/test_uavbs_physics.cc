@@ -18,6 +18,7 @@
 #include "scenarios/uavbs/mcs.h"
 #include "scenarios/uavbs/path_loss.h"
 #include "scenarios/uavbs/sinr.h"
+#include "tests/framework/test_helpers.h"
 
 namespace marl::uavbs {
 namespace {
@@ -780,12 +781,7 @@ TEST(UavbsRegions, StartOffsetValidationHasThePositionTolerance) {
 // characters, not three hundred digits, and -1e-9 not as "-0".
 TEST(UavbsRegions, RefusalsPrintNumbersAsTheyReadBack) {
   const auto message = [](const RegionParams& params) {
-    try {
-      validate_region_params(params);
-    } catch (const Error& error) {
-      return std::string(error.what());
-    }
-    return std::string("accepted");
+    return marl::testing::error_of([&] { validate_region_params(params); });
   };
   RegionParams huge;  // min 5, max 20, start 10
   huge.grid_step_m = 1e300;
